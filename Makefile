@@ -1,0 +1,44 @@
+# catal-bench. `make help` lists the targets. Every target installs the virtual environment it needs.
+PROFILE ?= smoke
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+INSTALLED := $(VENV)/.installed
+# One torch thread per process: two single-thread workers use this machine's two cores best (measurements.md).
+export OMP_NUM_THREADS ?= 1
+export DVC_NO_ANALYTICS := 1
+export PATH := $(abspath $(BIN)):$(PATH)
+
+.PHONY: help install test replicate tasks rollouts lock clean
+
+help:  ## list the targets
+	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | column -t -s "$$(printf '\t')"
+
+$(INSTALLED): requirements.lock pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --disable-pip-version-check -r requirements.lock
+	$(BIN)/pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	touch $@
+
+install: $(INSTALLED)  ## create .venv from requirements.lock and install the suite into it
+
+test: $(INSTALLED)  ## run the test suite (about N minutes on 2 cores)
+	$(BIN)/python -m pytest -n 2 -q tests
+
+replicate: $(INSTALLED)  ## run the whole pipeline for PROFILE (smoke | mini | paper; default smoke)
+	$(BIN)/python -m benchmark use-profile $(PROFILE)
+	$(BIN)/dvc repro
+
+tasks: $(INSTALLED)  ## build the task manifests of PROFILE
+	$(BIN)/python -m benchmark use-profile $(PROFILE)
+	$(BIN)/dvc repro --glob 'tasks@*'
+
+rollouts: $(INSTALLED)  ## roll a random policy through every task of PROFILE
+	$(BIN)/python -m benchmark use-profile $(PROFILE)
+	$(BIN)/dvc repro --glob 'random-rollouts@*'
+
+lock: $(INSTALLED)  ## rewrite requirements.lock from the current .venv (after adding a dependency)
+	$(BIN)/pip freeze --exclude-editable | grep -v '^catal-bench' > requirements.lock
+
+clean:  ## remove the virtual environment and caches (results are kept)
+	rm -rf $(VENV) .pytest_cache .benchmarks

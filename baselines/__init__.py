@@ -1,0 +1,1 @@
+"""The four baselines, one module each: Offline PEARL, FOCAL, CORRO, CSRO. They land with issue 4."""

@@ -1,0 +1,187 @@
+"""Command-line entry points: ``python -m benchmark <command>`` (also installed as ``catal-bench``).
+
+Each command is one function; `main` parses arguments, runs it, and turns user errors
+(`benchmark.errors.CatalBenchError`) into one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from benchmark import __version__
+from benchmark.config import Params, ProfileConfig, load_params
+from benchmark.console import format_table
+from benchmark.errors import CatalBenchError, ConfigError
+from benchmark.families import FAMILIES, HORIZON, get_family
+from benchmark.io import atomic_write_text
+from benchmark.tasks import PROBE_PREFIX, TEST_SETS, TRAIN_SET, Task, check_set_name, read_manifest, write_manifest
+
+DEFAULT_PARAMS = "params.yaml"
+
+
+def _profile(args: argparse.Namespace) -> tuple[Params, str, ProfileConfig]:
+    params = load_params(args.params)
+    name = args.profile or params.profile
+    return params, name, params.selected(name)
+
+
+def _manifest_path(directory: str | Path, family: str) -> Path:
+    return Path(directory) / f"{family}.csv"
+
+
+def cmd_families(args: argparse.Namespace) -> int:
+    rows = []
+    for spec in FAMILIES.values():
+        for factor in spec.factors:
+            rows.append([spec.name, spec.env_id, factor.name, factor.kind, factor.default, str(factor.train),
+                         " U ".join(str(iv) for iv in factor.ood), factor.unit])
+    print(f"Every episode lasts {HORIZON} steps. Physics factors multiply the default model values.\n")
+    print(format_table(["family", "env", "factor", "kind", "default", "train", "ood", "unit"], rows), end="")
+    return 0
+
+
+def cmd_tasks(args: argparse.Namespace) -> int:
+    spec = get_family(args.family, where="--family")
+    if args.set != "all":
+        check_set_name(args.set, "--set")
+    if args.manifest_dir:
+        tasks = read_manifest(_manifest_path(args.manifest_dir, spec.name))
+    else:
+        from benchmark.splits import build_family_tasks
+
+        _, _, profile = _profile(args)
+        tasks = build_family_tasks(spec, profile.splits, profile.seed)
+    selected = [t for t in tasks if args.set == "all" or t.set == args.set]
+    if not selected:
+        known = sorted({t.set for t in tasks})
+        raise ConfigError("--set", f"no tasks of family '{spec.name}' in this set", got=args.set, allowed=known)
+    headers = ["task_id", "set", *spec.factor_names]
+    rows = [[t.task_id, t.set, *(t.factors[n] for n in spec.factor_names)] for t in selected]
+    if args.format == "csv":
+        print(",".join(headers))
+        for row in rows:
+            print(",".join(str(v) for v in row))
+    else:
+        print(format_table(headers, rows), end="")
+    return 0
+
+
+def cmd_build_tasks(args: argparse.Namespace) -> int:
+    from benchmark.splits import build_family_tasks
+
+    params, name, profile = _profile(args)
+    out_dir = Path(args.out_dir or f"results/{name}/tasks")
+    families = args.family or list(params.families)
+    for family in families:
+        tasks = build_family_tasks(get_family(family, where="--family"), profile.splits, profile.seed)
+        write_manifest(_manifest_path(out_dir, family), tasks)
+        counts = ", ".join(f"{s} {sum(t.set == s for t in tasks)}" for s in _set_order(tasks))
+        print(f"{_manifest_path(out_dir, family)}: {len(tasks)} tasks ({counts})")
+    return 0
+
+
+def cmd_rollout(args: argparse.Namespace) -> int:
+    from benchmark.rollout import random_rollouts, results_csv
+
+    params, name, profile = _profile(args)
+    tasks_dir = Path(args.tasks_dir or f"results/{name}/tasks")
+    tasks: list[Task] = []
+    for family in args.family or params.families:
+        tasks += read_manifest(_manifest_path(tasks_dir, family))
+    episodes = args.episodes or profile.rollout.episodes_per_task
+    results = random_rollouts(tasks, profile.seed, episodes)
+    out = Path(args.out or f"results/{name}/random_rollouts.csv")
+    atomic_write_text(out, results_csv(results))
+    print(f"{out}: {len(results)} random-policy episodes over {len(tasks)} tasks")
+    return 0
+
+
+_PROFILE_LINE = re.compile(r"^profile:[ \t]*\S+[ \t]*$", re.MULTILINE)
+
+
+def cmd_use_profile(args: argparse.Namespace) -> int:
+    """Rewrite only the ``profile:`` line, keeping the file's comments and layout."""
+    params = load_params(args.params)
+    if args.name not in params.profiles:
+        raise ConfigError("profile", "unknown profile", got=args.name, allowed=sorted(params.profiles),
+                          source=args.params)
+    text = Path(args.params).read_text(encoding="utf-8")
+    if not _PROFILE_LINE.search(text):
+        raise ConfigError("profile", "no top-level 'profile: NAME' line to rewrite", source=args.params)
+    if params.profile != args.name:
+        atomic_write_text(args.params, _PROFILE_LINE.sub(f"profile: {args.name}", text, count=1))
+        print(f"{args.params}: profile {params.profile} -> {args.name}")
+    return 0
+
+
+def _set_order(tasks: Sequence[Task]) -> list[str]:
+    present = {t.set for t in tasks}
+    ordered = [s for s in (TRAIN_SET, *TEST_SETS) if s in present]
+    return ordered + sorted(s for s in present if s.startswith(PROBE_PREFIX))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmark",
+        description="catal-bench: replicate CATAL and compare task-representation methods for offline meta-RL.",
+    )
+    parser.add_argument("--version", action="version", version=f"catal-bench {__version__}")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def with_profile(sub: argparse.ArgumentParser) -> argparse.ArgumentParser:
+        sub.add_argument("--params", default=DEFAULT_PARAMS, help="params file (default: %(default)s)")
+        sub.add_argument("--profile", help="profile to use (default: the params file's 'profile')")
+        return sub
+
+    sub = commands.add_parser("families", help="list the task families and their causal factors",
+                              description="List every task family, its factors, their ranges and units.")
+    sub.set_defaults(run=cmd_families)
+
+    sub = with_profile(commands.add_parser(
+        "tasks", help="print a task set as a table",
+        description="Print the tasks of one family and set, generated from the profile's splits "
+                    "(or read from built manifests with --manifest-dir)."))
+    sub.add_argument("--family", required=True, help=f"one of: {', '.join(FAMILIES)}")
+    sub.add_argument("--set", default="all",
+                     help=f"{TRAIN_SET}, {', '.join(TEST_SETS)}, probe-<name>, or all (default: %(default)s)")
+    sub.add_argument("--manifest-dir", help="read tasks from <dir>/<family>.csv instead of generating them")
+    sub.add_argument("--format", choices=("table", "csv"), default="table", help="output format")
+    sub.set_defaults(run=cmd_tasks)
+
+    sub = with_profile(commands.add_parser(
+        "build-tasks", help="write the task manifests of a profile",
+        description="Generate every family's train / recombination / ID / OOD / probe tasks and write one "
+                    "manifest per family to <out-dir>/<family>.csv (the pipeline's 'tasks' stage)."))
+    sub.add_argument("--out-dir", help="output directory (default: results/<profile>/tasks)")
+    sub.add_argument("--family", action="append", help="only this family (repeatable; default: every family in params.yaml)")
+    sub.set_defaults(run=cmd_build_tasks)
+
+    sub = with_profile(commands.add_parser(
+        "rollout", help="roll a random policy through every task's environment",
+        description="Run uniformly random actions in every task of the profile and write the returns "
+                    "(a sanity check of each environment and the random-policy reference return)."))
+    sub.add_argument("--tasks-dir", help="manifest directory (default: results/<profile>/tasks)")
+    sub.add_argument("--episodes", type=int, help="episodes per task (default: the profile's rollout setting)")
+    sub.add_argument("--family", action="append", help="only this family (repeatable; default: every family)")
+    sub.add_argument("--out", help="output CSV (default: results/<profile>/random_rollouts.csv)")
+    sub.set_defaults(run=cmd_rollout)
+
+    sub = commands.add_parser("use-profile", help="select the profile that dvc repro runs",
+                              description="Set the 'profile:' line of the params file.")
+    sub.add_argument("name", help="profile name (smoke, mini, paper, or one you defined)")
+    sub.add_argument("--params", default=DEFAULT_PARAMS, help="params file (default: %(default)s)")
+    sub.set_defaults(run=cmd_use_profile)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except CatalBenchError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2

@@ -1,0 +1,242 @@
+"""params.yaml: profiles, their typed configuration, and validation with errors that name the field.
+
+params.yaml has three top-level keys: ``profile`` (the one `dvc repro` and `make replicate` run),
+``families`` (the task families the pipeline runs, in every profile: DVC cannot iterate over a list chosen
+through another parameter, so the list is not per profile) and ``profiles`` (name -> sections). Each section is parsed into a frozen dataclass below; unknown keys, wrong
+types and out-of-range values raise a `ConfigError` that names the file and the dotted field.
+Defaults in the dataclasses are the protocol of DESIGN.md; params.yaml states every value anyway so that
+a reader sees a profile in one place.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from benchmark.errors import ConfigError
+from benchmark.families import FAMILIES
+
+PROFILES = ("smoke", "mini", "paper")
+"""The profiles the pipeline knows. A params file may define others; these three must exist."""
+
+
+@dataclass(frozen=True)
+class ProbeConfig:
+    """A probe set: tasks that vary chosen factors while the others stay at their defaults (Figs. 2, 3, 6).
+
+    Give either ``values`` (a grid over explicit values, e.g. mass 0.5 / 1.0 / 1.5) or ``vary`` and
+    ``n_tasks`` (that many tasks whose varied factors are drawn uniformly from their training ranges).
+    """
+
+    families: tuple[str, ...]
+    """Families the probe applies to; ``[all]`` means every family that has the probe's factors."""
+    values: dict[str, tuple[float, ...]] = field(default_factory=dict)
+    """Explicit values per factor; tasks are the grid over them."""
+    vary: tuple[str, ...] = ()
+    """Factors drawn at random from their training ranges."""
+    n_tasks: int = 0
+    """Number of random tasks when ``vary`` is used."""
+
+
+@dataclass(frozen=True)
+class SplitConfig:
+    """Sizes of the task sets of each family (DESIGN.md, "Settings")."""
+
+    n_train: int = 20
+    """Training tasks per family. As many as the recombination set leaves room for lie on the level grid."""
+    n_recombination: int = 20
+    """Test tasks whose combination of levels is absent from training."""
+    n_id: int = 20
+    """Test tasks with unseen values inside every training range."""
+    n_ood: int = 20
+    """Test tasks with at least one factor outside its training range."""
+    n_levels: int = 3
+    """Recombination levels per factor, evenly spaced over the training range (3: ends and middle)."""
+    decimals: int = 4
+    """Sampled factor values are rounded to this many decimals, so manifests stay readable."""
+    probes: dict[str, ProbeConfig] = field(default_factory=dict)
+    """Probe sets for the figures, by name; tasks get the set name ``probe-<name>``."""
+
+
+@dataclass(frozen=True)
+class RolloutConfig:
+    """The random-policy rollout stage: a sanity check of every environment and a reference return."""
+
+    episodes_per_task: int = 1
+    """Episodes per task with uniformly random actions."""
+
+
+@dataclass(frozen=True)
+class ProfileConfig:
+    """Everything one profile fixes."""
+
+    seed: int = 0
+    """Root seed; every random stream of the run is spawned from it (DESIGN.md, "Determinism")."""
+    splits: SplitConfig = field(default_factory=SplitConfig)
+    rollout: RolloutConfig = field(default_factory=RolloutConfig)
+
+
+@dataclass(frozen=True)
+class Params:
+    """A parsed params file: the selected profile name and every profile."""
+
+    profile: str
+    families: tuple[str, ...]
+    profiles: dict[str, ProfileConfig]
+    source: str
+
+    def selected(self, name: str | None = None) -> ProfileConfig:
+        """The profile called ``name``, or the file's selected profile when ``name`` is None."""
+        name = self.profile if name is None else name
+        if name not in self.profiles:
+            raise ConfigError("profile", "unknown profile", got=name, allowed=sorted(self.profiles), source=self.source)
+        return self.profiles[name]
+
+
+def load_params(path: str | Path = "params.yaml") -> Params:
+    """Read and validate a params file."""
+    source = str(path)
+    try:
+        raw = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError("params", "file not found", source=source) from None
+    except yaml.YAMLError as exc:
+        raise ConfigError("params", f"is not valid YAML: {exc}", source=source) from None
+    if not isinstance(raw, dict):
+        raise ConfigError("params", "must be a mapping with keys 'profile', 'families' and 'profiles'",
+                          source=source)
+    _check_keys(raw, {"profile", "families", "profiles"}, "", source, required={"profile", "families", "profiles"})
+    families = _parse_value(tuple[str, ...], raw["families"], "families", source)
+    if not families:
+        raise ConfigError("families", "must list at least one family", source=source)
+    for i, family in enumerate(families):
+        if family not in FAMILIES:
+            raise ConfigError(f"families[{i}]", "unknown family", got=family, allowed=sorted(FAMILIES), source=source)
+    profiles_raw = raw["profiles"]
+    if not isinstance(profiles_raw, dict) or not profiles_raw:
+        raise ConfigError("profiles", "must be a non-empty mapping of profile name -> settings", source=source)
+    missing = [p for p in PROFILES if p not in profiles_raw]
+    if missing:
+        raise ConfigError("profiles", f"profile '{missing[0]}' is missing", allowed=PROFILES, source=source)
+    profiles = {
+        str(name): _validate_profile(parse_dataclass(ProfileConfig, body, f"profiles.{name}", source),
+                                     f"profiles.{name}", source)
+        for name, body in profiles_raw.items()
+    }
+    selected = raw["profile"]
+    if selected not in profiles:
+        raise ConfigError("profile", "must name a defined profile", got=selected, allowed=sorted(profiles),
+                          source=source)
+    return Params(profile=selected, families=families, profiles=profiles, source=source)
+
+
+def _validate_profile(profile: ProfileConfig, where: str, source: str) -> ProfileConfig:
+    """Range checks that types alone do not express."""
+    splits = profile.splits
+    for name in ("n_train", "n_recombination", "n_id", "n_ood"):
+        _require(getattr(splits, name) >= 0, f"{where}.splits.{name}", "must be a non-negative integer",
+                 getattr(splits, name), source)
+    _require(splits.n_train >= 1, f"{where}.splits.n_train", "must be at least 1", splits.n_train, source)
+    _require(splits.n_levels >= 2, f"{where}.splits.n_levels", "must be at least 2", splits.n_levels, source)
+    _require(0 <= splits.decimals <= 12, f"{where}.splits.decimals", "must be between 0 and 12", splits.decimals,
+             source)
+    for probe_name, probe in splits.probes.items():
+        probe_where = f"{where}.splits.probes.{probe_name}"
+        if bool(probe.values) == bool(probe.vary):
+            raise ConfigError(probe_where, "give exactly one of 'values' or 'vary'", source=source)
+        if probe.vary:
+            _require(probe.n_tasks >= 1, f"{probe_where}.n_tasks", "must be at least 1 when 'vary' is given",
+                     probe.n_tasks, source)
+        for i, family in enumerate(probe.families):
+            if family != "all" and family not in FAMILIES:
+                raise ConfigError(f"{probe_where}.families[{i}]", "unknown family", got=family,
+                                  allowed=["all", *sorted(FAMILIES)], source=source)
+    _require(profile.rollout.episodes_per_task >= 1, f"{where}.rollout.episodes_per_task", "must be at least 1",
+             profile.rollout.episodes_per_task, source)
+    return profile
+
+
+def _require(condition: bool, field_name: str, problem: str, got: object, source: str) -> None:
+    if not condition:
+        raise ConfigError(field_name, problem, got=got, source=source)
+
+
+def _check_keys(data: Mapping[str, Any], allowed: set[str], where: str, source: str,
+                required: set[str] = frozenset()) -> None:
+    prefix = f"{where}." if where else ""
+    for key in data:
+        if key not in allowed:
+            raise ConfigError(f"{prefix}{key}", "unknown key", allowed=sorted(allowed), source=source)
+    for key in sorted(required):
+        if key not in data:
+            raise ConfigError(f"{prefix}{key}", "is required", source=source)
+
+
+def parse_dataclass(cls: type, data: object, where: str, source: str) -> Any:
+    """Build dataclass ``cls`` from a YAML mapping, checking keys and types field by field."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(where, f"must be a mapping of {cls.__name__} fields", got=data, source=source)
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    required = {name for name, f in fields.items()
+                if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING}
+    _check_keys(data, set(fields), where, source, required=required)
+    values = {key: _parse_value(hints[key], value, f"{where}.{key}", source) for key, value in data.items()}
+    return cls(**values)
+
+
+def _parse_value(annotation: Any, value: object, where: str, source: str) -> Any:
+    origin = typing.get_origin(annotation)
+    args = typing.get_args(annotation)
+    if dataclasses.is_dataclass(annotation):
+        return parse_dataclass(annotation, value, where, source)
+    if annotation is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(where, "must be true or false", got=value, source=source)
+        return value
+    if annotation is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(where, "must be an integer", got=value, source=source)
+        return value
+    if annotation is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(where, "must be a number", got=value, source=source)
+        return float(value)
+    if annotation is str:
+        if not isinstance(value, str):
+            raise ConfigError(where, "must be a string", got=value, source=source)
+        return value
+    if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
+        if not isinstance(value, list):
+            raise ConfigError(where, "must be a list", got=value, source=source)
+        return tuple(_parse_value(args[0], item, f"{where}[{i}]", source) for i, item in enumerate(value))
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(where, "must be a mapping", got=value, source=source)
+        return {str(k): _parse_value(args[1], v, f"{where}.{k}", source) for k, v in value.items()}
+    if origin in (typing.Union, types.UnionType):
+        errors = []
+        for option in args:
+            if option is type(None):
+                if value is None:
+                    return None
+                continue
+            try:
+                return _parse_value(option, value, where, source)
+            except ConfigError as exc:
+                errors.append(exc)
+        raise errors[0] if errors else ConfigError(where, "must not be null", source=source)
+    if origin is typing.Literal:
+        if value not in args:
+            raise ConfigError(where, "is not an allowed value", got=value, allowed=args, source=source)
+        return value
+    raise TypeError(f"parse_dataclass cannot handle annotation {annotation!r} at {where}")

@@ -1,0 +1,77 @@
+"""The command line: help for every command, tables, the tasks and rollout stages, and clean user errors."""
+
+from __future__ import annotations
+
+import csv
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from benchmark.cli import build_parser, main
+from benchmark.tasks import read_manifest
+
+from conftest import REPO
+
+COMMANDS = ["families", "tasks", "build-tasks", "rollout", "use-profile"]
+
+
+def test_every_command_has_help(capsys):
+    for command in [[], *([c] for c in COMMANDS)]:
+        with pytest.raises(SystemExit) as exit_info:
+            build_parser().parse_args([*command, "--help"])
+        assert exit_info.value.code == 0
+        assert "usage:" in capsys.readouterr().out
+
+
+def test_module_entry_point_runs():
+    result = subprocess.run([sys.executable, "-m", "benchmark", "--help"], capture_output=True, text=True, cwd=REPO)
+    assert result.returncode == 0 and "build-tasks" in result.stdout
+
+
+def test_tasks_prints_the_requested_set(capsys):
+    assert main(["tasks", "--params", str(REPO / "params.yaml"), "--family", "ant-dir", "--set", "ood"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].split() == ["task_id", "set", "direction", "mass", "friction"]
+    assert len(out) == 2 + 2 and all(" ood " in line for line in out[2:])
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["tasks", "--family", "cheetah"], "--family: unknown family (got 'cheetah'); allowed: ant-dir"),
+    (["tasks", "--family", "ant-dir", "--set", "holdout"], "--set: unknown task set (got 'holdout')"),
+    (["tasks", "--family", "ant-dir", "--set", "probe-velocity-only"], "no tasks of family 'ant-dir'"),
+    (["tasks", "--family", "ant-dir", "--profile", "huge"], "profile: unknown profile (got 'huge')"),
+    (["use-profile", "huge"], "profile: unknown profile (got 'huge')"),
+])
+def test_user_errors_exit_2_with_one_line(capsys, argv, message):
+    argv = [*argv, "--params", str(REPO / "params.yaml")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and message in err and "Traceback" not in err
+
+
+def test_build_tasks_then_rollout(tmp_path, capsys):
+    params = str(REPO / "params.yaml")
+    assert main(["build-tasks", "--params", params, "--family", "hopper-params", "--out-dir", str(tmp_path)]) == 0
+    tasks = read_manifest(tmp_path / "hopper-params.csv")
+    out = tmp_path / "rollouts.csv"
+    assert main(["rollout", "--params", params, "--family", "hopper-params", "--tasks-dir", str(tmp_path),
+                 "--out", str(out)]) == 0
+    rows = list(csv.DictReader(out.open()))
+    assert [r["task_id"] for r in rows] == [t.task_id for t in tasks]
+    assert all(1 <= int(r["length"]) <= 200 for r in rows)
+    first = out.read_bytes()
+    assert main(["rollout", "--params", params, "--family", "hopper-params", "--tasks-dir", str(tmp_path),
+                 "--out", str(out)]) == 0
+    assert out.read_bytes() == first, "the rollout stage is deterministic"
+
+
+def test_use_profile_rewrites_only_the_profile_line(tmp_path):
+    path = tmp_path / "params.yaml"
+    shutil.copy(REPO / "params.yaml", path)
+    before = path.read_text()
+    assert main(["use-profile", "mini", "--params", str(path)]) == 0
+    after = path.read_text()
+    assert "profile: mini" in after
+    assert after.replace("profile: mini", "profile: smoke", 1) == before

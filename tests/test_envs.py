@@ -1,0 +1,160 @@
+"""make_env: factors change the dynamics, rewards match their formulas, episodes are deterministic."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from benchmark.envs import make_env
+from benchmark.families import FAMILIES, HORIZON, get_family
+from benchmark.tasks import make_task
+
+FAMILY_NAMES = sorted(FAMILIES)
+
+
+def task_with(family: str, **overrides: float):
+    return make_task(family, "train", 0, {**get_family(family).defaults(), **overrides})
+
+
+def run(task, actions, seed=7):
+    env = make_env(task)
+    obs, _ = env.reset(seed=seed)
+    observations, rewards, infos = [obs], [], []
+    for action in actions:
+        obs, reward, terminated, truncated, info = env.step(action)
+        observations.append(obs)
+        rewards.append(reward)
+        infos.append(info)
+        if terminated or truncated:
+            break
+    return np.array(observations), np.array(rewards), infos, env
+
+
+def random_actions(family: str, n: int, seed: int = 3) -> np.ndarray:
+    env = make_env(task_with(family))
+    return np.random.default_rng(seed).uniform(env.action_space.low, env.action_space.high,
+                                               size=(n, env.action_space.shape[0]))
+
+
+PHYSICS = [(f, factor.name) for f in FAMILY_NAMES for factor in FAMILIES[f].factors if factor.kind == "physics"]
+
+
+@pytest.mark.parametrize("family,factor", PHYSICS)
+def test_each_physics_factor_changes_the_dynamics(family, factor):
+    actions = random_actions(family, 60)
+    base, _, _, _ = run(task_with(family), actions)
+    changed, _, _, env = run(task_with(family, **{factor: 1.3}), actions)
+    n = min(len(base), len(changed))
+    assert np.abs(base[:n] - changed[:n]).max() > 1e-3, f"{factor} x1.3 left {family}'s trajectory unchanged"
+    # The model itself was scaled, and the derived constants recomputed (subtree mass follows body mass).
+    model = env.unwrapped.model
+    spec = get_family(family).factor(factor)
+    default_env = make_env(task_with(family))
+    default_model = default_env.unwrapped.model
+    scaled = getattr(model, spec.model_field)
+    default = getattr(default_model, spec.model_field)
+    if spec.model_column is not None:
+        np.testing.assert_allclose(scaled[:, spec.model_column], 1.3 * default[:, spec.model_column])
+        np.testing.assert_array_equal(scaled[:, 1:], default[:, 1:])
+    else:
+        np.testing.assert_allclose(scaled, 1.3 * default)
+    if factor == "mass":
+        np.testing.assert_allclose(model.body_subtreemass, 1.3 * default_model.body_subtreemass)
+
+
+@pytest.mark.parametrize("family,factor,low,high", [
+    ("halfcheetah-vel", "velocity", 0.5, 2.5), ("ant-dir", "direction", 0.0, math.pi)])
+def test_reward_factors_change_the_reward(family, factor, low, high):
+    actions = random_actions(family, 40)
+    obs_low, rewards_low, _, _ = run(task_with(family, **{factor: low}), actions)
+    obs_high, rewards_high, _, _ = run(task_with(family, **{factor: high}), actions)
+    np.testing.assert_array_equal(obs_low, obs_high)  # a reward factor leaves the dynamics alone
+    assert np.abs(rewards_low - rewards_high).max() > 0.1
+
+
+def forward_velocities(env, actions, seed=7, body=None):
+    """(x, y) velocity over each step from positions before and after, independent of ``info``.
+
+    The root joint's position by default; with ``body``, that body's frame position (Ant-v5 measures the
+    torso's ``xpos``, which MuJoCo computes before the step's last integration, so it differs from qpos).
+    """
+    env.reset(seed=seed)
+    data, dt = env.unwrapped.data, env.unwrapped.dt
+
+    def position():
+        return (data.body(body).xpos if body else data.qpos)[:2].copy()
+
+    velocities, rewards, infos = [], [], []
+    for action in actions:
+        before = position()
+        _, reward, terminated, truncated, info = env.step(action)
+        velocities.append((position() - before) / dt)
+        rewards.append(reward)
+        infos.append(info)
+        if terminated or truncated:
+            break
+    return np.array(velocities), np.array(rewards), infos
+
+
+def test_halfcheetah_reward_formula():
+    actions = random_actions("halfcheetah-vel", 20)
+    env = make_env(task_with("halfcheetah-vel", velocity=2.0))
+    velocities, rewards, _ = forward_velocities(env, actions)
+    expected = -np.abs(velocities[:, 0] - 2.0) - 0.05 * (actions[: len(rewards)] ** 2).sum(axis=1)
+    np.testing.assert_allclose(rewards, expected, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("theta", [0.0, math.pi / 2, 1.25 * math.pi])
+def test_ant_direction_reward_formula(theta):
+    actions = random_actions("ant-dir", 20)
+    env = make_env(task_with("ant-dir", direction=theta))
+    velocities, rewards, infos = forward_velocities(env, actions, body="torso")
+    n = len(rewards)
+    along = velocities[:, 0] * math.cos(theta) + velocities[:, 1] * math.sin(theta)
+    ctrl = 0.5 * (actions[:n] ** 2).sum(axis=1)
+    contact = np.array([-i["reward_contact"] for i in infos])
+    np.testing.assert_allclose(rewards, 1.0 + along - ctrl - contact, rtol=1e-9, atol=1e-9)
+    if theta == 0.0:  # with θ = 0 the family reward is exactly Ant-v5's own
+        np.testing.assert_allclose(rewards, [i["env_reward"] for i in infos], rtol=1e-12)
+
+
+@pytest.mark.parametrize("family", ["hopper-params", "walker-params"])
+def test_locomotion_reward_formula(family):
+    actions = random_actions(family, 15)
+    env = make_env(task_with(family, mass=1.2, friction=0.8))
+    velocities, rewards, _ = forward_velocities(env, actions)
+    n = len(rewards)
+    expected = velocities[:, 0] + 1.0 - 1e-3 * (actions[:n] ** 2).sum(axis=1)
+    np.testing.assert_allclose(rewards, expected, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("family", FAMILY_NAMES)
+def test_same_seed_and_actions_give_bit_identical_episodes(family):
+    task = task_with(family, mass=1.15)
+    actions = random_actions(family, 100)
+    obs_a, rewards_a, _, _ = run(task, actions)
+    obs_b, rewards_b, _, _ = run(task, actions)
+    assert obs_a.tobytes() == obs_b.tobytes()
+    assert rewards_a.tobytes() == rewards_b.tobytes()
+
+
+@pytest.mark.parametrize("family,obs_dim", [("halfcheetah-vel", 17), ("ant-dir", 27), ("hopper-params", 11),
+                                            ("walker-params", 17)])
+def test_observation_sizes_and_task_exposed(family, obs_dim):
+    task = task_with(family)
+    env = make_env(task)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (obs_dim,)
+    assert env.get_wrapper_attr("task") is task
+
+
+def test_episodes_are_cut_at_the_horizon():
+    env = make_env(task_with("halfcheetah-vel"))  # HalfCheetah never terminates, so truncation is the horizon
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    for step in range(1, HORIZON + 1):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        assert not terminated
+        assert truncated == (step == HORIZON)

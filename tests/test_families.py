@@ -1,0 +1,68 @@
+"""The family table is consistent with DESIGN.md and internally coherent."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import gymnasium as gym
+import pytest
+
+from benchmark.families import FAMILIES, get_family
+from benchmark.errors import ConfigError
+
+FAMILY_NAMES = sorted(FAMILIES)
+
+
+@pytest.mark.parametrize("name", FAMILY_NAMES)
+def test_ranges_are_coherent(name):
+    for factor in FAMILIES[name].factors:
+        assert factor.train.low < factor.train.high
+        assert factor.default in factor.train, "the default must be a training value"
+        for interval in factor.ood:
+            # OOD ranges never overlap the training range (open ends where they touch).
+            for probe in (interval.low, interval.high, (interval.low + interval.high) / 2):
+                assert not (probe in interval and probe in factor.train)
+        mid = (factor.train.low + factor.train.high) / 2
+        assert factor.levels(3) == pytest.approx((factor.train.low, mid, factor.train.high))
+
+@pytest.mark.parametrize("name", FAMILY_NAMES)
+def test_physics_factors_name_real_model_fields(name):
+    spec = FAMILIES[name]
+    env = gym.make(spec.env_id, disable_env_checker=True, **spec.env_kwargs)
+    model = env.unwrapped.model
+    assert isinstance(model, mujoco.MjModel)
+    for factor in spec.factors:
+        if factor.kind == "physics":
+            array = getattr(model, factor.model_field)
+            assert array.size > 0 and (array != 0).any(), f"{factor.model_field} has nothing to scale"
+            if factor.model_column is not None:
+                assert array.ndim == 2 and factor.model_column < array.shape[1]
+        else:
+            assert factor.model_field is None
+
+
+def test_design_ranges():
+    """Spot-check the DESIGN.md table."""
+    cheetah = get_family("halfcheetah-vel")
+    assert cheetah.factor_names == ("velocity", "mass", "friction")
+    assert (cheetah.factor("velocity").train.low, cheetah.factor("velocity").train.high) == (0.5, 2.5)
+    ant = get_family("ant-dir")
+    assert ant.factor("direction").train.high == pytest.approx(1.5 * math.pi)
+    for name in ("hopper-params", "walker-params"):
+        assert get_family(name).factor_names == ("mass", "damping", "friction", "inertia")
+    mass = cheetah.factor("mass")
+    assert 0.69 in mass.ood[0] and 0.7 not in mass.ood[0] and 1.5 in mass.ood[1] and 1.3 not in mass.ood[1]
+
+
+def test_unknown_family_and_factor_errors_list_allowed_values():
+    with pytest.raises(ConfigError, match="unknown family.*allowed: ant-dir, halfcheetah-vel"):
+        get_family("cheetah")
+    with pytest.raises(ConfigError, match="no factor 'damping'.*allowed: velocity, mass, friction"):
+        get_family("halfcheetah-vel").factor("damping")
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf"), "1.2", True])
+def test_multiplier_must_be_a_positive_number(bad):
+    with pytest.raises(ConfigError, match="mass"):
+        get_family("hopper-params").factor("mass").check_value(bad, "task.mass")
