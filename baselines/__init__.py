@@ -1,1 +1,2 @@
-"""The four baselines, one module each: Offline PEARL, FOCAL, CORRO, CSRO. They land with issue 4."""
+"""The four baselines, one module each, on the same `benchmark.task_encoder.TaskEncoder` interface as CATAL:
+Offline PEARL (`baselines.pearl`), FOCAL (`baselines.focal`), CORRO (`baselines.corro`), CSRO (`baselines.csro`)."""
