@@ -1,0 +1,291 @@
+"""Statistics on fixed synthetic scores against hand-checked values and scipy (issue 6, "Tests")."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats as scipy_stats
+
+from benchmark import statistics as S
+from benchmark.errors import ConfigError
+
+FAST = S.StatisticsConfig(bootstrap_reps=2000, seed=11)
+
+
+def _frame(cells: dict[tuple[str, str, str], list[float]]) -> pd.DataFrame:
+    rows = [{"method": m, "family": f, "setting": s, "seed": seed, "score": v}
+            for (m, f, s), values in cells.items() for seed, v in enumerate(values)]
+    return pd.DataFrame(rows)
+
+
+def _synthetic(n_seeds: int = 5, seed: int = 0) -> pd.DataFrame:
+    """Four families on very different scales; CATAL a little better than the rest everywhere."""
+    rng = np.random.default_rng(seed)
+    scale = {"halfcheetah-vel": (-200.0, 15.0), "ant-dir": (100.0, 20.0), "hopper-params": (250.0, 25.0),
+             "walker-params": (300.0, 25.0)}
+    cells = {}
+    for method in ("pearl", "focal", "corro", "csro", "catal", "catal-i"):
+        for family, (centre, spread) in scale.items():
+            for setting in ("id", "ood"):
+                shift = 2.0 * spread if method == "catal" else 0.0
+                cells[(method, family, setting)] = list(rng.normal(centre + shift, spread, size=n_seeds))
+    return _frame(cells)
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Building blocks
+
+
+def test_seed_summary_hand_checked() -> None:
+    frame = _frame({("catal", "hopper-params", "id"): [0.0, 2.0], ("catal", "hopper-params", "ood"): [3.0, 3.0, 3.0],
+                    ("catal", "ant-dir", "id"): [7.0]})
+    summary = S.seed_summary(frame, FAST).set_index(["method", "family", "setting"])
+    two = summary.loc[("catal", "hopper-params", "id")]
+    assert (two["n"], two["mean"]) == (2, 1.0)
+    assert two["std"] == pytest.approx(math.sqrt(2.0))
+    # Resampled means of {0, 2} are 0, 1, 2 with probabilities 1/4, 1/2, 1/4: the 2.5 % and 97.5 % quantiles are
+    # the extremes.
+    assert (two["ci_low"], two["ci_high"]) == (0.0, 2.0)
+    constant = summary.loc[("catal", "hopper-params", "ood")]
+    assert (constant["std"], constant["ci_low"], constant["ci_high"]) == (0.0, 3.0, 3.0)
+    single = summary.loc[("catal", "ant-dir", "id")]
+    assert single["mean"] == 7.0 and all(math.isnan(single[c]) for c in ("std", "ci_low", "ci_high"))
+    # Report order: the paper's family order (ant before hopper), then settings.
+    assert summary.index.get_level_values("family").tolist() == ["ant-dir", "hopper-params", "hopper-params"]
+
+
+def test_bootstrap_mean_ci_is_near_the_normal_interval() -> None:
+    values = np.random.default_rng(5).normal(10.0, 2.0, size=200)
+    low, high = S.bootstrap_mean_ci(values, reps=4000, rng=np.random.default_rng(1))
+    half_width = 1.96 * values.std(ddof=1) / math.sqrt(len(values))
+    assert low == pytest.approx(values.mean() - half_width, abs=0.05)
+    assert high == pytest.approx(values.mean() + half_width, abs=0.05)
+
+
+def test_holm_on_a_hand_computed_example() -> None:
+    # Sorted: 0.005*4 = 0.02, 0.01*3 = 0.03, 0.03*2 = 0.06, 0.04*1 = 0.04 -> running max 0.06.
+    assert S.holm_correction([0.01, 0.04, 0.03, 0.005]) == pytest.approx([0.03, 0.06, 0.06, 0.02])
+    # NaN is not a hypothesis: m = 2.
+    adjusted = S.holm_correction([0.01, math.nan, 0.04])
+    assert adjusted[0] == pytest.approx(0.02) and math.isnan(adjusted[1]) and adjusted[2] == pytest.approx(0.04)
+    assert S.holm_correction([0.5, 0.6]).tolist() == [1.0, 1.0]
+    assert S.holm_correction([]).tolist() == []
+    # Ties keep their order and get the same adjusted value.
+    assert S.holm_correction([0.02, 0.02]).tolist() == [0.04, 0.04]
+
+
+def test_effect_sizes_hand_checked() -> None:
+    a, b = [1.0, 2.0, 3.0], [3.0, 4.0, 5.0]
+    assert S.cohens_d(a, b) == pytest.approx(-2.0)  # pooled sd 1
+    # J(4) = Γ(2) / (sqrt(2) Γ(1.5)) = 1 / (sqrt(2) * sqrt(pi) / 2)
+    assert S.hedges_g(a, b) == pytest.approx(-2.0 * 2.0 / (math.sqrt(2.0) * math.sqrt(math.pi)))
+    assert S.hedges_g(a, b) == pytest.approx(-2.0 * (1 - 3 / (4 * 4 - 1)), rel=0.01)
+    assert math.isnan(S.cohens_d([1.0], b)) and math.isnan(S.cohens_d([1.0, 1.0], [2.0, 2.0]))
+
+
+def test_interquartile_mean_equals_scipy_trim_mean() -> None:
+    rng = np.random.default_rng(2)
+    by_family = [rng.normal(size=5), rng.normal(size=5) + 3.0, rng.normal(size=7)]
+    expected = scipy_stats.trim_mean(np.concatenate(by_family), 0.25)
+    assert S.interquartile_mean(by_family) == pytest.approx(expected, abs=1e-12)
+    # Hand case: sorted -100, 1, 2, 3, 4, 5, 6, 100; 2 cut at each end; mean of 2, 3, 4, 5 across the families.
+    assert S.interquartile_mean([[1.0, 2.0, 3.0, 4.0], [5.0, 6.0, 100.0, -100.0]]) == 3.5
+
+
+def test_probability_of_improvement_hand_cases() -> None:
+    assert S.probability_of_improvement([[5.0, 6.0], [10.0]], [[1.0, 2.0], [3.0, 4.0]]) == 1.0
+    assert S.probability_of_improvement([[1.0, 2.0], [3.0]], [[1.0, 2.0], [3.0]]) == 0.5
+    assert S.probability_of_improvement([[1.0, 2.0]], [[5.0, 6.0]]) == 0.0
+    # Family A: x > y in 2 of 3 pairs; family B: a tie (1/2); average (2/3 + 1/2) / 2 = 7/12.
+    x, y = [[1.0, 3.0, 5.0], [1.0]], [[2.0], [1.0]]
+    assert S.probability_of_improvement(x, y) == pytest.approx(7 / 12)
+    via_scipy = np.mean([scipy_stats.mannwhitneyu(xk, yk).statistic / (len(xk) * len(yk)) for xk, yk in zip(x, y)])
+    assert S.probability_of_improvement(x, y) == pytest.approx(via_scipy)
+
+
+def test_stratified_bootstrap_resamples_within_strata_only() -> None:
+    strata = [np.arange(0.0, 4.0), np.arange(100.0, 106.0), np.array([1000.0, 1001.0])]
+    resampled = S.stratified_resample(strata, reps=500, rng=np.random.default_rng(0))
+    assert [r.shape for r in resampled] == [(500, 4), (500, 6), (500, 2)]
+    for original, draws in zip(strata, resampled):
+        assert set(np.unique(draws)) <= set(original)  # nothing crosses strata
+        assert len(set(map(tuple, draws))) > 1  # and it is a resample, not a copy
+    # Through the interval: a statistic that counts values of the second stratum sees exactly 6 every time.
+    counts = []
+
+    def count_second(groups):  # type: ignore[no-untyped-def]
+        pooled = np.concatenate(list(groups[0]), axis=-1)
+        counts.append(((pooled >= 100) & (pooled < 1000)).sum(axis=-1))
+        return pooled.mean(axis=-1)
+
+    S.bootstrap_interval([strata], count_second, 300, 0.95, np.random.default_rng(1))
+    assert np.all(counts[0] == 6)
+
+
+def test_claim_verdict_rule() -> None:
+    assert S.claim_verdict(5.0, 1.0, 9.0, 0.01, 5, 5) == S.HELD
+    assert S.claim_verdict(5.0, -1.0, 9.0, 0.01, 5, 5) == S.INCONCLUSIVE  # interval admits no advantage
+    assert S.claim_verdict(5.0, 1.0, 9.0, 0.2, 5, 5) == S.INCONCLUSIVE  # not significant after Holm
+    assert S.claim_verdict(-5.0, -9.0, -1.0, 0.01, 5, 5) == S.NOT_HELD
+    assert S.claim_verdict(0.0, 0.0, 0.0, math.nan, 5, 5) == S.NOT_HELD  # identical: A is not better
+    assert S.claim_verdict(-1.0, -4.0, 2.0, 0.6, 5, 5) == S.INCONCLUSIVE
+    assert S.claim_verdict(5.0, math.nan, math.nan, math.nan, 1, 5) == S.INCONCLUSIVE_SMALL_N
+    assert S.claim_verdict(5.0, 1.0, 9.0, 0.01, 5, 5, alpha=0.005) == S.INCONCLUSIVE
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# The outputs
+
+
+def test_comparisons_match_scipy_and_are_holm_corrected_per_cell() -> None:
+    scores = _synthetic()
+    comparisons = S.compare_to_reference(scores, FAST)
+    assert list(comparisons.columns) == list(S.COMPARISON_COLUMNS)
+    assert len(comparisons) == 5 * 4 * 2 and set(comparisons["method"]) == {"catal"}
+
+    def cell(method: str, family: str, setting: str) -> np.ndarray:
+        return scores.query("method == @method and family == @family and setting == @setting")["score"].to_numpy()
+
+    for row in comparisons.itertuples(index=False):
+        a, b = cell("catal", row.family, row.setting), cell(row.other, row.family, row.setting)
+        welch = scipy_stats.ttest_ind(a, b, equal_var=False)
+        mwu = scipy_stats.mannwhitneyu(a, b, alternative="two-sided")
+        assert (row.welch_t, row.welch_p, row.welch_df) == pytest.approx((welch.statistic, welch.pvalue, welch.df))
+        assert (row.mwu_u, row.mwu_p) == pytest.approx((mwu.statistic, mwu.pvalue))
+        assert row.prob_superiority == pytest.approx(mwu.statistic / 25)
+        assert row.difference == pytest.approx(a.mean() - b.mean())
+        assert row.ci_low < row.difference < row.ci_high
+    for _, group in comparisons.groupby(["family", "setting"]):
+        assert group["welch_p_holm"].to_numpy() == pytest.approx(S.holm_correction(group["welch_p"]))
+        assert group["mwu_p_holm"].to_numpy() == pytest.approx(S.holm_correction(group["mwu_p"]))
+    # Correcting over everything at once is stricter.
+    everything = S.compare_to_reference(scores, S.StatisticsConfig(bootstrap_reps=200, holm_by=()))
+    assert everything["welch_p_holm"].to_numpy() == pytest.approx(S.holm_correction(everything["welch_p"]))
+    assert (everything["welch_p_holm"].to_numpy() >= comparisons["welch_p_holm"].to_numpy()).all()
+    # A 2-sd advantage with 5 seeds is held somewhere, and the verdicts follow the stated rule.
+    assert S.HELD in set(comparisons["verdict"])
+    for row in comparisons.itertuples(index=False):
+        assert row.verdict == S.claim_verdict(row.difference, row.ci_low, row.ci_high, row.welch_p_holm, 5, 5)
+
+
+def test_one_seed_is_inconclusive_not_a_crash() -> None:
+    scores = _synthetic(n_seeds=1)
+    result = S.compute_statistics(scores, FAST)
+    comparisons = result.comparisons
+    assert set(comparisons["verdict"]) == {S.INCONCLUSIVE_SMALL_N}
+    for column in ("welch_p", "welch_p_holm", "mwu_p", "mwu_p_holm", "ci_low", "ci_high", "cohens_d", "hedges_g"):
+        assert comparisons[column].isna().all(), column
+    assert comparisons["prob_superiority"].isin([0.0, 0.5, 1.0]).all()  # still descriptive
+    assert result.seeds["std"].isna().all() and result.seeds["ci_low"].isna().all()
+    assert result.iqm["iqm"].notna().all() and result.iqm["ci_low"].isna().all()
+    assert result.improvement["probability"].notna().all() and result.improvement["ci_low"].isna().all()
+    assert "inconclusive (n<2)" in S.statistics_markdown(result)
+
+
+def test_mixed_seed_counts_only_skip_what_cannot_be_tested() -> None:
+    cells = {("catal", "hopper-params", "id"): [5.0, 6.0, 7.0], ("pearl", "hopper-params", "id"): [1.0],
+             ("focal", "hopper-params", "id"): [1.0, 2.0, 3.0]}
+    comparisons = S.compare_to_reference(_frame(cells), FAST).set_index("other")
+    assert comparisons.loc["pearl", "verdict"] == S.INCONCLUSIVE_SMALL_N
+    # focal's p is corrected as the only hypothesis of the cell (pearl's NaN is not counted).
+    assert comparisons.loc["focal", "welch_p_holm"] == pytest.approx(comparisons.loc["focal", "welch_p"])
+
+
+def test_iqm_and_improvement_against_direct_computation() -> None:
+    scores = _synthetic()
+    result = S.compute_statistics(scores, FAST)
+    normalised = S.normalise_scores(scores, FAST.normalisation)
+    for row in result.iqm.itertuples(index=False):
+        runs = normalised.query("method == @row.method and setting == @row.setting")["normalised"].to_numpy()
+        assert row.iqm == pytest.approx(scipy_stats.trim_mean(runs, 0.25))
+        assert (row.n_families, row.n_runs) == (4, 20)
+        assert row.ci_low <= row.iqm <= row.ci_high
+    for row in result.improvement.itertuples(index=False):
+        terms = []
+        for family in scores["family"].unique():
+            x = scores.query("method == 'catal' and family == @family and setting == @row.setting")["score"]
+            y = scores.query("method == @row.other and family == @family and setting == @row.setting")["score"]
+            terms.append(scipy_stats.mannwhitneyu(x, y).statistic / (len(x) * len(y)))
+        assert row.probability == pytest.approx(np.mean(terms))
+        assert row.ci_low <= row.probability <= row.ci_high
+
+
+def test_normalisation_choices() -> None:
+    cells = {("catal", "hopper-params", "id"): [10.0, 30.0], ("pearl", "hopper-params", "ood"): [20.0],
+             ("catal", "ant-dir", "id"): [5.0, 5.0]}
+    scores = _frame(cells)
+    observed = S.normalise_scores(scores, S.Normalisation()).set_index(["method", "family", "setting", "seed"])
+    assert observed.loc[("catal", "hopper-params", "id", 1), "normalised"] == 1.0
+    assert observed.loc[("pearl", "hopper-params", "ood", 0), "normalised"] == 0.5
+    assert observed.loc[("catal", "ant-dir", "id", 0), "normalised"] == 0.0  # zero range: scale 1, not a division by 0
+    random_policy = S.Normalisation(low={"hopper-params": 0.0})
+    given = S.normalise_scores(scores, random_policy).set_index(["method", "family", "setting", "seed"])
+    assert given.loc[("catal", "hopper-params", "id", 0), "normalised"] == pytest.approx(1 / 3)
+    z = S.normalise_scores(scores, S.Normalisation(kind="z-score"))
+    hopper = z.loc[z["family"] == "hopper-params", "normalised"]
+    assert hopper.mean() == pytest.approx(0.0) and hopper.std(ddof=0) == pytest.approx(1.0)
+    assert S.normalise_scores(scores, S.Normalisation(kind="none"))["normalised"].equals(
+        S.normalise_scores(scores, S.Normalisation(kind="none"))["score"])
+    with pytest.raises(ConfigError, match="must not be below low"):
+        S.normalisation_references(scores, S.Normalisation(low={"ant-dir": 10.0}, high={"ant-dir": 1.0}))
+    with pytest.raises(ConfigError, match="unknown normalisation"):
+        S.Normalisation(kind="rank")  # type: ignore[arg-type]
+
+
+def test_normalisation_makes_the_iqm_scale_free() -> None:
+    # Multiplying one family's returns by 1000 must not change normalised aggregates (it would change raw ones).
+    scores = _synthetic(n_seeds=3)
+    scaled = scores.assign(score=np.where(scores["family"] == "walker-params", 1000.0, 1.0) * scores["score"])
+    config = S.StatisticsConfig(bootstrap_reps=500)
+    pd.testing.assert_frame_equal(S.interquartile_means(scores, config), S.interquartile_means(scaled, config))
+    raw = S.StatisticsConfig(bootstrap_reps=500, normalisation=S.Normalisation(kind="none"))
+    assert not S.interquartile_means(scores, raw)["iqm"].equals(S.interquartile_means(scaled, raw)["iqm"])
+
+
+def test_config_is_validated() -> None:
+    with pytest.raises(ConfigError, match="bootstrap_reps"):
+        S.StatisticsConfig(bootstrap_reps=0)
+    with pytest.raises(ConfigError, match="confidence"):
+        S.StatisticsConfig(confidence=1.5)
+    with pytest.raises(ConfigError, match="holm_by"):
+        S.StatisticsConfig(holm_by=("method",))
+    with pytest.raises(ConfigError, match="reference method has no runs"):
+        S.compare_to_reference(_synthetic(2), S.StatisticsConfig(reference="nobody"))
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Determinism and files
+
+
+def test_outputs_are_byte_identical_and_independent_of_row_order(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    scores = _synthetic(n_seeds=3)
+    first = S.statistics_files(S.compute_statistics(scores, FAST))
+    shuffled = scores.sample(frac=1.0, random_state=7).reset_index(drop=True)
+    assert S.statistics_files(S.compute_statistics(shuffled, FAST)) == first
+    paths = S.write_statistics(S.compute_statistics(scores, FAST), tmp_path)
+    assert [p.name for p in paths] == list(S.STATISTICS_FILES)
+    assert {p.name: p.read_text(encoding="utf-8") for p in paths} == first
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary files left
+    # Another seed moves the intervals.
+    assert S.statistics_files(S.compute_statistics(scores, S.StatisticsConfig(bootstrap_reps=2000, seed=12))) \
+        != first
+
+
+def test_an_interval_depends_only_on_its_own_data() -> None:
+    scores = _synthetic(n_seeds=3)
+    alone = S.seed_summary(scores[scores["method"] == "catal"], FAST)
+    together = S.seed_summary(scores, FAST)
+    pd.testing.assert_frame_equal(alone, together[together["method"] == "catal"].reset_index(drop=True))
+
+
+def test_csv_format_is_fixed_and_reads_back() -> None:
+    result = S.compute_statistics(_synthetic(n_seeds=1), FAST)
+    text = S.frame_csv(result.comparisons)
+    assert "\r" not in text and text.endswith("\n")
+    first_row = text.splitlines()[1].split(",")
+    assert first_row[:4] == ["halfcheetah-vel", "id", "catal", "pearl"] and "nan" in first_row
+    back = pd.read_csv(pd.io.common.StringIO(text))
+    assert back["welch_p"].isna().all() and back["verdict"].eq(S.INCONCLUSIVE_SMALL_N).all()
