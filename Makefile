@@ -9,7 +9,7 @@ export OMP_NUM_THREADS ?= 1
 export DVC_NO_ANALYTICS := 1
 export PATH := $(abspath $(BIN)):$(PATH)
 
-.PHONY: help install test replicate tasks rollouts lock clean
+.PHONY: help install test replicate tasks rollouts collect lock clean
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | column -t -s "$$(printf '\t')"
@@ -36,6 +36,10 @@ tasks: $(INSTALLED)  ## build the task manifests of PROFILE
 rollouts: $(INSTALLED)  ## roll a random policy through every task of PROFILE
 	$(BIN)/python -m benchmark use-profile $(PROFILE)
 	$(BIN)/dvc repro --glob 'random-rollouts@*'
+
+collect: $(INSTALLED)  ## collect the offline datasets of PROFILE (resumes a killed run)
+	$(BIN)/python -m benchmark use-profile $(PROFILE)
+	$(BIN)/dvc repro --glob 'collect@*'
 
 lock: $(INSTALLED)  ## rewrite requirements.lock from the current .venv (after adding a dependency)
 	$(BIN)/pip freeze --exclude-editable | grep -v '^catal-bench' > requirements.lock

@@ -31,3 +31,23 @@ stages:
         - profiles.${profile}.rollout
       outs:
         - results/${profile}/random_rollouts/${item}.csv
+
+  collect:
+    foreach: ${families}
+    do:
+      cmd: python -m benchmark collect --profile ${profile} --family ${item}
+      deps:
+        - benchmark/collect.py
+        - benchmark/datasets.py
+        - benchmark/envs.py
+        - benchmark/sac.py
+        - benchmark/sac_training.py
+        - results/${profile}/tasks/${item}.csv
+      params:
+        - profiles.${profile}.seed
+        - profiles.${profile}.collect
+      outs:
+        # persist: DVC keeps the store when the stage reruns, so a killed collection resumes where it stopped
+        # (the collector itself skips only tasks made under an identical config).
+        - results/${profile}/datasets/${item}:
+            persist: true

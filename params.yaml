@@ -27,6 +27,41 @@ profiles:
         velocity-mass-friction: {families: [halfcheetah-vel], vary: [velocity, mass, friction], n_tasks: 2}
     rollout:
       episodes_per_task: 1
+    collect:
+      sac_steps: 400
+      warmup_steps: 200
+      n_trajectories: 2
+      batch_tasks: 8
+      workers: 0
+      torch_threads: 1
+      sac: {hidden_sizes: [64, 64], batch_size: 64}
+    seeds: 1
+    curve_sets: [recombination, id, ood]
+    metatrain:
+      pretrain_steps: 50
+      behaviour_steps: 50
+      meta_steps: 100
+      meta_batch_tasks: 4
+      context_size: 32
+      batch_per_task: 16
+      eval_every: 50
+      eval_episodes: 1
+      score_last_k: 2
+      checkpoint_every: 50
+      log_every: 10
+      torch_threads: 1
+      brac: {hidden_sizes: [64, 64]}
+    # Small networks so that every method and ablation runs in seconds; the other profiles keep the defaults.
+    methods:
+      catal: &catal_smoke {hidden_sizes: [64, 64], decoder_hidden_sizes: [64, 64]}
+      catal-i: *catal_smoke
+      catal-c: *catal_smoke
+      catal-r: *catal_smoke
+      catal-icr: *catal_smoke
+      pearl: {hidden_sizes: [64, 64]}
+      focal: {hidden_sizes: [64, 64]}
+      csro: {hidden_sizes: [64, 64], club_hidden_sizes: [64, 64]}
+      corro: {generator_steps: 50}
 
   mini:
     seed: 0
@@ -46,6 +81,32 @@ profiles:
         velocity-mass-friction: {families: [halfcheetah-vel], vary: [velocity, mass, friction], n_tasks: 4}
     rollout:
       episodes_per_task: 2
+    collect:
+      sac_steps: 10000
+      warmup_steps: 1000
+      n_trajectories: 20
+      batch_tasks: 8
+      workers: 0
+      torch_threads: 1
+      sac: {hidden_sizes: [128, 128], batch_size: 128}
+    seeds: 3
+    curve_sets: [recombination, id, ood]
+    metatrain:
+      pretrain_steps: 1000
+      behaviour_steps: 1000
+      meta_steps: 5000
+      meta_batch_tasks: 8
+      context_size: 64
+      batch_per_task: 32
+      eval_every: 1000
+      eval_episodes: 2
+      score_last_k: 3
+      checkpoint_every: 500
+      log_every: 10
+      torch_threads: 1
+      brac: {hidden_sizes: [128, 128]}
+    methods:
+      corro: {generator_steps: 1000}
 
   paper:
     seed: 0
@@ -65,3 +126,28 @@ profiles:
         velocity-mass-friction: {families: [halfcheetah-vel], vary: [velocity, mass, friction], n_tasks: 8}
     rollout:
       episodes_per_task: 3
+    collect:
+      sac_steps: 100000
+      warmup_steps: 5000
+      n_trajectories: 200
+      batch_tasks: 8
+      workers: 0
+      torch_threads: 1
+      sac: {hidden_sizes: [256, 256], batch_size: 256}
+    seeds: 5
+    curve_sets: [recombination, id, ood]
+    metatrain:
+      pretrain_steps: 10000
+      behaviour_steps: 10000
+      meta_steps: 100000
+      meta_batch_tasks: 16
+      context_size: 64
+      batch_per_task: 64
+      eval_every: 5000
+      eval_episodes: 3
+      score_last_k: 3
+      checkpoint_every: 1000
+      log_every: 10
+      torch_threads: 1
+      brac: {hidden_sizes: [256, 256]}
+    methods: {}

@@ -100,6 +100,68 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_collect(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from benchmark.collect import collect
+
+    params, name, profile = _profile(args)
+    tasks_dir = Path(args.tasks_dir or f"results/{name}/tasks")
+    config = profile.collect
+    if args.workers is not None:
+        config = dataclasses.replace(config, workers=args.workers)
+    for family in args.family or params.families:
+        tasks = read_manifest(_manifest_path(tasks_dir, family))
+        store = Path(args.store_dir or f"results/{name}/datasets") / family
+        manifest = collect(tasks, config, profile.seed, store)
+        returns = [entry["mean_return"] for entry in manifest["tasks"].values()]
+        print(f"{store}: {len(manifest['tasks'])} task datasets, mean trajectory return "
+              f"{sum(returns) / len(returns):.1f}")
+    return 0
+
+
+def _trainer(args: argparse.Namespace):
+    """The `MetaTrainer` of the run the arguments name (shared by `train` and `evaluate`)."""
+    from benchmark.methods import parse_method_config
+    from benchmark.runs import build_trainer, run_directory
+
+    params, name, profile = _profile(args)
+    family = get_family(args.family, where="--family").name
+    if not 0 <= args.seed < profile.seeds:
+        raise ConfigError("--seed", f"profile '{name}' has seeds 0..{profile.seeds - 1}", got=args.seed)
+    method_config = parse_method_config(args.method, profile.methods.get(args.method),
+                                        where=f"profiles.{name}.methods.{args.method}", source=params.source)
+    tasks = read_manifest(_manifest_path(args.tasks_dir or f"results/{name}/tasks", family))
+    store = Path(args.store_dir or f"results/{name}/datasets") / family
+    run_dir = run_directory(args.runs_dir or f"results/{name}/runs", family, args.method, args.seed)
+    trainer = build_trainer(args.method, method_config, tasks, store, profile.metatrain, profile.seed, args.seed,
+                            run_dir, profile.curve_sets)
+    return trainer, tasks, store
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from benchmark.progress import progress_bar
+
+    trainer, _, _ = _trainer(args)
+    trainer.try_resume()
+    label = f"{args.method} {args.family} seed{args.seed}"
+    with progress_bar(total=trainer.total_iterations, initial=trainer.iteration, desc=label, unit="it") as bar:
+        trainer.train(on_iteration=lambda i: bar.update(i - bar.n))
+    print(f"{trainer.run_dir}: trained ({trainer.total_iterations} iterations)")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from benchmark.runs import evaluate_run, load_trained
+
+    trainer, tasks, store = _trainer(args)
+    load_trained(trainer, log=lambda _: None)
+    scores = evaluate_run(trainer, tasks, store)
+    summary = ", ".join(f"{s} {v['last']:.1f}" for s, v in scores.items() if not s.startswith(PROBE_PREFIX))
+    print(f"{trainer.run_dir}: {summary}")
+    return 0
+
+
 _PROFILE_LINE = re.compile(r"^profile:[ \t]*\S+[ \t]*$", re.MULTILINE)
 
 
@@ -169,6 +231,45 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_argument("--family", action="append", help="only this family (repeatable; default: every family)")
     sub.add_argument("--out", help="output CSV (default: results/<profile>/random_rollouts.csv)")
     sub.set_defaults(run=cmd_rollout)
+
+    sub = with_profile(commands.add_parser(
+        "collect", help="collect the offline datasets (SAC per task, then n_trajectories kept)",
+        description="Train SAC on every task of the profile and keep n_trajectories trajectories per task in "
+                    "<store-dir>/<family>/. Resumes a killed run: finished tasks are skipped."))
+    sub.add_argument("--tasks-dir", help="manifest directory (default: results/<profile>/tasks)")
+    sub.add_argument("--store-dir", help="dataset root; one store per family below it "
+                                         "(default: results/<profile>/datasets)")
+    sub.add_argument("--family", action="append", help="only this family (repeatable; default: every family)")
+    sub.add_argument("--workers", type=int, help="parallel processes (default: the profile's; 0 = one per core)")
+    sub.set_defaults(run=cmd_collect)
+
+    def with_run(sub: argparse.ArgumentParser) -> argparse.ArgumentParser:
+        from benchmark.methods import METHODS
+
+        with_profile(sub)
+        sub.add_argument("--method", required=True, choices=list(METHODS), metavar="METHOD",
+                         help=f"one of: {', '.join(METHODS)}")
+        sub.add_argument("--family", required=True, help=f"one of: {', '.join(FAMILIES)}")
+        sub.add_argument("--seed", type=int, default=0, help="seed index, 0..seeds-1 (default: %(default)s)")
+        sub.add_argument("--tasks-dir", help="manifest directory (default: results/<profile>/tasks)")
+        sub.add_argument("--store-dir", help="dataset root (default: results/<profile>/datasets)")
+        sub.add_argument("--runs-dir", help="runs root (default: results/<profile>/runs)")
+        return sub
+
+    sub = with_run(commands.add_parser(
+        "train", help="pretrain a method's encoder, then meta-train BRAC (resumes from a checkpoint)",
+        description="Train one method on one family with one seed: encoder pretraining (the method's own "
+                    "losses), behaviour cloning, then BRAC meta-training with a periodic evaluation on the test "
+                    "sets (the learning curve). Writes checkpoint.pt, losses.csv and curve.csv in "
+                    "<runs-dir>/<family>/<method>/seed<k>/ and resumes a killed run from its last checkpoint."))
+    sub.set_defaults(run=cmd_train)
+
+    sub = with_run(commands.add_parser(
+        "evaluate", help="meta-test a trained run on every test and probe set",
+        description="Evaluate a trained run: deterministic episodes on every non-training task, each "
+                    "conditioned on a trajectory of that task's offline data. Writes returns.csv, codes.npz "
+                    "and score.json next to the checkpoint."))
+    sub.set_defaults(run=cmd_evaluate)
 
     sub = commands.add_parser("use-profile", help="select the profile that dvc repro runs",
                               description="Set the 'profile:' line of the params file.")

@@ -21,7 +21,10 @@ from typing import Any
 import yaml
 
 from benchmark.errors import ConfigError
-from benchmark.families import FAMILIES
+from benchmark.families import FAMILIES, HORIZON
+from benchmark.sac import SACConfig
+from benchmark.tasks import TEST_SETS
+from benchmark.training import MetaTrainConfig
 
 PROFILES = ("smoke", "mini", "paper")
 """The profiles the pipeline knows. A params file may define others; these three must exist."""
@@ -74,6 +77,27 @@ class RolloutConfig:
 
 
 @dataclass(frozen=True)
+class CollectConfig:
+    """Offline data collection (DESIGN.md, "Offline data"): per task, SAC for ``sac_steps`` environment steps,
+    then ``n_trajectories`` whole trajectories drawn uniformly from everything it experienced."""
+
+    sac_steps: int = 100_000
+    """Environment steps of SAC training per task (UTD 1: one update per step after warm-up)."""
+    warmup_steps: int = 5_000
+    """Initial steps with uniformly random actions before SAC's policy acts (and updates start)."""
+    n_trajectories: int = 200
+    """Trajectories kept per task (the paper: 200)."""
+    batch_tasks: int = 8
+    """Tasks trained together in one process with stacked weights (1 = one task per process)."""
+    workers: int = 0
+    """Parallel processes; 0 = one per CPU core. Never changes the data, only the wall-clock."""
+    torch_threads: int = 1
+    """Torch threads per process; recorded, because results differ between thread counts."""
+    sac: SACConfig = field(default_factory=SACConfig)
+    """The SAC agent's hyper-parameters."""
+
+
+@dataclass(frozen=True)
 class ProfileConfig:
     """Everything one profile fixes."""
 
@@ -81,6 +105,14 @@ class ProfileConfig:
     """Root seed; every random stream of the run is spawned from it (DESIGN.md, "Determinism")."""
     splits: SplitConfig = field(default_factory=SplitConfig)
     rollout: RolloutConfig = field(default_factory=RolloutConfig)
+    collect: CollectConfig = field(default_factory=CollectConfig)
+    metatrain: MetaTrainConfig = field(default_factory=MetaTrainConfig)
+    seeds: int = 1
+    """Independent training seeds per method and family (DESIGN.md: 1 smoke, 3 mini, 5 paper)."""
+    curve_sets: tuple[str, ...] = TEST_SETS
+    """Test sets evaluated along the learning curve (the final evaluation covers every test and probe set)."""
+    methods: dict[str, dict[str, object]] = field(default_factory=dict)
+    """Per-method overrides of the registered configs, by registry name (``catal: {lambda_indep: 5.0}``)."""
 
 
 @dataclass(frozen=True)
@@ -158,6 +190,35 @@ def _validate_profile(profile: ProfileConfig, where: str, source: str) -> Profil
             if family != "all" and family not in FAMILIES:
                 raise ConfigError(f"{probe_where}.families[{i}]", "unknown family", got=family,
                                   allowed=["all", *sorted(FAMILIES)], source=source)
+    collect = profile.collect
+    for name in ("sac_steps", "n_trajectories", "batch_tasks", "torch_threads"):
+        _require(getattr(collect, name) >= 1, f"{where}.collect.{name}", "must be at least 1",
+                 getattr(collect, name), source)
+    _require(0 <= collect.warmup_steps < collect.sac_steps, f"{where}.collect.warmup_steps",
+             "must be non-negative and smaller than sac_steps", collect.warmup_steps, source)
+    _require(collect.workers >= 0, f"{where}.collect.workers", "must be 0 (one per core) or more", collect.workers,
+             source)
+    # Every episode lasts at most HORIZON steps, so this many steps always complete enough trajectories.
+    _require(collect.sac_steps >= collect.n_trajectories * HORIZON, f"{where}.collect.sac_steps",
+             f"must be at least n_trajectories x {HORIZON} = {collect.n_trajectories * HORIZON} so that SAC "
+             f"completes enough trajectories", collect.sac_steps, source)
+    metatrain = profile.metatrain
+    for name in ("meta_batch_tasks", "context_size", "batch_per_task", "eval_every", "eval_episodes",
+                 "score_last_k", "checkpoint_every", "log_every", "torch_threads", "meta_steps"):
+        _require(getattr(metatrain, name) >= 1, f"{where}.metatrain.{name}", "must be at least 1",
+                 getattr(metatrain, name), source)
+    for name in ("pretrain_steps", "behaviour_steps"):
+        _require(getattr(metatrain, name) >= 0, f"{where}.metatrain.{name}", "must be a non-negative integer",
+                 getattr(metatrain, name), source)
+    _require(profile.seeds >= 1, f"{where}.seeds", "must be at least 1", profile.seeds, source)
+    for i, set_name in enumerate(profile.curve_sets):
+        if set_name not in TEST_SETS:
+            raise ConfigError(f"{where}.curve_sets[{i}]", "unknown test set", got=set_name, allowed=TEST_SETS,
+                              source=source)
+    from benchmark.methods import parse_method_config  # the registry imports this module
+
+    for name, overrides in profile.methods.items():
+        parse_method_config(name, overrides, where=f"{where}.methods.{name}", source=source)
     _require(profile.rollout.episodes_per_task >= 1, f"{where}.rollout.episodes_per_task", "must be at least 1",
              profile.rollout.episodes_per_task, source)
     return profile
@@ -191,7 +252,10 @@ def parse_dataclass(cls: type, data: object, where: str, source: str) -> Any:
                 if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING}
     _check_keys(data, set(fields), where, source, required=required)
     values = {key: _parse_value(hints[key], value, f"{where}.{key}", source) for key, value in data.items()}
-    return cls(**values)
+    try:
+        return cls(**values)
+    except ConfigError as exc:  # a dataclass's own __post_init__ check: report it at its place in the file
+        raise exc.relocated(f"{where}.{exc.field.rsplit('.', 1)[-1]}", source) from None
 
 
 def _parse_value(annotation: Any, value: object, where: str, source: str) -> Any:
@@ -211,6 +275,8 @@ def _parse_value(annotation: Any, value: object, where: str, source: str) -> Any
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(where, "must be a number", got=value, source=source)
         return float(value)
+    if annotation is object:  # checked later by whoever owns the value (method configs: the registry)
+        return value
     if annotation is str:
         if not isinstance(value, str):
             raise ConfigError(where, "must be a string", got=value, source=source)

@@ -35,8 +35,7 @@ class ConfigError(CatalBenchError):
         allowed: Iterable[object] | None = None,
         source: str | None = None,
     ) -> None:
-        self.field = field
-        self.source = source
+        self.field, self.problem, self.got, self.allowed, self.source = field, problem, got, allowed, source
         where = f"{source}: " if source else ""
         message = f"{where}{field}: {problem}"
         if got is not None:
@@ -45,6 +44,10 @@ class ConfigError(CatalBenchError):
             message += f"; allowed: {', '.join(str(a) for a in allowed)}"
         super().__init__(message)
 
+    def relocated(self, field: str, source: str | None) -> ConfigError:
+        """The same error reported at another field path and file (a nested config's own check)."""
+        return ConfigError(field, self.problem, got=self.got, allowed=self.allowed, source=source)
+
 
 class SplitError(CatalBenchError):
     """A task split cannot be built with the requested sizes (for example too few unseen combinations)."""
@@ -52,3 +55,7 @@ class SplitError(CatalBenchError):
 
 class DataIntegrityError(CatalBenchError):
     """A stored file is corrupt, truncated or disagrees with its manifest."""
+
+
+class TrainingDivergedError(CatalBenchError):
+    """A loss became NaN or infinite; the message names the run, the step and the loss (DESIGN.md, "Errors")."""

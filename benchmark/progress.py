@@ -25,3 +25,28 @@ def progress(iterable: Iterable[T], desc: str, unit: str = "it", total: int | No
     if not progress_enabled():
         return iterable
     return tqdm(iterable, desc=desc, unit=unit, total=total, dynamic_ncols=True, **kwargs)
+
+
+class _SilentBar:
+    """Stands in for a tqdm bar when progress is disabled; counts so callers can compute increments."""
+
+    def __init__(self, total: int | None = None, initial: int = 0, **_: object) -> None:
+        self.total, self.n = total, initial
+
+    def update(self, n: int = 1) -> None:
+        self.n += n
+
+    def __enter__(self) -> _SilentBar:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+
+def progress_bar(total: int | None, desc: str, unit: str = "it", initial: int = 0, position: int = 0,
+                 leave: bool = True):
+    """A manual progress bar (``with progress_bar(...) as bar: bar.update(k)``), silent off a terminal."""
+    if not progress_enabled():
+        return _SilentBar(total=total, initial=initial)
+    return tqdm(total=total, desc=desc, unit=unit, initial=initial, position=position, leave=leave,
+                dynamic_ncols=True)

@@ -12,9 +12,9 @@ import pytest
 from benchmark.cli import build_parser, main
 from benchmark.tasks import read_manifest
 
-from conftest import REPO
+from repo_paths import REPO
 
-COMMANDS = ["families", "tasks", "build-tasks", "rollout", "use-profile"]
+COMMANDS = ["families", "tasks", "build-tasks", "rollout", "collect", "use-profile"]
 
 
 def test_every_command_has_help(capsys):

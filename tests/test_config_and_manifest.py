@@ -13,7 +13,7 @@ from benchmark.splits import build_family_tasks
 from benchmark.families import get_family
 from benchmark.tasks import make_task, manifest_text, read_manifest, read_manifests, write_manifest
 
-from conftest import REPO
+from repo_paths import REPO
 
 
 def test_project_params_define_every_profile(params):

@@ -1,0 +1,282 @@
+"""BRAC with policy regularisation: the one offline meta-learner every method is trained with.
+
+Wu, Tucker & Nachum, "Behavior Regularized Offline Reinforcement Learning" (2019, arXiv:1911.11361), in the
+form of the CATAL paper's Eq. 13 and DESIGN.md ("Meta-training"):
+
+- twin Q networks Q_i(s, a, z) with Polyak-averaged targets (τ, γ);
+- a tanh-Gaussian actor π(a | s, z);
+- a behaviour policy π_β(a | s, task), fitted by maximum likelihood on the offline data before BRAC;
+- the actor minimises ``E[α · KL(π ‖ π_β) − min_i Q_i(s, ã, z)]``, the KL estimated from actions sampled from π;
+- α fixed (default) or learned by dual gradient descent towards a target divergence (option).
+
+Here z is the *policy part* of a task code (`TaskEncoder.policy_input`); the trainer decides whether the
+critic's gradient reaches the encoder. Every method of the suite shares this file, so only the task
+representation differs between them, as the paper requires "for fair comparison".
+
+Why π_β is conditioned on a task one-hot rather than on z: the datasets were collected by one SAC agent per
+task, so the behaviour policy is per task; a one-hot of the training task recovers it exactly, whereas a z
+from the method under test would make the regulariser itself depend on the representation being compared.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from benchmark.errors import ConfigError
+from benchmark.networks import mlp
+from benchmark.sac import squashed_gaussian_sample
+
+_HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
+_ACTION_LIMIT = 1.0 - 1e-6
+"""Dataset actions are clipped into the open interval before atanh, where tanh-Gaussian densities live."""
+
+
+@dataclass(frozen=True)
+class BRACConfig:
+    """BRAC's hyper-parameters. The CATAL paper gives none; defaults follow DESIGN.md and the SAC/BRAC papers."""
+
+    hidden_sizes: tuple[int, ...] = (256, 256)
+    """Widths of the actor, each critic and the behaviour policy (ReLU)."""
+    actor_learning_rate: float = 3e-4
+    """Adam step size of the actor."""
+    critic_learning_rate: float = 3e-4
+    """Adam step size of the critics (and of the encoder parameters the critic trains)."""
+    behaviour_learning_rate: float = 1e-3
+    """Adam step size of the behaviour-cloning fit of π_β."""
+    gamma: float = 0.99
+    """Discount γ. DESIGN.md."""
+    tau: float = 0.005
+    """Polyak rate of the target critics. DESIGN.md."""
+    alpha: float = 1.0
+    """Weight α of KL(π ‖ π_β) in the actor loss (fixed), or its initial value when ``dual_alpha``."""
+    dual_alpha: bool = False
+    """Learn α by dual gradient descent so that the KL approaches ``target_divergence`` (BRAC's option)."""
+    target_divergence: float = 0.05
+    """Target KL for the dual α (CSRO's and FOCAL's value)."""
+    alpha_learning_rate: float = 1e-3
+    """Adam step size of log α when ``dual_alpha``."""
+    kl_samples: int = 4
+    """Actions sampled from π per state to estimate KL(π ‖ π_β)."""
+    reward_scale: float = 1.0
+    """Rewards are multiplied by this before the Bellman target."""
+    log_std_min: float = -5.0
+    """Lower clamp of the actor's and π_β's pre-tanh log std (π_β fits near-deterministic data otherwise
+    with a density spike whose log-probability dominates the KL)."""
+    log_std_max: float = 2.0
+    """Upper clamp of the pre-tanh log std."""
+
+    def __post_init__(self) -> None:
+        def require(ok: bool, name: str, problem: str) -> None:
+            if not ok:
+                raise ConfigError(f"brac.{name}", problem, got=getattr(self, name))
+
+        require(len(self.hidden_sizes) >= 1 and all(h >= 1 for h in self.hidden_sizes), "hidden_sizes",
+                "must be a non-empty list of positive integers")
+        for name in ("actor_learning_rate", "critic_learning_rate", "behaviour_learning_rate",
+                     "alpha_learning_rate"):
+            require(getattr(self, name) > 0, name, "must be positive")
+        require(0 <= self.gamma < 1, "gamma", "must lie in [0, 1)")
+        require(0 < self.tau <= 1, "tau", "must lie in (0, 1]")
+        require(self.alpha >= 0 and (self.alpha > 0 or not self.dual_alpha), "alpha",
+                "must be >= 0 (and > 0 with dual_alpha)")
+        require(self.target_divergence >= 0, "target_divergence", "must be >= 0")
+        require(self.kl_samples >= 1, "kl_samples", "must be at least 1")
+        require(self.log_std_min < self.log_std_max, "log_std_min", "must be smaller than log_std_max")
+
+
+# --------------------------------------------------------------------------------------------------- losses
+
+
+def squashed_gaussian_log_prob(mean: Tensor, log_std: Tensor, action: Tensor) -> Tensor:
+    """``log π(a) = Σ_j [log N(atanh a_j; μ_j, σ_j) − log(1 − a_j²)]`` for given actions a in (−1, 1)."""
+    action = action.clamp(-_ACTION_LIMIT, _ACTION_LIMIT)
+    pre_tanh = torch.atanh(action)
+    normal = -0.5 * ((pre_tanh - mean) / log_std.exp()).square() - log_std - _HALF_LOG_2PI
+    return (normal - torch.log1p(-action.square())).sum(dim=-1)
+
+
+def behaviour_cloning_loss(log_prob: Tensor) -> Tensor:
+    """Maximum likelihood of the dataset's actions under π_β: ``−mean log π_β(a | s, task)``."""
+    return -log_prob.mean()
+
+
+def kl_estimate(policy_log_prob: Tensor, behaviour_log_prob: Tensor) -> Tensor:
+    """``KL(π ‖ π_β)(s) ≈ mean_{ã ~ π(·|s)} [log π(ã|s) − log π_β(ã|s)]`` per state, over the sampled actions.
+
+    Inputs ``[S, B]`` (S samples per state); output ``[B]``. Zero in expectation iff π = π_β.
+    """
+    return (policy_log_prob - behaviour_log_prob).mean(dim=0)
+
+
+def critic_target(rewards: Tensor, terminated: Tensor, next_q: Tensor, gamma: float) -> Tensor:
+    """``y = r + γ (1 − d) min_i Q'_i(s', a', z)``, a' ~ π(·|s', z): BRAC's policy-regularised (not
+    value-penalised) target. next_q ``[2, B]``."""
+    return rewards + gamma * (1.0 - terminated) * torch.minimum(next_q[0], next_q[1])
+
+
+def critic_loss(q: Tensor, target: Tensor) -> Tensor:
+    """``Σ_{i=1,2} mean_b (Q_i(s, a, z) − y)²`` (y carries no gradient)."""
+    return (q - target).square().mean(dim=-1).sum()
+
+
+def actor_loss(q_pi: Tensor, kl: Tensor, alpha: Tensor) -> Tensor:
+    """Eq. 13: ``mean_b [α · KL(π ‖ π_β)(s) − min_i Q_i(s, ã, z)]``, ã ~ π(·|s, z) reparametrised."""
+    return (alpha * kl - torch.minimum(q_pi[0], q_pi[1])).mean()
+
+
+def alpha_loss(log_alpha: Tensor, kl: Tensor, target_divergence: float) -> Tensor:
+    """Dual step on α: ``−log α · (mean KL − D_target)`` (detached KL): α grows while KL exceeds the target."""
+    return -log_alpha * (kl.detach().mean() - target_divergence)
+
+
+# ------------------------------------------------------------------------------------------------- networks
+
+
+class TanhGaussianPolicy(nn.Module):
+    """π(a | x) = tanh(N(μ(x), σ(x))), x = the concatenated inputs; log σ clamped to the config's bounds."""
+
+    def __init__(self, in_dim: int, act_dim: int, hidden_sizes: tuple[int, ...], log_std_min: float,
+                 log_std_max: float) -> None:
+        super().__init__()
+        self.net = mlp(in_dim, hidden_sizes, 2 * act_dim)
+        self.act_dim, self.log_std_min, self.log_std_max = act_dim, log_std_min, log_std_max
+
+    def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        mean, log_std = self.net(x).split(self.act_dim, dim=-1)
+        return mean, log_std.clamp(self.log_std_min, self.log_std_max)
+
+    def sample(self, x: Tensor, n_samples: int = 1) -> tuple[Tensor, Tensor]:
+        """``n_samples`` reparametrised actions per input and their log-probabilities: ``[S, B, act]``, ``[S, B]``."""
+        mean, log_std = self(x)
+        noise = torch.randn(n_samples, *mean.shape, dtype=mean.dtype, device=mean.device)
+        return squashed_gaussian_sample(mean.expand_as(noise), log_std.expand_as(noise), noise)
+
+    def log_prob(self, x: Tensor, action: Tensor) -> Tensor:
+        return squashed_gaussian_log_prob(*self(x), action)
+
+    def deterministic(self, x: Tensor) -> Tensor:
+        return torch.tanh(self(x)[0])
+
+
+class TwinQ(nn.Module):
+    """Two independent Q networks on ``cat(s, a, z)``; returns ``[2, ...]``."""
+
+    def __init__(self, in_dim: int, hidden_sizes: tuple[int, ...]) -> None:
+        super().__init__()
+        self.q1, self.q2 = mlp(in_dim, hidden_sizes, 1), mlp(in_dim, hidden_sizes, 1)
+
+    def forward(self, x: Tensor) -> Tensor:
+        return torch.stack((self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)))
+
+
+# -------------------------------------------------------------------------------------------------- learner
+
+
+class BRAC(nn.Module):
+    """Actor, twin critics with targets, behaviour policy and (optionally) a dual α.
+
+    Args:
+        obs_dim, act_dim: sizes of s and a.
+        z_dim: size of the policy part of the task code.
+        n_tasks: number of training tasks (the behaviour policy's one-hot width).
+        config: `BRACConfig`.
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, z_dim: int, n_tasks: int, config: BRACConfig) -> None:
+        super().__init__()
+        self.config, self.n_tasks = config, n_tasks
+        hidden = tuple(config.hidden_sizes)
+        self.actor = TanhGaussianPolicy(obs_dim + z_dim, act_dim, hidden, config.log_std_min, config.log_std_max)
+        self.critic = TwinQ(obs_dim + act_dim + z_dim, hidden)
+        self.critic_target = TwinQ(obs_dim + act_dim + z_dim, hidden)
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.critic_target.requires_grad_(False)
+        self.behaviour = TanhGaussianPolicy(obs_dim + n_tasks, act_dim, hidden, config.log_std_min,
+                                            config.log_std_max)
+        self.log_alpha = nn.Parameter(torch.tensor(math.log(config.alpha) if config.alpha > 0 else 0.0),
+                                      requires_grad=config.dual_alpha)
+        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=config.actor_learning_rate)
+        self.behaviour_optimizer = torch.optim.Adam(self.behaviour.parameters(), lr=config.behaviour_learning_rate)
+        self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=config.alpha_learning_rate)
+
+    @property
+    def alpha(self) -> Tensor:
+        return self.log_alpha.exp() if self.config.alpha > 0 else torch.zeros(())
+
+    def behaviour_input(self, obs: Tensor, task_index: Tensor) -> Tensor:
+        """``cat(s, one_hot(task))``, broadcasting the task over the transitions of each row ``[T, N, ...]``."""
+        one_hot = nn.functional.one_hot(task_index, self.n_tasks).to(obs.dtype)
+        return torch.cat((obs, one_hot[:, None, :].expand(*obs.shape[:-1], self.n_tasks)), dim=-1)
+
+    def behaviour_step(self, obs: Tensor, actions: Tensor, task_index: Tensor) -> dict[str, Tensor]:
+        """One maximum-likelihood step of π_β on ``[T, N, ...]`` data; returns ``{"behaviour_nll": ...}``."""
+        loss = behaviour_cloning_loss(self.behaviour.log_prob(self.behaviour_input(obs, task_index), actions))
+        self.behaviour_optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.behaviour_optimizer.step()
+        return {"behaviour_nll": loss.detach()}
+
+    def critic_loss_terms(self, obs: Tensor, actions: Tensor, rewards: Tensor, next_obs: Tensor,
+                          terminated: Tensor, z: Tensor) -> Tensor:
+        """The TD loss on a flat batch ``[B, ...]`` with task codes z ``[B, z_dim]`` (gradient flows into z)."""
+        with torch.no_grad():
+            next_input = torch.cat((next_obs, z.detach()), dim=-1)
+            next_action, _ = self.actor.sample(next_input)
+            next_q = self.critic_target(torch.cat((next_obs, next_action[0], z.detach()), dim=-1))
+            target = critic_target(self.config.reward_scale * rewards, terminated, next_q, self.config.gamma)
+        q = self.critic(torch.cat((obs, actions, z), dim=-1))
+        return critic_loss(q, target)
+
+    def actor_step(self, obs: Tensor, z: Tensor, behaviour_input: Tensor) -> dict[str, Tensor]:
+        """Actor (and dual α) step on a flat batch; z is detached here: the actor never trains the encoder."""
+        policy_input = torch.cat((obs, z.detach()), dim=-1)
+        actions, log_prob = self.actor.sample(policy_input, self.config.kl_samples)
+        with torch.no_grad():
+            behaviour_mean, behaviour_log_std = self.behaviour(behaviour_input)
+        behaviour_log_prob = squashed_gaussian_log_prob(behaviour_mean, behaviour_log_std, actions)
+        kl = kl_estimate(log_prob, behaviour_log_prob)
+        critic_input = torch.cat((obs.expand(actions.shape[0], *obs.shape), actions,
+                                  z.detach().expand(actions.shape[0], *z.shape)), dim=-1)
+        # The actor loss backpropagates through the critics to the action only: switching their weights' grads
+        # off skips computing weight gradients that the critic optimiser must not see anyway.
+        self.critic.requires_grad_(False)
+        q_pi = self.critic(critic_input).mean(dim=1)
+        self.critic.requires_grad_(True)
+        alpha = self.alpha.detach()
+        loss = actor_loss(q_pi, kl, alpha)
+        self.actor_optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.actor_optimizer.step()
+        terms = {"actor": loss.detach(), "kl": kl.detach().mean(), "alpha": alpha}
+        if self.config.dual_alpha:
+            dual = alpha_loss(self.log_alpha, kl, self.config.target_divergence)
+            self.alpha_optimizer.zero_grad(set_to_none=True)
+            dual.backward()
+            self.alpha_optimizer.step()
+            terms["alpha_loss"] = dual.detach()
+        return terms
+
+    @torch.no_grad()
+    def update_targets(self) -> None:
+        for target, source in zip(self.critic_target.parameters(), self.critic.parameters(), strict=True):
+            target.lerp_(source, self.config.tau)
+
+    @torch.no_grad()
+    def act(self, obs: Tensor, z: Tensor) -> Tensor:
+        """Deterministic action tanh(μ(s, z)) for evaluation."""
+        return self.actor.deterministic(torch.cat((obs, z), dim=-1))
+
+    def optimizer_state(self) -> dict[str, Any]:
+        return {"actor": self.actor_optimizer.state_dict(), "behaviour": self.behaviour_optimizer.state_dict(),
+                "alpha": self.alpha_optimizer.state_dict()}
+
+    def load_optimizer_state(self, state: Mapping[str, Any]) -> None:
+        self.actor_optimizer.load_state_dict(state["actor"])
+        self.behaviour_optimizer.load_state_dict(state["behaviour"])
+        self.alpha_optimizer.load_state_dict(state["alpha"])

@@ -1,0 +1,132 @@
+"""One run = one method x one family x one seed: where its files live, how it is built, trained, evaluated.
+
+Layout: ``<runs root>/<family>/<method>/seed<k>/`` holds ``checkpoint.pt`` (the final policy and encoder, and
+everything needed to resume), ``losses.csv`` (every named loss, every ``log_every`` iterations),
+``curve.csv`` (the learning curve: per evaluation, task and episode), ``run.json``; `evaluate_run` adds
+``returns.csv`` (final per-episode returns on every evaluated set), ``codes.npz`` (the task codes z inferred
+from each episode's context, for the figures) and ``score.json`` (the score under both rules).
+
+Seeds: the run's training stream is ``(profile seed, "metatrain", family, k)``, deliberately independent of
+the method, so that every method of a seed sees the same initial random state (common random numbers lower
+the variance of method differences); evaluation has its own stream ``(profile seed, "evaluation", family, k)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from benchmark import seeding
+from benchmark.brac import BRAC
+from benchmark.datasets import load_task_dataset, npz_bytes
+from benchmark.errors import CatalBenchError
+from benchmark.evaluation import EpisodeReturn, Evaluator, mean_return
+from benchmark.io import atomic_write_bytes, atomic_write_text, csv_text
+from benchmark.meta_batches import MultiTaskData
+from benchmark.methods import build_encoder
+from benchmark.provenance import library_versions
+from benchmark.tasks import TRAIN_SET, Task
+from benchmark.training import CHECKPOINT_NAME, MetaTrainConfig, MetaTrainer
+
+RETURNS_NAME = "returns.csv"
+CODES_NAME = "codes.npz"
+SCORE_NAME = "score.json"
+SCORE_RULE = ("score = mean return over the test tasks and their episodes at the last evaluation "
+              "(alternative: mean over the last k evaluations of the learning curve)")
+
+
+def run_directory(root: str | os.PathLike[str], family: str, method: str, seed_index: int) -> Path:
+    return Path(root) / family / method / f"seed{seed_index}"
+
+
+def load_data(store: str | os.PathLike[str], tasks: Sequence[Task]) -> MultiTaskData:
+    """The tasks' offline data, each file validated against the store and task manifests."""
+    return MultiTaskData([load_task_dataset(store, task) for task in tasks])
+
+
+def build_trainer(method: str, method_config: Any, tasks: Sequence[Task], store: str | os.PathLike[str],
+                  config: MetaTrainConfig, profile_seed: int, seed_index: int, run_dir: str | os.PathLike[str],
+                  curve_sets: Sequence[str]) -> MetaTrainer:
+    """Load the data, seed torch, build encoder and BRAC, and wrap them in a `MetaTrainer`."""
+    torch.set_num_threads(config.torch_threads)
+    family = tasks[0].family
+    train = [t for t in tasks if t.set == TRAIN_SET]
+    curve = [t for t in tasks if t.set in curve_sets]
+    train_data, curve_data = load_data(store, train), load_data(store, curve)
+    seed = seeding.int_seed(profile_seed, "metatrain", family, seed_index)
+    torch.manual_seed(seed)
+    encoder = build_encoder(method, train_data.obs_dim, train_data.act_dim, method_config)
+    brac = BRAC(train_data.obs_dim, train_data.act_dim, encoder.policy_input_dim, train_data.n_tasks, config.brac)
+    identity = {
+        "method": method, "method_config": dataclasses.asdict(method_config) if method_config else None,
+        "family": family, "seed_index": seed_index, "profile_seed": profile_seed,
+        "metatrain": dataclasses.asdict(config), "train_tasks": [t.task_id for t in train],
+        "curve_tasks": [t.task_id for t in curve], "torch_threads": torch.get_num_threads(),
+    }
+    return MetaTrainer(encoder, brac, train_data, curve_data, config, seed,
+                       seeding.int_seed(profile_seed, "evaluation", family, seed_index), run_dir, identity)
+
+
+def evaluate_run(trainer: MetaTrainer, tasks: Sequence[Task], store: str | os.PathLike[str]) -> dict[str, Any]:
+    """Evaluate the trained policy on every non-training task; write returns, codes and the score."""
+    if not (trainer.run_dir / CHECKPOINT_NAME).exists() or trainer.iteration < trainer.total_iterations:
+        raise CatalBenchError(f"{trainer.run_dir}: the run is not trained to the end; run `train` first")
+    test = [t for t in tasks if t.set != TRAIN_SET]
+    evaluator = Evaluator(load_data(store, test), trainer.config.eval_episodes, trainer.eval_seed)
+    result = evaluator.run(trainer.encoder, trainer.brac)
+    evaluator.close()
+    rows = [(e.set, e.task_id, e.episode, e.episode_return, e.length) for e in result.episodes]
+    atomic_write_text(trainer.run_dir / RETURNS_NAME, csv_text(["set", "task_id", "episode", "return", "length"], rows))
+    by_task = {t.task_id: t for t in test}
+    factor_names = test[0].spec.factor_names
+    atomic_write_bytes(trainer.run_dir / CODES_NAME, npz_bytes({
+        "task_id": np.array([e.task_id for e in result.episodes]),
+        "set": np.array([e.set for e in result.episodes]),
+        "episode": np.array([e.episode for e in result.episodes], dtype=np.int32),
+        "z": result.codes.astype(np.float32),
+        "policy_dims": np.array(_policy_dims(trainer), dtype=np.int32),
+        "factor_names": np.array(factor_names),
+        "factors": np.array([[by_task[e.task_id].factors[n] for n in factor_names] for e in result.episodes]),
+    }))
+    score = score_record(result.episodes, trainer.curve_rows, trainer.config.score_last_k)
+    atomic_write_text(trainer.run_dir / SCORE_NAME, json.dumps(
+        {"rule": SCORE_RULE, "k": trainer.config.score_last_k, "scores": score, "versions": library_versions()},
+        indent=1, sort_keys=True) + "\n")
+    return score
+
+
+def _policy_dims(trainer: MetaTrainer) -> list[int]:
+    """Which latent dimensions the policy sees (CATAL drops z_s), found by probing policy_input."""
+    probe = torch.arange(trainer.encoder.latent_dim, dtype=torch.float32)[None, :]
+    return trainer.encoder.policy_input(probe)[0].to(torch.int64).tolist()
+
+
+def score_record(final: Sequence[EpisodeReturn], curve_rows: Sequence[Sequence[Any]], k: int
+                 ) -> dict[str, dict[str, float]]:
+    """Per set: ``last`` (the final evaluation) and ``mean_last_k`` (mean of the last k curve evaluations)."""
+    scores: dict[str, dict[str, float]] = {}
+    for set_name in sorted({e.set for e in final}):
+        record = {"last": mean_return([e for e in final if e.set == set_name])}
+        by_step: dict[int, list[float]] = {}
+        for step, row_set, _task, _episode, ret, _length in curve_rows:
+            if row_set == set_name:
+                by_step.setdefault(step, []).append(ret)
+        if by_step:
+            last_steps = sorted(by_step)[-k:]
+            record["mean_last_k"] = float(np.mean([np.mean(by_step[s]) for s in last_steps]))
+        scores[set_name] = record
+    return scores
+
+
+def load_trained(trainer: MetaTrainer, log: Callable[[str], None] = print) -> MetaTrainer:
+    """Restore a finished run into ``trainer`` (built with the same arguments as for training)."""
+    if not trainer.try_resume(log) or trainer.iteration < trainer.total_iterations:
+        raise CatalBenchError(f"{trainer.run_dir}: no finished checkpoint of this run; run `train` first")
+    return trainer

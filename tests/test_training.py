@@ -1,0 +1,190 @@
+"""Meta-training and meta-testing: determinism, resume, the NaN guard, BRAC's KL, and every method end to end."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from benchmark.brac import BRAC, BRACConfig, TanhGaussianPolicy, kl_estimate
+from benchmark.collect import collect
+from benchmark.config import CollectConfig, SplitConfig
+from benchmark.errors import TrainingDivergedError
+from benchmark.families import get_family
+from benchmark.methods import METHODS, parse_method_config
+from benchmark.runs import CODES_NAME, RETURNS_NAME, SCORE_NAME, build_trainer, evaluate_run, load_trained
+from benchmark.sac import SACConfig
+from benchmark.splits import build_family_tasks
+from benchmark.training import CHECKPOINT_NAME, CURVE_NAME, LOSSES_NAME, MetaTrainConfig
+
+TINY_TRAIN = MetaTrainConfig(pretrain_steps=4, behaviour_steps=4, meta_steps=8, meta_batch_tasks=3, context_size=8,
+                             batch_per_task=8, eval_every=4, eval_episodes=1, score_last_k=2, checkpoint_every=3,
+                             log_every=1, brac=BRACConfig(hidden_sizes=(16, 16)))
+# Tiny networks for every method, so the whole registry trains in seconds.
+SMALL = {"hidden_sizes": [16, 16]}
+METHOD_OVERRIDES = {
+    **{name: {**SMALL, "decoder_hidden_sizes": [16, 16]} for name in METHODS if name.startswith("catal")},
+    "pearl": SMALL, "focal": SMALL, "csro": {**SMALL, "club_hidden_sizes": [16, 16]},
+    "corro": {"generator_steps": 3},
+}
+
+
+@pytest.fixture(scope="module")
+def smoke_family(tmp_path_factory):
+    """Hopper tasks (3 train, 1 per test set, the mass probe) with tiny offline datasets."""
+    root = tmp_path_factory.mktemp("family")
+    tasks = build_family_tasks(get_family("hopper-params"),
+                               SplitConfig(n_train=3, n_recombination=1, n_id=1, n_ood=1, probes={}), seed=0)
+    config = CollectConfig(sac_steps=250, warmup_steps=100, n_trajectories=1, batch_tasks=8, workers=1,
+                           sac=SACConfig(hidden_sizes=(16, 16), batch_size=16))
+    collect(tasks, config, seed=0, store=root / "store", log=lambda _: None)
+    return tasks, root / "store"
+
+
+def trainer_for(smoke_family, run_dir, method="catal", config=TINY_TRAIN, seed_index=0):
+    tasks, store = smoke_family
+    method_config = parse_method_config(method, METHOD_OVERRIDES.get(method))
+    return build_trainer(method, method_config, tasks, store, config, profile_seed=0, seed_index=seed_index,
+                         run_dir=run_dir, curve_sets=("recombination", "id", "ood"))
+
+
+def run_files(run_dir):
+    return {p.name: p.read_bytes() for p in sorted(run_dir.iterdir())}
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_every_method_trains_and_evaluates(smoke_family, tmp_path, method):
+    trainer = trainer_for(smoke_family, tmp_path, method)
+    trainer.train()
+    scores = evaluate_run(trainer, *smoke_family)
+    assert set(scores) == {"recombination", "id", "ood"}
+    assert all(np.isfinite(v["last"]) and np.isfinite(v["mean_last_k"]) for v in scores.values())
+    for name in (CHECKPOINT_NAME, LOSSES_NAME, CURVE_NAME, RETURNS_NAME, CODES_NAME, SCORE_NAME):
+        assert (tmp_path / name).exists()
+    phases = {line.split(",")[1] for line in (tmp_path / LOSSES_NAME).read_text().splitlines()[1:]}
+    assert {"behaviour", "meta"} <= phases
+    with np.load(tmp_path / CODES_NAME) as codes:
+        assert codes["z"].shape == (3, trainer.encoder.latent_dim)
+        assert len(codes["policy_dims"]) == trainer.encoder.policy_input_dim
+
+
+def test_final_evaluation_equals_the_curves_last_point(smoke_family, tmp_path):
+    trainer = trainer_for(smoke_family, tmp_path)
+    trainer.train()
+    evaluate_run(trainer, *smoke_family)
+    final = {line.split(",")[1]: float(line.split(",")[3]) for line in
+             (tmp_path / RETURNS_NAME).read_text().splitlines()[1:]}
+    last = {line.split(",")[2]: float(line.split(",")[4]) for line in
+            (tmp_path / CURVE_NAME).read_text().splitlines()[1:] if line.startswith(f"{TINY_TRAIN.meta_steps},")}
+    assert last == final
+
+
+def test_two_runs_with_one_seed_are_identical(smoke_family, tmp_path):
+    for name in ("a", "b"):
+        trainer = trainer_for(smoke_family, tmp_path / name)
+        trainer.train()
+        evaluate_run(trainer, *smoke_family)
+    assert run_files(tmp_path / "a") == run_files(tmp_path / "b")
+    other = trainer_for(smoke_family, tmp_path / "c", seed_index=1)
+    other.train()
+    assert (tmp_path / "c" / CHECKPOINT_NAME).read_bytes() != (tmp_path / "a" / CHECKPOINT_NAME).read_bytes()
+
+
+class Killed(Exception):
+    pass
+
+
+@pytest.mark.parametrize("kill_at", [2, 5, 7, 11])  # before any checkpoint, pretraining, cloning, BRAC
+def test_resume_after_a_kill_equals_an_uninterrupted_run(smoke_family, tmp_path, kill_at):
+    uninterrupted = trainer_for(smoke_family, tmp_path / "full", "pearl")
+    uninterrupted.train()
+
+    def kill(iteration):
+        if iteration == kill_at:
+            raise Killed
+
+    interrupted = trainer_for(smoke_family, tmp_path / "killed", "pearl")
+    with pytest.raises(Killed):
+        interrupted.train(on_iteration=kill)
+    torch.manual_seed(12345)  # whatever the process did meanwhile must not matter
+    resumed = trainer_for(smoke_family, tmp_path / "killed", "pearl")
+    checkpoints = {i for i in range(1, kill_at + 1) if i % TINY_TRAIN.checkpoint_every == 0} | \
+        {span.stop for span in resumed.schedule if span.stop <= kill_at}
+    assert resumed.try_resume(lambda _: None) == bool(checkpoints)
+    assert resumed.iteration == max(checkpoints, default=0)
+    resumed.train()
+    assert run_files(tmp_path / "killed") == run_files(tmp_path / "full")
+
+
+def test_a_checkpoint_of_another_configuration_is_not_resumed(smoke_family, tmp_path):
+    trainer_for(smoke_family, tmp_path).train()
+    changed = trainer_for(smoke_family, tmp_path, config=dataclasses.replace(TINY_TRAIN, meta_steps=9))
+    messages = []
+    assert not changed.try_resume(messages.append)
+    assert "different configuration" in messages[0]
+
+
+def test_evaluating_an_untrained_run_is_refused(smoke_family, tmp_path):
+    from benchmark.errors import CatalBenchError
+
+    with pytest.raises(CatalBenchError, match="run `train` first"):
+        load_trained(trainer_for(smoke_family, tmp_path), log=lambda _: None)
+
+
+def test_a_nan_loss_stops_the_run_naming_the_iteration_and_loss(smoke_family, tmp_path):
+    broken = dataclasses.replace(TINY_TRAIN, brac=dataclasses.replace(TINY_TRAIN.brac, reward_scale=float("nan")))
+    trainer = trainer_for(smoke_family, tmp_path, "focal", config=broken)
+    meta_start = trainer.schedule[-1].start
+    with pytest.raises(TrainingDivergedError, match=f"iteration {meta_start} \\(phase 'meta'\\): loss 'critic' = nan"):
+        trainer.train()
+
+
+def test_kl_is_zero_for_equal_policies_and_positive_otherwise():
+    torch.manual_seed(0)
+    policy = TanhGaussianPolicy(5, 3, (16,), -5.0, 2.0)
+    other = TanhGaussianPolicy(5, 3, (16,), -5.0, 2.0)
+    x = torch.randn(64, 5)
+    actions, log_prob = policy.sample(x, n_samples=256)
+    same = kl_estimate(log_prob, policy.log_prob(x.expand(256, *x.shape), actions))
+    torch.testing.assert_close(same, torch.zeros(64), atol=2e-4, rtol=0)
+    different = kl_estimate(log_prob, other.log_prob(x.expand(256, *x.shape), actions))
+    assert (different > 0.01).all()
+
+
+class PushFirstActionUp(torch.nn.Module):
+    """A stand-in critic for both heads: Q(s, a, z) = 50 a_0, maximised by pushing a_0 to +1."""
+
+    def __init__(self, obs_dim=6):
+        super().__init__()
+        self.obs_dim = obs_dim
+
+    def forward(self, x):
+        q = 50.0 * x[..., self.obs_dim]
+        return torch.stack((q, q))
+
+
+def test_a_large_alpha_keeps_the_actor_near_the_behaviour_policy():
+    """After cloning π_β, BRAC with α large pulls the actor onto π_β against a critic that wants a_0 = +1;
+    with α = 0 the actor follows the critic away from the data."""
+    torch.manual_seed(0)
+    obs = torch.randn(4, 32, 6)
+    actions = torch.tanh(obs[..., :2] * 0.8)
+    task_index = torch.arange(4)
+    gaps, kls = {}, {}
+    for alpha in (0.0, 100.0):
+        torch.manual_seed(1)
+        brac = BRAC(6, 2, 0, 4, BRACConfig(hidden_sizes=(32, 32), alpha=alpha, kl_samples=8))
+        for _ in range(300):
+            brac.behaviour_step(obs, actions, task_index)
+        flat_obs, z = obs.reshape(-1, 6), torch.zeros(128, 0)
+        behaviour_input = brac.behaviour_input(obs, task_index).reshape(128, -1)
+        brac.critic = PushFirstActionUp()
+        kls[alpha] = [float(brac.actor_step(flat_obs, z, behaviour_input)["kl"]) for _ in range(600)]
+        with torch.no_grad():
+            gaps[alpha] = float((brac.actor.deterministic(flat_obs) - brac.behaviour.deterministic(behaviour_input))
+                                .abs().mean())
+    assert gaps[100.0] < 0.1 < 0.5 < gaps[0.0]
+    assert kls[100.0][-1] < kls[100.0][0] / 10 and kls[0.0][-1] > kls[0.0][0]
