@@ -9,7 +9,7 @@ export OMP_NUM_THREADS ?= 1
 export DVC_NO_ANALYTICS := 1
 export PATH := $(abspath $(BIN)):$(PATH)
 
-.PHONY: help install test replicate tasks rollouts collect lock clean
+.PHONY: help install test bench replicate tasks rollouts collect cells table1 table2 stats report verify lock clean
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | column -t -s "$$(printf '\t')"
@@ -40,6 +40,34 @@ rollouts: $(INSTALLED)  ## roll a random policy through every task of PROFILE
 collect: $(INSTALLED)  ## collect the offline datasets of PROFILE (resumes a killed run)
 	$(BIN)/python -m benchmark use-profile $(PROFILE)
 	$(BIN)/dvc repro --glob 'collect@*'
+
+cells: $(INSTALLED)  ## train and evaluate every grid cell of PROFILE (resumes killed runs)
+	$(BIN)/python -m benchmark use-profile $(PROFILE)
+	$(BIN)/dvc repro --glob 'cell@*'
+
+table1 table2: $(INSTALLED)  ## Tables 1 and 2 of PROFILE (Markdown, LaTeX, CSV in results/PROFILE/tables/)
+	$(BIN)/python -m benchmark use-profile $(PROFILE)
+	$(BIN)/dvc repro tables
+
+stats: $(INSTALLED)  ## statistics of PROFILE (results/PROFILE/statistics/stats.md and CSVs)
+	$(BIN)/python -m benchmark use-profile $(PROFILE)
+	$(BIN)/dvc repro statistics
+
+report: $(INSTALLED)  ## results/PROFILE/REPORT.md: the paper beside ours, claim by claim
+	$(BIN)/python -m benchmark use-profile $(PROFILE)
+	$(BIN)/dvc repro report
+
+verify: $(INSTALLED)  ## run the smoke profile twice from clean and compare the sha256 of every output file
+	$(BIN)/python -m benchmark use-profile smoke
+	rm -rf results/smoke && $(BIN)/dvc repro --force
+	find results/smoke -type f | sort | xargs sha256sum > .verify-first.sha256
+	rm -rf results/smoke && $(BIN)/dvc repro --force
+	find results/smoke -type f | sort | xargs sha256sum > .verify-second.sha256
+	diff .verify-first.sha256 .verify-second.sha256 && echo "verify: every file under results/smoke is identical"
+	rm -f .verify-first.sha256 .verify-second.sha256
+
+bench: $(INSTALLED)  ## the pytest-benchmark suite; figures to .benchmarks/bench.json
+	$(BIN)/python -m pytest tests/perf --benchmark-only --benchmark-json=.benchmarks/bench.json -p no:xdist
 
 lock: $(INSTALLED)  ## rewrite requirements.lock from the current .venv (after adding a dependency)
 	$(BIN)/pip freeze --exclude-editable | grep -v '^catal-bench' > requirements.lock

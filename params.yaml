@@ -4,6 +4,8 @@ profile: smoke
 
 # The task families the pipeline runs (in every profile).
 families: [halfcheetah-vel, ant-dir, hopper-params, walker-params]
+# The methods of the grid (registry names, benchmark/methods.py): Table 1's five and Table 2's ablations.
+methods: [pearl, focal, corro, csro, catal, catal-i, catal-c, catal-r, catal-icr]
 
 # Probe sets for the figures (the same in every profile; only their sizes change).
 # mass-scale: Fig. 6 (mass 0.5x / 1.0x / 1.5x, other factors at their defaults, every family).
@@ -38,21 +40,21 @@ profiles:
     seeds: 1
     curve_sets: [recombination, id, ood]
     metatrain:
-      pretrain_steps: 50
-      behaviour_steps: 50
-      meta_steps: 100
+      pretrain_steps: 30
+      behaviour_steps: 30
+      meta_steps: 60
       meta_batch_tasks: 4
       context_size: 32
       batch_per_task: 16
-      eval_every: 50
+      eval_every: 30
       eval_episodes: 1
       score_last_k: 2
-      checkpoint_every: 50
+      checkpoint_every: 30
       log_every: 10
       torch_threads: 1
       brac: {hidden_sizes: [64, 64]}
     # Small networks so that every method and ablation runs in seconds; the other profiles keep the defaults.
-    methods:
+    method_configs:
       catal: &catal_smoke {hidden_sizes: [64, 64], decoder_hidden_sizes: [64, 64]}
       catal-i: *catal_smoke
       catal-c: *catal_smoke
@@ -61,7 +63,7 @@ profiles:
       pearl: {hidden_sizes: [64, 64]}
       focal: {hidden_sizes: [64, 64]}
       csro: {hidden_sizes: [64, 64], club_hidden_sizes: [64, 64]}
-      corro: {generator_steps: 50}
+      corro: {generator_steps: 30}
 
   mini:
     seed: 0
@@ -105,8 +107,16 @@ profiles:
       log_every: 10
       torch_threads: 1
       brac: {hidden_sizes: [128, 128]}
-    methods:
+    method_configs:
+      pearl: {}
+      focal: {}
       corro: {generator_steps: 1000}
+      csro: {}
+      catal: {}
+      catal-i: {}
+      catal-c: {}
+      catal-r: {}
+      catal-icr: {}
 
   paper:
     seed: 0
@@ -150,4 +160,13 @@ profiles:
       log_every: 10
       torch_threads: 1
       brac: {hidden_sizes: [256, 256]}
-    methods: {}
+    method_configs:
+      pearl: {}
+      focal: {}
+      corro: {}
+      csro: {}
+      catal: {}
+      catal-i: {}
+      catal-c: {}
+      catal-r: {}
+      catal-icr: {}

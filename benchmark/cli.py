@@ -129,8 +129,8 @@ def _trainer(args: argparse.Namespace):
     family = get_family(args.family, where="--family").name
     if not 0 <= args.seed < profile.seeds:
         raise ConfigError("--seed", f"profile '{name}' has seeds 0..{profile.seeds - 1}", got=args.seed)
-    method_config = parse_method_config(args.method, profile.methods.get(args.method),
-                                        where=f"profiles.{name}.methods.{args.method}", source=params.source)
+    method_config = parse_method_config(args.method, profile.method_configs.get(args.method),
+                                        where=f"profiles.{name}.method_configs.{args.method}", source=params.source)
     tasks = read_manifest(_manifest_path(args.tasks_dir or f"results/{name}/tasks", family))
     store = Path(args.store_dir or f"results/{name}/datasets") / family
     run_dir = run_directory(args.runs_dir or f"results/{name}/runs", family, args.method, args.seed)
@@ -159,6 +159,96 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     scores = evaluate_run(trainer, tasks, store)
     summary = ", ".join(f"{s} {v['last']:.1f}" for s, v in scores.items() if not s.startswith(PROBE_PREFIX))
     print(f"{trainer.run_dir}: {summary}")
+    return 0
+
+
+def cmd_run_cell(args: argparse.Namespace) -> int:
+    from benchmark.grid import LocalExecutor, cell_specs, run_one
+
+    params, name, profile = _profile(args)
+    if args.method not in params.methods:
+        raise ConfigError("--method", "not a method of the grid (params.yaml 'methods')", got=args.method,
+                          allowed=params.methods)
+    specs = cell_specs(params, name, args.family, args.method)
+    for run_dir in LocalExecutor(args.workers if args.workers is not None else profile.workers).map(run_one, specs):
+        print(f"{run_dir}: trained and evaluated")
+    return 0
+
+
+def cmd_aggregate(args: argparse.Namespace) -> int:
+    from benchmark.aggregate import write_aggregates
+
+    params, name, profile = _profile(args)
+    root = Path(f"results/{name}")
+    for path in write_aggregates(root / "runs", root, params.families, params.methods, profile.seeds):
+        print(path)
+    return 0
+
+
+def _run_scores(name: str):
+    import pandas as pd
+
+    from benchmark.tables import run_scores
+
+    path = Path(f"results/{name}/scores.csv")
+    if not path.exists():
+        raise ConfigError("scores", "not found; run the aggregate stage first", source=str(path))
+    episodes = pd.read_csv(path)
+    return run_scores(episodes[episodes["setting"].isin(TEST_SETS)], source=str(path))
+
+
+def cmd_tables(args: argparse.Namespace) -> int:
+    from benchmark.tables import SCORE_RULE, TABLES, build_table, write_table
+
+    _, name, _ = _profile(args)
+    scores = _run_scores(name)
+    for spec in TABLES.values():
+        for path in write_table(build_table(scores, spec, SCORE_RULE), Path(f"results/{name}/tables")):
+            print(path)
+    return 0
+
+
+def _random_policy_scores(name: str, families) -> dict[str, float]:
+    """Per family, the random policy's mean return over its test tasks (the 0 of min-max normalisation)."""
+    import pandas as pd
+
+    low = {}
+    for family in families:
+        frame = pd.read_csv(f"results/{name}/random_rollouts/{family}.csv")
+        sets = frame["task_id"].str.split("/").str[1]
+        low[family] = float(frame.loc[sets.isin(TEST_SETS), "return"].mean())
+    return low
+
+
+def cmd_statistics(args: argparse.Namespace) -> int:
+    from benchmark.statistics import Normalisation, StatisticsConfig, compute_statistics, write_statistics
+
+    params, name, profile = _profile(args)
+    config = StatisticsConfig(seed=profile.seed,
+                              normalisation=Normalisation(low=_random_policy_scores(name, params.families)))
+    result = compute_statistics(_run_scores(name), config)
+    for path in write_statistics(result, Path(f"results/{name}/statistics")):
+        print(path)
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from benchmark.provenance import library_versions
+    from benchmark.report import report_markdown
+    from benchmark.tables import SCORE_RULE
+
+    params, name, profile = _profile(args)
+    root = Path(f"results/{name}")
+    tables = {spec: (root / "tables" / f"{spec}.md").read_text(encoding="utf-8") for spec in ("table1", "table2")}
+    comparisons = pd.read_csv(root / "statistics" / "stats_comparisons.csv")
+    versions = pd.read_csv(root / "scores.csv", nrows=1).filter(like="_version").iloc[0]
+    versions = {k.removesuffix("_version"): str(v) for k, v in versions.items()} or library_versions()
+    text = report_markdown(name, profile, params.families, params.methods, tables, comparisons, versions,
+                           SCORE_RULE)
+    atomic_write_text(root / "REPORT.md", text)
+    print(root / "REPORT.md")
     return 0
 
 
@@ -270,6 +360,23 @@ def build_parser() -> argparse.ArgumentParser:
                     "conditioned on a trajectory of that task's offline data. Writes returns.csv, codes.npz "
                     "and score.json next to the checkpoint."))
     sub.set_defaults(run=cmd_evaluate)
+
+    sub = with_profile(commands.add_parser(
+        "run-cell", help="train and evaluate every seed of one grid cell (a method on a family)",
+        description="The grid's unit of work: pretrain, meta-train and evaluate one method on one family for "
+                    "every seed of the profile, seeds in parallel processes. Finished runs are not retrained."))
+    sub.add_argument("--method", required=True, help="a method of params.yaml's 'methods'")
+    sub.add_argument("--family", required=True, help=f"one of: {', '.join(FAMILIES)}")
+    sub.add_argument("--workers", type=int, help="parallel processes (default: the profile's; 0 = one per core)")
+    sub.set_defaults(run=cmd_run_cell)
+
+    for command, function, text in (
+            ("aggregate", cmd_aggregate, "gather every run into results/<profile>/scores.csv and curves.csv"),
+            ("tables", cmd_tables, "write Tables 1-2 (Markdown, LaTeX, CSV) to results/<profile>/tables/"),
+            ("statistics", cmd_statistics, "write stats.md and its CSVs to results/<profile>/statistics/"),
+            ("report", cmd_report, "write results/<profile>/REPORT.md: the paper beside ours, claim by claim")):
+        sub = with_profile(commands.add_parser(command, help=text, description=text[0].upper() + text[1:] + "."))
+        sub.set_defaults(run=function)
 
     sub = commands.add_parser("use-profile", help="select the profile that dvc repro runs",
                               description="Set the 'profile:' line of the params file.")

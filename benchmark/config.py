@@ -1,8 +1,9 @@
 """params.yaml: profiles, their typed configuration, and validation with errors that name the field.
 
-params.yaml has three top-level keys: ``profile`` (the one `dvc repro` and `make replicate` run),
-``families`` (the task families the pipeline runs, in every profile: DVC cannot iterate over a list chosen
-through another parameter, so the list is not per profile) and ``profiles`` (name -> sections). Each section is parsed into a frozen dataclass below; unknown keys, wrong
+params.yaml has four top-level keys: ``profile`` (the one `dvc repro` and `make replicate` run),
+``families`` and ``methods`` (the grid's task families and registered methods, in every profile: DVC cannot
+iterate over a list chosen through another parameter, so the lists are not per profile) and ``profiles``
+(name -> sections). Each section is parsed into a frozen dataclass below; unknown keys, wrong
 types and out-of-range values raise a `ConfigError` that names the file and the dotted field.
 Defaults in the dataclasses are the protocol of DESIGN.md; params.yaml states every value anyway so that
 a reader sees a profile in one place.
@@ -111,8 +112,11 @@ class ProfileConfig:
     """Independent training seeds per method and family (DESIGN.md: 1 smoke, 3 mini, 5 paper)."""
     curve_sets: tuple[str, ...] = TEST_SETS
     """Test sets evaluated along the learning curve (the final evaluation covers every test and probe set)."""
-    methods: dict[str, dict[str, object]] = field(default_factory=dict)
-    """Per-method overrides of the registered configs, by registry name (``catal: {lambda_indep: 5.0}``)."""
+    method_configs: dict[str, dict[str, object]] = field(default_factory=dict)
+    """Per-method overrides of the registered configs, by registry name (``catal: {lambda_indep: 5.0}``). Every
+    method of the grid has an entry (``{}`` for none): each DVC cell stage depends on its own entry only."""
+    workers: int = 0
+    """Parallel processes for the seeds of a grid cell; 0 = one per CPU core. Never changes a result."""
 
 
 @dataclass(frozen=True)
@@ -121,6 +125,7 @@ class Params:
 
     profile: str
     families: tuple[str, ...]
+    methods: tuple[str, ...]
     profiles: dict[str, ProfileConfig]
     source: str
 
@@ -142,15 +147,24 @@ def load_params(path: str | Path = "params.yaml") -> Params:
     except yaml.YAMLError as exc:
         raise ConfigError("params", f"is not valid YAML: {exc}", source=source) from None
     if not isinstance(raw, dict):
-        raise ConfigError("params", "must be a mapping with keys 'profile', 'families' and 'profiles'",
+        raise ConfigError("params", "must be a mapping with keys 'profile', 'families', 'methods' and 'profiles'",
                           source=source)
-    _check_keys(raw, {"profile", "families", "profiles"}, "", source, required={"profile", "families", "profiles"})
+    _check_keys(raw, {"profile", "families", "methods", "profiles"}, "", source,
+                required={"profile", "families", "methods", "profiles"})
     families = _parse_value(tuple[str, ...], raw["families"], "families", source)
     if not families:
         raise ConfigError("families", "must list at least one family", source=source)
     for i, family in enumerate(families):
         if family not in FAMILIES:
             raise ConfigError(f"families[{i}]", "unknown family", got=family, allowed=sorted(FAMILIES), source=source)
+    methods = _parse_value(tuple[str, ...], raw["methods"], "methods", source)
+    from benchmark.methods import METHODS  # the registry imports this module
+
+    for i, name in enumerate(methods):
+        if name not in METHODS:
+            raise ConfigError(f"methods[{i}]", "unknown method", got=name, allowed=list(METHODS), source=source)
+    if not methods:
+        raise ConfigError("methods", "must list at least one method", source=source)
     profiles_raw = raw["profiles"]
     if not isinstance(profiles_raw, dict) or not profiles_raw:
         raise ConfigError("profiles", "must be a non-empty mapping of profile name -> settings", source=source)
@@ -166,7 +180,12 @@ def load_params(path: str | Path = "params.yaml") -> Params:
     if selected not in profiles:
         raise ConfigError("profile", "must name a defined profile", got=selected, allowed=sorted(profiles),
                           source=source)
-    return Params(profile=selected, families=families, profiles=profiles, source=source)
+    for name, profile in profiles.items():
+        missing = [m for m in methods if m not in profile.method_configs]
+        if missing:
+            raise ConfigError(f"profiles.{name}.method_configs", f"has no entry for method '{missing[0]}' (give "
+                              "'{}' for the registered defaults)", source=source)
+    return Params(profile=selected, families=families, methods=methods, profiles=profiles, source=source)
 
 
 def _validate_profile(profile: ProfileConfig, where: str, source: str) -> ProfileConfig:
@@ -217,8 +236,9 @@ def _validate_profile(profile: ProfileConfig, where: str, source: str) -> Profil
                               source=source)
     from benchmark.methods import parse_method_config  # the registry imports this module
 
-    for name, overrides in profile.methods.items():
-        parse_method_config(name, overrides, where=f"{where}.methods.{name}", source=source)
+    for name, overrides in profile.method_configs.items():
+        parse_method_config(name, overrides, where=f"{where}.method_configs.{name}", source=source)
+    _require(profile.workers >= 0, f"{where}.workers", "must be 0 (one per core) or more", profile.workers, source)
     _require(profile.rollout.episodes_per_task >= 1, f"{where}.rollout.episodes_per_task", "must be at least 1",
              profile.rollout.episodes_per_task, source)
     return profile

@@ -32,14 +32,14 @@ from benchmark.io import atomic_write_bytes, atomic_write_text, csv_text
 from benchmark.meta_batches import MultiTaskData
 from benchmark.methods import build_encoder
 from benchmark.provenance import library_versions
+from benchmark.tables import SCORE_RULE
 from benchmark.tasks import TRAIN_SET, Task
 from benchmark.training import CHECKPOINT_NAME, MetaTrainConfig, MetaTrainer
 
 RETURNS_NAME = "returns.csv"
 CODES_NAME = "codes.npz"
 SCORE_NAME = "score.json"
-SCORE_RULE = ("score = mean return over the test tasks and their episodes at the last evaluation "
-              "(alternative: mean over the last k evaluations of the learning curve)")
+ALTERNATIVE_SCORE_RULE = "mean return over the last k evaluations of the learning curve"
 
 
 def run_directory(root: str | os.PathLike[str], family: str, method: str, seed_index: int) -> Path:
@@ -97,7 +97,8 @@ def evaluate_run(trainer: MetaTrainer, tasks: Sequence[Task], store: str | os.Pa
     }))
     score = score_record(result.episodes, trainer.curve_rows, trainer.config.score_last_k)
     atomic_write_text(trainer.run_dir / SCORE_NAME, json.dumps(
-        {"rule": SCORE_RULE, "k": trainer.config.score_last_k, "scores": score, "versions": library_versions()},
+        {"rule": {"last": SCORE_RULE, "mean_last_k": ALTERNATIVE_SCORE_RULE}, "k": trainer.config.score_last_k,
+         "scores": score, "versions": library_versions()},
         indent=1, sort_keys=True) + "\n")
     return score
 

@@ -14,7 +14,8 @@ from benchmark.tasks import read_manifest
 
 from repo_paths import REPO
 
-COMMANDS = ["families", "tasks", "build-tasks", "rollout", "collect", "use-profile"]
+COMMANDS = ["families", "tasks", "build-tasks", "rollout", "collect", "train", "evaluate", "run-cell", "aggregate",
+            "tables", "statistics", "report", "use-profile"]
 
 
 def test_every_command_has_help(capsys):

@@ -1,0 +1,79 @@
+"""Grid cells and the executor that runs them.
+
+A cell is one method on one family; it trains and evaluates every seed of the profile (a DVC stage per
+cell, so a changed method parameter reruns only that method's cells). Seeds of a cell run in parallel
+processes of the local pool, one torch thread each; a run whose finished checkpoint matches its
+configuration is not retrained, so a killed cell resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from benchmark.config import Params, ProfileConfig
+from benchmark.families import get_family
+from benchmark.tasks import read_manifest
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Everything a worker process needs to train and evaluate one seed of a cell (all plain data)."""
+
+    params_path: str
+    profile: str
+    family: str
+    method: str
+    seed_index: int
+    results_root: str
+
+
+def results_dir(profile: str) -> Path:
+    return Path("results") / profile
+
+
+def run_one(spec: RunSpec) -> str:
+    """Train (resuming if possible) and evaluate one run; returns the run directory."""
+    from benchmark.config import load_params
+    from benchmark.methods import parse_method_config
+    from benchmark.runs import build_trainer, evaluate_run, run_directory
+
+    params = load_params(spec.params_path)
+    profile = params.selected(spec.profile)
+    root = Path(spec.results_root)
+    tasks = read_manifest(root / "tasks" / f"{spec.family}.csv")
+    store = root / "datasets" / spec.family
+    method_config = parse_method_config(spec.method, profile.method_configs.get(spec.method),
+                                        where=f"profiles.{spec.profile}.method_configs.{spec.method}",
+                                        source=params.source)
+    run_dir = run_directory(root / "runs", spec.family, spec.method, spec.seed_index)
+    trainer = build_trainer(spec.method, method_config, tasks, store, profile.metatrain, profile.seed,
+                            spec.seed_index, run_dir, profile.curve_sets)
+    trainer.try_resume(log=lambda _: None)
+    trainer.train()
+    evaluate_run(trainer, tasks, store)
+    return str(run_dir)
+
+
+class LocalExecutor:
+    """Runs independent runs in a pool of spawned processes (or inline with one worker)."""
+
+    def __init__(self, workers: int = 0) -> None:
+        self.workers = workers or os.cpu_count() or 1
+
+    def map(self, function: Callable[[RunSpec], str], specs: Sequence[RunSpec]) -> list[str]:
+        if self.workers == 1 or len(specs) == 1:
+            return [function(spec) for spec in specs]
+        # Spawned, not forked: torch's thread pools do not survive a fork reliably.
+        with multiprocessing.get_context("spawn").Pool(min(self.workers, len(specs))) as pool:
+            return pool.map(function, specs, chunksize=1)
+
+
+def cell_specs(params: Params, profile_name: str, family: str, method: str) -> list[RunSpec]:
+    profile: ProfileConfig = params.selected(profile_name)
+    get_family(family, where="--family")
+    return [RunSpec(params.source, profile_name, family, method, seed, str(results_dir(profile_name)))
+            for seed in range(profile.seeds)]

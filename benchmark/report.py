@@ -1,0 +1,140 @@
+"""REPORT.md: the paper's numbers beside ours, claim by claim, with the sizes and caveats of the profile.
+
+A claim is "CATAL > X on <family> <setting>" for every baseline and ablation X the grid ran. The paper's side
+says whether the paper's own table has CATAL's mean above X's (Tables 1-2 for ID and OOD); for the
+recombination setting the paper shows curves only (Fig. 5) and states that CATAL outperforms every baseline,
+so its side reads "yes (Fig. 5, text)". Our side is the difference of mean scores over seeds, its bootstrap
+CI, the Holm-corrected Welch p-value and the verdict of `benchmark.statistics.claim_verdict`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import pandas as pd
+
+from benchmark.config import ProfileConfig
+from benchmark.families import FAMILIES
+from benchmark.statistics import HELD, INCONCLUSIVE, INCONCLUSIVE_SMALL_N, NOT_HELD
+from benchmark.tables import (
+    TABLE1,
+    TABLE2,
+    family_short_name,
+    method_label,
+    published_tables,
+    render_markdown,
+)
+
+CAVEAT_SIMULATOR = (
+    "Our environments are gymnasium v5 on MuJoCo {mujoco}; the paper's baselines used mujoco-py 1.31/2.0 and "
+    "older environment versions, and the paper does not publish its factor ranges, network sizes, step counts "
+    "or loss weights (DESIGN.md records our choices). Absolute returns are therefore not comparable with the "
+    "paper's: compare orderings and differences.")
+CAVEAT_PROFILE = {
+    "smoke": "This is the **smoke** profile: tiny sizes that exercise every code path in minutes. Its numbers "
+             "say nothing about the methods; every verdict is expected to be inconclusive.",
+    "mini": "This is the **mini** profile, sized for 2 CPU cores in about two hours: far fewer tasks, SAC steps, "
+            "trajectories and BRAC steps than the paper. Verdicts are about these sizes only.",
+    "paper": "This is the **paper** profile: the paper's task counts, trajectories and seeds.",
+}
+
+
+def _fmt(value: float, digits: int = 1) -> str:
+    return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
+
+
+def _p(value: float) -> str:
+    if value is None or math.isnan(value):
+        return "n/a"
+    return f"{value:.3g}" if value >= 1e-3 else "<0.001"
+
+
+def paper_claim(published: pd.DataFrame, family: str, setting: str, other: str) -> str:
+    """The paper's side of "CATAL > other": from its tables (ID/OOD) or its Fig. 5 text (recombination)."""
+    if family not in FAMILIES or FAMILIES[family].short_name not in set(published["family"]):
+        return "—"
+    if setting == "recombination":
+        return "yes (Fig. 5, text)"
+    short = family_short_name(family)
+    rows = published[(published["family"] == short) & (published["setting"] == setting)]
+    means = dict(zip(rows["method"], rows["mean"], strict=True))
+    if "catal" not in means or other not in means:
+        return "—"
+    return f"{'yes' if means['catal'] > means[other] else 'no'} ({means['catal']:.1f} vs {means[other]:.1f})"
+
+
+def claims_frame(comparisons: pd.DataFrame) -> pd.DataFrame:
+    """One row per claim from the statistics stage's comparisons (``stats_comparisons.csv``)."""
+    published = published_tables()
+    rows = []
+    for r in comparisons.itertuples(index=False):
+        rows.append({
+            "claim": f"CATAL > {method_label(r.other)} on {family_short_name(r.family)} {r.setting}",
+            "paper": paper_claim(published, r.family, r.setting, r.other),
+            "difference": r.difference, "ci_low": r.ci_low, "ci_high": r.ci_high, "p_holm": r.welch_p_holm,
+            "n": f"{r.n_method} vs {r.n_other}", "verdict": r.verdict,
+        })
+    return pd.DataFrame(rows)
+
+
+def _paper_table_markdown(spec) -> str:
+    published = published_tables()
+    rows = published[published["table"] == spec.name]
+    family_by_short = {f.short_name: f.name for f in FAMILIES.values()}
+    cells = pd.DataFrame({"method": rows["method"], "family": rows["family"].map(family_by_short),
+                          "setting": rows["setting"], "n_seeds": 5, "mean": rows["mean"], "std": rows["std"]})
+    return render_markdown(cells, spec, score_rule="as published (the paper does not state its score rule)")
+
+
+def report_markdown(profile_name: str, profile: ProfileConfig, families: Sequence[str], methods: Sequence[str],
+                    tables_markdown: Mapping[str, str], comparisons: pd.DataFrame, versions: Mapping[str, str],
+                    score_rule: str) -> str:
+    claims = claims_frame(comparisons)
+    counts = claims["verdict"].value_counts() if len(claims) else pd.Series(dtype=int)
+    splits, collect, meta = profile.splits, profile.collect, profile.metatrain
+    lines = [
+        f"# Replication report: profile `{profile_name}`",
+        "",
+        CAVEAT_PROFILE.get(profile_name, f"Profile `{profile_name}`."),
+        "",
+        CAVEAT_SIMULATOR.format(mujoco=versions.get("mujoco", "?")),
+        "",
+        "## Verdicts",
+        "",
+        f"{len(claims)} claims of the form \"CATAL > X\": "
+        + ", ".join(f"**{int(counts.get(v, 0))} {v}**" for v in (HELD, NOT_HELD, INCONCLUSIVE, INCONCLUSIVE_SMALL_N)
+                    if counts.get(v, 0)) + ".",
+        "",
+        "Rule: *held* if our difference is positive, its 95 % bootstrap CI excludes 0 and the Holm-corrected "
+        "Welch p < 0.05; *not held* if the difference is ≤ 0 and the CI's upper end is ≤ 0; otherwise "
+        "*inconclusive* (always with fewer than 2 seeds).",
+        "",
+        "## What was run",
+        "",
+        f"- families: {', '.join(families)}; methods: {', '.join(method_label(m) for m in methods)}; "
+        f"seeds: {profile.seeds}",
+        f"- tasks per family: train {splits.n_train}, recombination {splits.n_recombination}, "
+        f"ID {splits.n_id}, OOD {splits.n_ood} (+ probe sets for the figures)",
+        f"- offline data per task: SAC for {collect.sac_steps} steps ({collect.warmup_steps} random), "
+        f"{collect.n_trajectories} trajectories kept; SAC networks {list(collect.sac.hidden_sizes)}",
+        f"- encoder pretraining {meta.pretrain_steps} steps, behaviour cloning {meta.behaviour_steps}, BRAC "
+        f"{meta.meta_steps} steps (α = {meta.brac.alpha}, networks {list(meta.brac.hidden_sizes)}), meta-batch "
+        f"{meta.meta_batch_tasks} tasks x {meta.batch_per_task} transitions, context {meta.context_size}",
+        f"- evaluation: {meta.eval_episodes} deterministic episode(s) per test task, each conditioned on one "
+        "trajectory of that task's offline data",
+        f"- score: {score_rule}",
+        "- library versions: " + ", ".join(f"{k} {v}" for k, v in sorted(versions.items())),
+        "",
+    ]
+    for spec in (TABLE1, TABLE2):
+        lines += [f"## {spec.title}", "", "Ours:", "", tables_markdown[spec.name].rstrip(), "",
+                  "The paper's:", "", _paper_table_markdown(spec).rstrip(), ""]
+    lines += ["## Claims", "", "| claim | paper | ours: difference [95 % CI] | p (Holm, Welch) | seeds | verdict |",
+              "|---|---|---|---|---|---|"]
+    for r in claims.itertuples(index=False):
+        lines.append(f"| {r.claim} | {r.paper} | {_fmt(r.difference)} [{_fmt(r.ci_low)}, {_fmt(r.ci_high)}] | "
+                     f"{_p(r.p_holm)} | {r.n} | {r.verdict} |")
+    lines += ["", "Per-family statistics, effect sizes, Mann-Whitney tests, IQM and probability of improvement "
+              "across families: [statistics/stats.md](statistics/stats.md).", ""]
+    return "\n".join(lines)

@@ -1,0 +1,103 @@
+"""The DVC pipeline end to end: the smoke profile from nothing, determinism, and granular re-runs.
+
+Each test works in a fresh copy of the project (code, dvc.yaml, params.yaml) so that it never touches the
+working tree's results. The full smoke grid runs once; determinism and re-run granularity use a one-family,
+two-method grid written into the copy's params.yaml, which exercises the same stages in a fraction of the time.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+from repo_paths import REPO
+
+COPIED = ("benchmark", "catal", "baselines", "dvc.yaml", "params.yaml", ".dvcignore")
+pytestmark = pytest.mark.slow
+
+
+def dvc(project: Path, *args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "OMP_NUM_THREADS": "1",
+           "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    result = subprocess.run([str(Path(sys.executable).parent / "dvc"), *args], cwd=project, env=env,
+                            capture_output=True, text=True)
+    assert result.returncode == 0, f"dvc {' '.join(args)} failed:\n{result.stdout}\n{result.stderr}"
+    return result
+
+
+def make_project(root: Path, mutate_params=None) -> Path:
+    project = root / "project"
+    project.mkdir()
+    for name in COPIED:
+        source = REPO / name
+        if source.is_dir():
+            shutil.copytree(source, project / name, ignore=shutil.ignore_patterns("__pycache__"))
+        else:
+            shutil.copy(source, project / name)
+    if mutate_params is not None:
+        params = yaml.safe_load((project / "params.yaml").read_text())
+        mutate_params(params)
+        (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    subprocess.run(["git", "init", "-q"], cwd=project, check=True)
+    dvc(project, "init", "-q")
+    dvc(project, "config", "core.analytics", "false")
+    dvc(project, "config", "core.site_cache_dir", str(root / "site-cache"))
+    return project
+
+
+def small_grid(params: dict) -> None:
+    params["families"] = ["hopper-params"]
+    params["methods"] = ["focal", "catal"]
+
+
+def tree_hashes(directory: Path) -> dict[str, str]:
+    return {str(p.relative_to(directory)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(directory.rglob("*")) if p.is_file()}
+
+
+def test_smoke_pipeline_end_to_end(tmp_path):
+    project = make_project(tmp_path)
+    dvc(project, "repro")
+    results = project / "results" / "smoke"
+    report = (results / "REPORT.md").read_text()
+    assert "# Replication report: profile `smoke`" in report
+    for label in ("Offline PEARL", "FOCAL", "CORRO", "CSRO", "CATAL-ICR"):
+        assert label in report
+    assert "CATAL > CORRO on hopper ood" in report
+    for name in ("table1.md", "table1.tex", "table1.csv", "table2.md"):
+        assert (results / "tables" / name).exists()
+    assert (results / "statistics" / "stats.md").exists()
+    header = (results / "scores.csv").read_text().splitlines()[0]
+    assert header.startswith("method,family,setting,seed,task_id,episode,return") and "mujoco_version" in header
+    assert "Data and pipelines are up to date" in dvc(project, "repro").stdout
+
+
+def test_two_runs_from_clean_are_byte_identical_and_reruns_are_granular(tmp_path):
+    project = make_project(tmp_path, small_grid)
+    dvc(project, "repro")
+    first = tree_hashes(project / "results" / "smoke")
+    shutil.rmtree(project / "results" / "smoke")
+    dvc(project, "repro", "--force")
+    assert tree_hashes(project / "results" / "smoke") == first
+
+    params = yaml.safe_load((project / "params.yaml").read_text())
+    params["profiles"]["smoke"]["method_configs"]["focal"]["z_loss_weight"] = 5.0
+    (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    changed = json.loads(dvc(project, "status", "--json").stdout)
+    assert set(changed) == {"cell@hopper-params-focal"}, changed
+
+
+def test_a_malformed_params_file_stops_before_any_stage(tmp_path):
+    project = make_project(tmp_path, lambda p: p["profiles"]["smoke"]["metatrain"].update(meta_steps=-5))
+    result = subprocess.run([sys.executable, "-m", "benchmark", "use-profile", "smoke"], cwd=project,
+                            capture_output=True, text=True)
+    assert result.returncode == 2
+    assert "params.yaml: profiles.smoke.metatrain.meta_steps: must be at least 1 (got -5)" in result.stderr
+    assert not (project / "results").exists()
