@@ -128,7 +128,11 @@ stages:
       - results/${profile}/tables
       - results/${profile}/statistics
     params:
-      - profiles.${profile}
+      # What the report prints about the profile's sizes (method configs reach it through the scores).
+      - profiles.${profile}.seeds
+      - profiles.${profile}.splits
+      - profiles.${profile}.collect
+      - profiles.${profile}.metatrain
     outs:
       - results/${profile}/REPORT.md:
           cache: false
