@@ -9,7 +9,7 @@ export OMP_NUM_THREADS ?= 1
 export DVC_NO_ANALYTICS := 1
 export PATH := $(abspath $(BIN)):$(PATH)
 
-.PHONY: help install test bench replicate tasks rollouts collect cells table1 table2 stats report verify lock clean
+.PHONY: help install test bench replicate tasks rollouts collect cells table1 table2 stats figures fig2 fig3 fig4 fig5 fig6 disentanglement report verify lock clean
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | column -t -s "$$(printf '\t')"
@@ -53,17 +53,27 @@ stats: $(INSTALLED)  ## statistics of PROFILE (results/PROFILE/statistics/stats.
 	$(BIN)/python -m benchmark use-profile $(PROFILE)
 	$(BIN)/dvc repro statistics
 
+fig2 fig3 fig4 fig5 fig6: $(INSTALLED)  ## one figure of PROFILE (paper_figures/PROFILE/figN.png and .pdf)
+	$(BIN)/python -m benchmark use-profile $(PROFILE)
+	$(BIN)/dvc repro $@
+
+figures: fig2 fig3 fig4 fig5 fig6  ## every figure of PROFILE
+
+disentanglement: $(INSTALLED)  ## MIG / DCI / SAP of every method's codes, and the figures' claims measured
+	$(BIN)/python -m benchmark use-profile $(PROFILE)
+	$(BIN)/dvc repro disentanglement
+
 report: $(INSTALLED)  ## results/PROFILE/REPORT.md: the paper beside ours, claim by claim
 	$(BIN)/python -m benchmark use-profile $(PROFILE)
 	$(BIN)/dvc repro report
 
 verify: $(INSTALLED)  ## run the smoke profile twice from clean and compare the sha256 of every output file
 	$(BIN)/python -m benchmark use-profile smoke
-	rm -rf results/smoke && $(BIN)/dvc repro --force
-	find results/smoke -type f | sort | xargs sha256sum > .verify-first.sha256
-	rm -rf results/smoke && $(BIN)/dvc repro --force
-	find results/smoke -type f | sort | xargs sha256sum > .verify-second.sha256
-	diff .verify-first.sha256 .verify-second.sha256 && echo "verify: every file under results/smoke is identical"
+	rm -rf results/smoke paper_figures/smoke && $(BIN)/dvc repro --force
+	find results/smoke paper_figures/smoke -type f | sort | xargs sha256sum > .verify-first.sha256
+	rm -rf results/smoke paper_figures/smoke && $(BIN)/dvc repro --force
+	find results/smoke paper_figures/smoke -type f | sort | xargs sha256sum > .verify-second.sha256
+	diff .verify-first.sha256 .verify-second.sha256 && echo "verify: every file of the smoke profile is identical"
 	rm -f .verify-first.sha256 .verify-second.sha256
 
 bench: $(INSTALLED)  ## the pytest-benchmark suite; figures to .benchmarks/bench.json

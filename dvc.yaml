@@ -120,6 +120,73 @@ stages:
       - results/${profile}/statistics:
           cache: false
 
+  disentanglement:
+    cmd: python -m benchmark disentanglement --profile ${profile}
+    deps:
+      - benchmark/disentanglement.py
+      - benchmark/qualitative.py
+      - results/${profile}/runs
+      - results/${profile}/scores.csv
+    params:
+      - profiles.${profile}.seed
+    outs:
+      - results/${profile}/disentanglement.csv:
+          cache: false
+      - results/${profile}/figure_claims.csv:
+          cache: false
+
+  fig2:
+    cmd: python -m benchmark figure fig2 --profile ${profile}
+    deps:
+      - benchmark/figures.py
+      - results/${profile}/runs
+    outs:
+      - paper_figures/${profile}/fig2.png:
+          cache: false
+      - paper_figures/${profile}/fig2.pdf:
+          cache: false
+  fig3:
+    cmd: python -m benchmark figure fig3 --profile ${profile}
+    deps:
+      - benchmark/figures.py
+      - results/${profile}/scores.csv
+    outs:
+      - paper_figures/${profile}/fig3.png:
+          cache: false
+      - paper_figures/${profile}/fig3.pdf:
+          cache: false
+  fig4:
+    cmd: python -m benchmark figure fig4 --profile ${profile}
+    deps:
+      - benchmark/figures.py
+      - benchmark/training.py
+      - catal
+    outs:
+      - paper_figures/${profile}/fig4.png:
+          cache: false
+      - paper_figures/${profile}/fig4.pdf:
+          cache: false
+  fig5:
+    cmd: python -m benchmark figure fig5 --profile ${profile}
+    deps:
+      - benchmark/figures.py
+      - results/${profile}/curves.csv
+    outs:
+      - paper_figures/${profile}/fig5.png:
+          cache: false
+      - paper_figures/${profile}/fig5.pdf:
+          cache: false
+  fig6:
+    cmd: python -m benchmark figure fig6 --profile ${profile}
+    deps:
+      - benchmark/figures.py
+      - results/${profile}/runs
+    outs:
+      - paper_figures/${profile}/fig6.png:
+          cache: false
+      - paper_figures/${profile}/fig6.pdf:
+          cache: false
+
   report:
     cmd: python -m benchmark report --profile ${profile}
     deps:
@@ -127,6 +194,9 @@ stages:
       - benchmark/paper_data/published_tables.csv
       - results/${profile}/tables
       - results/${profile}/statistics
+      - results/${profile}/disentanglement.csv
+      - results/${profile}/figure_claims.csv
+      - paper_figures/${profile}
     params:
       # What the report prints about the profile's sizes (method configs reach it through the scores).
       - profiles.${profile}.seeds

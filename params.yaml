@@ -33,7 +33,7 @@ profiles:
       sac_steps: 400
       warmup_steps: 200
       n_trajectories: 2
-      batch_tasks: 8
+      batch_tasks: 4
       workers: 0
       torch_threads: 1
       sac: {hidden_sizes: [64, 64], batch_size: 64}

@@ -232,6 +232,63 @@ def cmd_statistics(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_codes(params, name: str, profile):
+    from benchmark.disentanglement import load_codes
+    from benchmark.runs import CODES_NAME, run_directory
+
+    return load_codes({(method, family, seed): run_directory(f"results/{name}/runs", family, method, seed) / CODES_NAME
+                       for method in params.methods for family in params.families for seed in range(profile.seeds)})
+
+
+def _episode_scores(name: str):
+    import pandas as pd
+
+    path = Path(f"results/{name}/scores.csv")
+    if not path.exists():
+        raise ConfigError("scores", "not found; run the aggregate stage first", source=str(path))
+    return pd.read_csv(path)
+
+
+def cmd_figure(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from benchmark import figures
+
+    params, name, profile = _profile(args)
+    out = Path(f"paper_figures/{name}")
+    if args.name == "fig2":
+        paths = figures.figure2(_run_codes(params, name, profile), out)
+    elif args.name == "fig3":
+        paths = figures.figure3(_episode_scores(name), out)
+    elif args.name == "fig4":
+        paths = figures.figure4(out)
+    elif args.name == "fig5":
+        curves = pd.read_csv(f"results/{name}/curves.csv").rename(columns={"setting": "set"})
+        paths = figures.figure5(curves, out)
+    else:
+        paths = figures.figure6(_run_codes(params, name, profile), out)
+    for path in paths:
+        print(path)
+    return 0
+
+
+def cmd_disentanglement(args: argparse.Namespace) -> int:
+    from benchmark.disentanglement import DisentanglementConfig, disentanglement_scores, write_disentanglement
+    from benchmark.io import csv_text
+    from benchmark.qualitative import claims_table, figure_claims
+
+    params, name, profile = _profile(args)
+    codes = _run_codes(params, name, profile)
+    root = Path(f"results/{name}")
+    write_disentanglement(disentanglement_scores(codes, DisentanglementConfig(seed=profile.seed)),
+                          root / "disentanglement.csv")
+    claims = claims_table(figure_claims(codes, _episode_scores(name), params.families), profile.seed)
+    atomic_write_text(root / "figure_claims.csv", csv_text(list(claims.columns), claims.itertuples(index=False)))
+    print(root / "disentanglement.csv")
+    print(root / "figure_claims.csv")
+    return 0
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     import pandas as pd
 
@@ -243,10 +300,12 @@ def cmd_report(args: argparse.Namespace) -> int:
     root = Path(f"results/{name}")
     tables = {spec: (root / "tables" / f"{spec}.md").read_text(encoding="utf-8") for spec in ("table1", "table2")}
     comparisons = pd.read_csv(root / "statistics" / "stats_comparisons.csv")
+    disentanglement = pd.read_csv(root / "disentanglement.csv", keep_default_na=False, na_values=["nan"])
+    figure_claims = pd.read_csv(root / "figure_claims.csv", keep_default_na=False, na_values=["nan"])
     versions = pd.read_csv(root / "scores.csv", nrows=1).filter(like="_version").iloc[0]
     versions = {k.removesuffix("_version"): str(v) for k, v in versions.items()} or library_versions()
     text = report_markdown(name, profile, params.families, params.methods, tables, comparisons, versions,
-                           SCORE_RULE)
+                           SCORE_RULE, disentanglement, figure_claims)
     atomic_write_text(root / "REPORT.md", text)
     print(root / "REPORT.md")
     return 0
@@ -374,9 +433,18 @@ def build_parser() -> argparse.ArgumentParser:
             ("aggregate", cmd_aggregate, "gather every run into results/<profile>/scores.csv and curves.csv"),
             ("tables", cmd_tables, "write Tables 1-2 (Markdown, LaTeX, CSV) to results/<profile>/tables/"),
             ("statistics", cmd_statistics, "write stats.md and its CSVs to results/<profile>/statistics/"),
+            ("disentanglement", cmd_disentanglement,
+             "write results/<profile>/disentanglement.csv (MIG, DCI, SAP) and figure_claims.csv"),
             ("report", cmd_report, "write results/<profile>/REPORT.md: the paper beside ours, claim by claim")):
         sub = with_profile(commands.add_parser(command, help=text, description=text[0].upper() + text[1:] + "."))
         sub.set_defaults(run=function)
+
+    sub = with_profile(commands.add_parser(
+        "figure", help="draw one of the paper's figures into paper_figures/<profile>/ (PNG and PDF)",
+        description="Draw Fig. 2 (task-code embeddings), 3 (returns vs number of varying factors), 4 (the "
+                    "framework, from the code), 5 (recombination learning curves) or 6 (t-SNE by mass)."))
+    sub.add_argument("name", choices=("fig2", "fig3", "fig4", "fig5", "fig6"), help="which figure")
+    sub.set_defaults(run=cmd_figure)
 
     sub = commands.add_parser("use-profile", help="select the profile that dvc repro runs",
                               description="Set the 'profile:' line of the params file.")

@@ -17,6 +17,13 @@ from pathlib import Path
 from typing import IO
 
 
+def _default_file_mode() -> int:
+    """The mode ``open`` would give a new file under the process's umask (mkstemp's is always 0600)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
 @contextlib.contextmanager
 def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO]:
     """Open a temporary sibling of ``path`` for writing; rename it onto ``path`` only if the block succeeds."""
@@ -31,6 +38,7 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO]:
             yield handle
             handle.flush()
             os.fsync(handle.fileno())
+        os.chmod(tmp_name, _default_file_mode())
         os.replace(tmp_name, target)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

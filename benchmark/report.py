@@ -89,7 +89,7 @@ def _paper_table_markdown(spec) -> str:
 
 def report_markdown(profile_name: str, profile: ProfileConfig, families: Sequence[str], methods: Sequence[str],
                     tables_markdown: Mapping[str, str], comparisons: pd.DataFrame, versions: Mapping[str, str],
-                    score_rule: str) -> str:
+                    score_rule: str, disentanglement: pd.DataFrame, figure_claims: pd.DataFrame) -> str:
     claims = claims_frame(comparisons)
     counts = claims["verdict"].value_counts() if len(claims) else pd.Series(dtype=int)
     splits, collect, meta = profile.splits, profile.collect, profile.metatrain
@@ -137,4 +137,38 @@ def report_markdown(profile_name: str, profile: ProfileConfig, families: Sequenc
                      f"{_p(r.p_holm)} | {r.n} | {r.verdict} |")
     lines += ["", "Per-family statistics, effect sizes, Mann-Whitney tests, IQM and probability of improvement "
               "across families: [statistics/stats.md](statistics/stats.md).", ""]
+    lines += _figures_section(profile_name, disentanglement, figure_claims)
     return "\n".join(lines)
+
+
+FIGURES = (
+    ("fig2", "Fig. 2: task-code embeddings on halfcheetah (CORRO vs CATAL under mass and friction variation; CORRO "
+             "under velocity-only and mass-only variation), coloured by the true factors"),
+    ("fig3", "Fig. 3: CATAL and CORRO returns on halfcheetah as the number of varying factors grows"),
+    ("fig4", "Fig. 4: the CATAL framework, drawn from the implementation's own stages and losses"),
+    ("fig5", "Fig. 5: learning curves in the recombination setting"),
+    ("fig6", "Fig. 6: t-SNE of CATAL's task codes for mass 0.5x / 1.0x / 1.5x"),
+)
+
+
+def _figures_section(profile_name: str, disentanglement: pd.DataFrame, figure_claims: pd.DataFrame) -> list[str]:
+    from benchmark.disentanglement import disentanglement_markdown, summarise_scores
+
+    lines = ["## Figures", ""]
+    for name, caption in FIGURES:
+        lines += [f"![{caption}](../../paper_figures/{profile_name}/{name}.png)", "", f"*{caption}.*", ""]
+    lines += ["## The figures' claims, measured", "",
+              "Each qualitative claim of the paper as a number per seed (see `benchmark/qualitative.py` for the "
+              "measures); verdict as above, without a multiplicity correction (one hypothesis each).", "",
+              "| figure | claim | measure | ours: difference [95 % CI] | p | seeds | verdict |",
+              "|---|---|---|---|---|---|---|"]
+    for r in figure_claims.itertuples(index=False):
+        lines.append(f"| {r.figure} | {r.claim} | {r.measure} | {_fmt(r.difference, 3)} "
+                     f"[{_fmt(r.ci_low, 3)}, {_fmt(r.ci_high, 3)}] | {_p(r.p)} | {r.n} | {r.verdict} |")
+    lines += ["", "## Disentanglement of the task codes", "",
+              "MIG, DCI (disentanglement, completeness, informativeness as test R²) and SAP of every method's "
+              "task codes against the true factors, on the recombination, ID and OOD test tasks pooled "
+              "(`benchmark/disentanglement.py` states the definitions). Compare methods within a family: with "
+              "few tasks even a perfect code scores well below 1 on MIG.", "",
+              disentanglement_markdown(summarise_scores(disentanglement)).rstrip(), ""]
+    return lines

@@ -235,7 +235,7 @@ def _mean_statistic(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
     return groups[0][0].mean(axis=-1)
 
 
-def _difference_statistic(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
+def difference_statistic(groups: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
     return groups[0][0].mean(axis=-1) - groups[1][0].mean(axis=-1)
 
 
@@ -442,7 +442,7 @@ def compare_to_reference(scores: pd.DataFrame, config: StatisticsConfig | None =
 def _compare(a: np.ndarray, b: np.ndarray, family: str, setting: str, method: str, other: str,
              config: StatisticsConfig) -> dict[str, object]:
     rng = _generator(config.seed, "difference", method, other, family, setting)
-    low, high = _interval(config, [[a], [b]], _difference_statistic, rng)
+    low, high = _interval(config, [[a], [b]], difference_statistic, rng)
     testable = len(a) >= 2 and len(b) >= 2
     if testable:
         welch = _quiet(stats.ttest_ind, a, b, equal_var=False)

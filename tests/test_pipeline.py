@@ -74,6 +74,10 @@ def test_smoke_pipeline_end_to_end(tmp_path):
     for name in ("table1.md", "table1.tex", "table1.csv", "table2.md"):
         assert (results / "tables" / name).exists()
     assert (results / "statistics" / "stats.md").exists()
+    for figure in ("fig2", "fig3", "fig4", "fig5", "fig6"):
+        for fmt in ("png", "pdf"):
+            assert (project / "paper_figures" / "smoke" / f"{figure}.{fmt}").stat().st_size > 0
+    assert "## The figures' claims, measured" in report and "## Disentanglement of the task codes" in report
     header = (results / "scores.csv").read_text().splitlines()[0]
     assert header.startswith("method,family,setting,seed,task_id,episode,return") and "mujoco_version" in header
     assert "Data and pipelines are up to date" in dvc(project, "repro").stdout
@@ -82,10 +86,11 @@ def test_smoke_pipeline_end_to_end(tmp_path):
 def test_two_runs_from_clean_are_byte_identical_and_reruns_are_granular(tmp_path):
     project = make_project(tmp_path, small_grid)
     dvc(project, "repro")
-    first = tree_hashes(project / "results" / "smoke")
+    first = tree_hashes(project / "results" / "smoke") | tree_hashes(project / "paper_figures" / "smoke")
     shutil.rmtree(project / "results" / "smoke")
+    shutil.rmtree(project / "paper_figures" / "smoke")
     dvc(project, "repro", "--force")
-    assert tree_hashes(project / "results" / "smoke") == first
+    assert tree_hashes(project / "results" / "smoke") | tree_hashes(project / "paper_figures" / "smoke") == first
 
     params = yaml.safe_load((project / "params.yaml").read_text())
     params["profiles"]["smoke"]["method_configs"]["focal"]["z_loss_weight"] = 5.0
