@@ -28,7 +28,7 @@ from benchmark import seeding
 from benchmark.config import ProbeConfig, SplitConfig
 from benchmark.errors import SplitError
 from benchmark.families import FamilySpec, Interval
-from benchmark.tasks import PROBE_PREFIX, TEST_SETS, TRAIN_SET, Task, make_task
+from benchmark.tasks import PROBE_PREFIX, TRAIN_SET, Task, make_task
 
 _MAX_REJECTIONS = 10_000
 

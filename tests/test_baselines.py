@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterator
 
 import pytest
 import torch
@@ -19,15 +18,6 @@ from benchmark.task_encoder import Phase, TransitionBatch
 
 OBS_DIM, ACTION_DIM = 3, 2
 
-
-@pytest.fixture(autouse=True, scope="module")
-def one_thread() -> Iterator[None]:
-    """One torch thread, as the pipeline runs (Makefile: OMP_NUM_THREADS=1). With more, tiny ops such as the
-    median search pay OpenMP start-up on every call and these tests run several times slower."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
 
 
 def _batch(n_tasks: int = 3, n_transitions: int = 5) -> TransitionBatch:

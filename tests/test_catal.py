@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterator
 
 import pytest
 import torch
@@ -18,15 +17,6 @@ from catal.method import CATAL, CATALConfig, LatentSplit, pair_partners
 
 OBS_DIM, ACTION_DIM = 3, 2
 
-
-@pytest.fixture(autouse=True, scope="module")
-def one_thread() -> Iterator[None]:
-    """One torch thread, as the pipeline runs (Makefile: OMP_NUM_THREADS=1). With more, tiny ops such as the
-    median search pay OpenMP start-up on every call and these tests run several times slower."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
 
 
 def naive_hsic(x: torch.Tensor, y: torch.Tensor, sigma_x: float, sigma_y: float) -> torch.Tensor:

@@ -6,7 +6,6 @@ from __future__ import annotations
 import dataclasses
 import io
 import math
-from collections.abc import Iterator
 from dataclasses import dataclass
 
 import pytest
@@ -30,15 +29,6 @@ from benchmark.task_encoder import (
 OBS_DIM, ACTION_DIM, N_TASKS, N_TRANSITIONS = 3, 2, 4, 8
 BUILTIN = ("catal", "catal-i", "catal-c", "catal-r", "catal-icr", "pearl", "focal", "corro", "csro")
 
-
-@pytest.fixture(autouse=True, scope="module")
-def one_thread() -> Iterator[None]:
-    """One torch thread, as the pipeline runs (Makefile: OMP_NUM_THREADS=1). With more, tiny ops such as the
-    median search pay OpenMP start-up on every call and these tests run several times slower."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
 
 
 def make_batch(seed: int = 0, n_tasks: int = N_TASKS, n_transitions: int = N_TRANSITIONS) -> TransitionBatch:

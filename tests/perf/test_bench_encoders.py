@@ -8,7 +8,6 @@ HalfCheetah's sizes (17-d obs, 6-d actions) and every method's registered defaul
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 
 import pytest
 import torch
@@ -18,27 +17,12 @@ from benchmark.task_encoder import TransitionBatch
 from catal.hsic import independence_loss
 
 OBS_DIM, ACTION_DIM, N_TASKS, N_TRANSITIONS = 17, 6, 16, 64
-PEAK_FIXTURES = ("matmul_peak", "matmul_peak_gflops", "single_thread_matmul_peak")
-
-
-@pytest.fixture(scope="module", autouse=True)
-def one_thread() -> Iterator[None]:
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
 
 
 @pytest.fixture
-def record_peak(request: pytest.FixtureRequest, benchmark: object) -> None:
-    """Attach the single-thread matmul peak to the benchmark's extra_info when tests/perf/conftest.py offers it."""
-    for name in PEAK_FIXTURES:
-        try:
-            peak = request.getfixturevalue(name)
-        except pytest.FixtureLookupError:
-            continue
-        benchmark.extra_info["matmul_peak"] = peak  # type: ignore[attr-defined]
-        return
+def record_peak(matmul_peak: float, benchmark: object) -> None:
+    """Attach the single-thread matmul peak of this session (tests/perf/conftest.py) to the case's extra_info."""
+    benchmark.extra_info["matmul_peak"] = matmul_peak  # type: ignore[attr-defined]
 
 
 @pytest.mark.parametrize("d", [8, 16])
