@@ -23,6 +23,7 @@ stages:
       cmd: python -m benchmark rollout --profile ${profile} --family ${item}
         --out results/${profile}/random_rollouts/${item}.csv
       deps:
+        - benchmark/dm_control_env.py
         - benchmark/envs.py
         - benchmark/rollout.py
         - results/${profile}/tasks/${item}.csv
@@ -39,6 +40,7 @@ stages:
       deps:
         - benchmark/collect.py
         - benchmark/datasets.py
+        - benchmark/dm_control_env.py
         - benchmark/envs.py
         - benchmark/sac.py
         - benchmark/sac_training.py
@@ -62,6 +64,8 @@ stages:
     cmd: python -m benchmark run-cell --profile ${profile} --family ${item.family} --method ${item.method}
     deps:
       - benchmark/brac.py
+      - benchmark/dm_control_env.py
+      - benchmark/envs.py
       - benchmark/evaluation.py
       - benchmark/grid.py
       - benchmark/meta_batches.py

@@ -2,8 +2,9 @@
 # `make replicate PROFILE=mini` switches it. Every size of every stage lives here.
 profile: smoke
 
-# The task families the pipeline runs (in every profile).
-families: [halfcheetah-vel, ant-dir, hopper-params, walker-params]
+# The task families the pipeline runs (in every profile). cheetah-run-params (dm_control) is an extra beyond
+# the paper's four; it appears as an extra column of the tables.
+families: [halfcheetah-vel, ant-dir, hopper-params, walker-params, cheetah-run-params]
 # The methods of the grid (registry names, benchmark/methods.py): Table 1's five and Table 2's ablations.
 methods: [pearl, focal, corro, csro, catal, catal-i, catal-c, catal-r, catal-icr]
 

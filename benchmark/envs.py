@@ -1,7 +1,9 @@
-"""Task-conditioned environments: ``make_env(task)`` builds a gymnasium v5 MuJoCo environment for one task.
+"""Task-conditioned environments: ``make_env(task)`` builds a gymnasium MuJoCo environment for one task.
 
-The task's physics factors multiply the default model arrays right after ``gymnasium.make`` (a fresh model
-every time, so multipliers never compound), then ``mujoco.mj_setConst`` recomputes the derived constants
+The family's ``backend`` says how: ``gymnasium.make`` of a v5 environment, or a DeepMind Control Suite task
+through the gymnasium adapter `benchmark.dm_control_env.DmControlEnv` (imported only when such a family is
+built). The task's physics factors multiply the default model arrays right after the environment is built (a
+fresh model every time, so multipliers never compound), then ``mujoco.mj_setConst`` recomputes the derived constants
 (subtree masses, the solver's inverse weights) that MuJoCo otherwise keeps from the default model. The
 family's reward replaces the environment's, and every episode is cut at `HORIZON` steps.
 """
@@ -43,7 +45,10 @@ def target_direction_reward(factors: Mapping[str, float], action: np.ndarray, in
 
 def environment_reward(factors: Mapping[str, float], action: np.ndarray, info: Mapping[str, Any],
                        env_reward: float) -> float:
-    """Hopper / Walker: the v5 reward unchanged, ``v_x + 1 (alive) - 1e-3 ||a||^2``."""
+    """The environment's reward unchanged.
+
+    Hopper / Walker v5: ``v_x + 1 (alive) - 1e-3 ||a||^2``; dm_control cheetah-run: ``min(max(v_x, 0) / 10, 1)``.
+    """
     return float(env_reward)
 
 
@@ -74,7 +79,11 @@ class TaskEnv(gym.Wrapper):
 
 
 def apply_physics(model: mujoco.MjModel, data: mujoco.MjData, family: FamilySpec, factors: Mapping[str, float]) -> None:
-    """Multiply the model arrays named by the family's physics factors, then recompute derived constants."""
+    """Multiply the model arrays named by the family's physics factors, then recompute derived constants.
+
+    ``model`` / ``data`` are the raw mujoco structs (for dm_control, ``physics.model.ptr`` / ``physics.data.ptr``).
+    Call it before the first reset: ``mj_setConst`` leaves ``data`` at the model's reference configuration.
+    """
     for spec in family.factors:
         if spec.kind != "physics":
             continue
@@ -93,7 +102,14 @@ def make_env(task: Task, horizon: int = HORIZON) -> TaskEnv:
     Seed the action space separately (``env.action_space.seed``) when sampling random actions.
     """
     family = task.spec
-    env = gym.make(family.env_id, max_episode_steps=horizon, disable_env_checker=True, **family.env_kwargs)
+    if family.backend == "dm_control":
+        from benchmark.dm_control_env import DmControlEnv  # dm_control is imported only for its families
+
+        # The wrappers gym.make adds (its env checker is disabled for every family anyway).
+        env = gym.wrappers.TimeLimit(gym.wrappers.OrderEnforcing(DmControlEnv(family.env_id, **family.env_kwargs)),
+                                     max_episode_steps=horizon)
+    else:
+        env = gym.make(family.env_id, max_episode_steps=horizon, disable_env_checker=True, **family.env_kwargs)
     base = env.unwrapped
     apply_physics(base.model, base.data, family, task.factors)
     return TaskEnv(env, task)

@@ -96,16 +96,20 @@ class FactorSpec:
 
 @dataclass(frozen=True)
 class FamilySpec:
-    """A multi-task benchmark: one gymnasium environment and the factors that vary between its tasks.
+    """A multi-task benchmark: one MuJoCo environment and the factors that vary between its tasks.
 
     Attributes:
         name: identifier used on the command line and in manifests (``halfcheetah-vel``).
-        short_name: the column name the paper's tables use (``halfcheetah``).
-        env_id: the gymnasium v5 environment the tasks are built on.
+        short_name: the column name the paper's tables use (``halfcheetah``); other families add columns.
+        env_id: the environment the tasks are built on: a gymnasium v5 id (``HalfCheetah-v5``), or for the
+            ``dm_control`` backend a suite ``domain:task`` (``cheetah:run``).
         reward: key into `benchmark.envs.REWARDS`, the family's reward function.
         factors: the causal factors, in manifest column order.
-        env_kwargs: extra keyword arguments for ``gymnasium.make``.
+        env_kwargs: extra keyword arguments for ``gymnasium.make``, or for ``dm_control`` the suite's
+            ``environment_kwargs`` (``n_sub_steps``).
         description: one line for ``--help`` and tables.
+        backend: what builds the environment: ``gymnasium.make``, or the DeepMind Control Suite through the
+            gymnasium adapter `benchmark.dm_control_env.DmControlEnv`. Both expose the same ``make_env`` contract.
     """
 
     name: str
@@ -115,6 +119,7 @@ class FamilySpec:
     factors: tuple[FactorSpec, ...]
     env_kwargs: dict[str, object] = field(default_factory=dict)
     description: str = ""
+    backend: Literal["gymnasium", "dm_control"] = "gymnasium"
 
     @property
     def factor_names(self) -> tuple[str, ...]:
@@ -203,6 +208,22 @@ FAMILIES: dict[str, FamilySpec] = {
             reward="environment",
             factors=(MASS, DAMPING, FRICTION, INERTIA),
             description="walk forward as fast as possible under varied physics",
+        ),
+        FamilySpec(
+            name="cheetah-run-params",
+            short_name="dmc-cheetah",
+            env_id="cheetah:run",
+            # dm_control's cheetah-run: reward min(v / 10 m/s, 1) for the torso's forward (centre-of-mass) velocity,
+            # no termination. Its physics timestep and default control timestep are 0.01 s (1000 steps = the
+            # suite's 10 s episode). We hold each action for 5 physics steps (dm_control's own n_sub_steps, the
+            # counterpart of HalfCheetah-v5's frame_skip 5): one env step is 0.05 s, so HORIZON = 200 env steps
+            # is 10 s of simulated time, the suite's episode and HalfCheetah-v5's 200 steps alike. The reward is
+            # dm_control's for the control step (read after its 5 physics steps), not a sum over them.
+            env_kwargs={"n_sub_steps": 5},
+            reward="environment",
+            factors=(MASS, DAMPING, FRICTION),
+            description="DeepMind Control Suite cheetah-run under varied physics (beyond the paper)",
+            backend="dm_control",
         ),
     )
 }

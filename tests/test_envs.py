@@ -140,18 +140,31 @@ def test_same_seed_and_actions_give_bit_identical_episodes(family):
     assert rewards_a.tobytes() == rewards_b.tobytes()
 
 
-@pytest.mark.parametrize("family,obs_dim", [("halfcheetah-vel", 17), ("ant-dir", 27), ("hopper-params", 11),
-                                            ("walker-params", 17)])
-def test_observation_sizes_and_task_exposed(family, obs_dim):
+OBS_DIMS = {"halfcheetah-vel": 17, "ant-dir": 27, "hopper-params": 11, "walker-params": 17,
+            "cheetah-run-params": 17}  # dm_control cheetah: position 8 (qpos without x) + velocity 9
+
+
+@pytest.mark.parametrize("family", FAMILY_NAMES)
+def test_spaces_and_task_exposed(family):
     task = task_with(family)
     env = make_env(task)
-    obs, _ = env.reset(seed=0)
-    assert obs.shape == (obs_dim,)
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (OBS_DIMS[family],) and obs.dtype == np.float64
+    assert env.observation_space.shape == obs.shape
+    space = env.action_space
+    assert space.dtype == np.float32 and space.shape[0] == env.unwrapped.model.nu  # gymnasium's MuJoCo convention
+    assert (space.low < space.high).all()
+    obs, reward, terminated, truncated, info = env.step(space.sample())
+    assert obs.shape == (OBS_DIMS[family],) and isinstance(reward, float)
+    assert isinstance(terminated, bool) and isinstance(truncated, bool)
+    assert math.isfinite(info["x_velocity"]) and math.isfinite(info["env_reward"])
     assert env.get_wrapper_attr("task") is task
+    assert env.render_mode is None  # rendering is off by default
 
 
-def test_episodes_are_cut_at_the_horizon():
-    env = make_env(task_with("halfcheetah-vel"))  # HalfCheetah never terminates, so truncation is the horizon
+@pytest.mark.parametrize("family", ["halfcheetah-vel", "cheetah-run-params"])
+def test_episodes_are_cut_at_the_horizon(family):
+    env = make_env(task_with(family))  # neither cheetah ever terminates, so truncation is the horizon
     env.reset(seed=0)
     env.action_space.seed(0)
     for step in range(1, HORIZON + 1):

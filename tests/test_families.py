@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import math
+import re
 
 import mujoco
-import gymnasium as gym
 import pytest
 
-from benchmark.families import FAMILIES, get_family
+from benchmark.envs import make_env
 from benchmark.errors import ConfigError
+from benchmark.families import FAMILIES, get_family
+from benchmark.tasks import make_task
 
 FAMILY_NAMES = sorted(FAMILIES)
 
@@ -29,7 +31,7 @@ def test_ranges_are_coherent(name):
 @pytest.mark.parametrize("name", FAMILY_NAMES)
 def test_physics_factors_name_real_model_fields(name):
     spec = FAMILIES[name]
-    env = gym.make(spec.env_id, disable_env_checker=True, **spec.env_kwargs)
+    env = make_env(make_task(name, "train", 0, spec.defaults()))  # whichever backend builds the family
     model = env.unwrapped.model
     assert isinstance(model, mujoco.MjModel)
     for factor in spec.factors:
@@ -56,7 +58,7 @@ def test_design_ranges():
 
 
 def test_unknown_family_and_factor_errors_list_allowed_values():
-    with pytest.raises(ConfigError, match="unknown family.*allowed: ant-dir, halfcheetah-vel"):
+    with pytest.raises(ConfigError, match="unknown family.*allowed: " + re.escape(", ".join(sorted(FAMILIES)))):
         get_family("cheetah")
     with pytest.raises(ConfigError, match="no factor 'damping'.*allowed: velocity, mass, friction"):
         get_family("halfcheetah-vel").factor("damping")
