@@ -9,7 +9,7 @@ export OMP_NUM_THREADS ?= 1
 export DVC_NO_ANALYTICS := 1
 export PATH := $(abspath $(BIN)):$(PATH)
 
-.PHONY: help install test bench replicate tasks rollouts collect cells table1 table2 stats figures fig2 fig3 fig4 fig5 fig6 disentanglement report verify lock clean
+.PHONY: help install install-ray test bench replicate tasks rollouts collect cells table1 table2 stats figures fig2 fig3 fig4 fig5 fig6 disentanglement report verify lock clean
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | column -t -s "$$(printf '\t')"
@@ -22,7 +22,14 @@ $(INSTALLED): requirements.lock pyproject.toml
 
 install: $(INSTALLED)  ## create .venv from requirements.lock and install the suite into it
 
-test: $(INSTALLED)  ## run the test suite (about N minutes on 2 cores)
+RAY_INSTALLED := $(VENV)/.ray-installed
+$(RAY_INSTALLED): $(INSTALLED) requirements-ray.lock
+	$(BIN)/pip install --quiet --disable-pip-version-check -r requirements.lock -r requirements-ray.lock
+	touch $@
+
+install-ray: $(RAY_INSTALLED)  ## add the optional Ray executor (requirements-ray.lock) to .venv
+
+test: $(RAY_INSTALLED)  ## run the test suite, Ray's two-node cluster tests included
 	$(BIN)/python -m pytest -n 2 -q tests
 
 replicate: $(INSTALLED)  ## run the whole pipeline for PROFILE (smoke | mini | paper; default smoke)

@@ -16,6 +16,7 @@ from benchmark import __version__
 from benchmark.config import Params, ProfileConfig, load_params
 from benchmark.console import format_table
 from benchmark.errors import CatalBenchError, ConfigError
+from benchmark.executors import add_executor_arguments
 from benchmark.families import FAMILIES, HORIZON, get_family
 from benchmark.io import atomic_write_text
 from benchmark.tasks import PROBE_PREFIX, TEST_SETS, TRAIN_SET, Task, check_set_name, read_manifest, write_manifest
@@ -104,19 +105,21 @@ def cmd_collect(args: argparse.Namespace) -> int:
     import dataclasses
 
     from benchmark.collect import collect
+    from benchmark.executors import executor_from_args
 
     params, name, profile = _profile(args)
     tasks_dir = Path(args.tasks_dir or f"results/{name}/tasks")
     config = profile.collect
     if args.workers is not None:
         config = dataclasses.replace(config, workers=args.workers)
-    for family in args.family or params.families:
-        tasks = read_manifest(_manifest_path(tasks_dir, family))
-        store = Path(args.store_dir or f"results/{name}/datasets") / family
-        manifest = collect(tasks, config, profile.seed, store)
-        returns = [entry["mean_return"] for entry in manifest["tasks"].values()]
-        print(f"{store}: {len(manifest['tasks'])} task datasets, mean trajectory return "
-              f"{sum(returns) / len(returns):.1f}")
+    with executor_from_args(args, config.workers) as executor:
+        for family in args.family or params.families:
+            tasks = read_manifest(_manifest_path(tasks_dir, family))
+            store = Path(args.store_dir or f"results/{name}/datasets") / family
+            manifest = collect(tasks, config, profile.seed, store, executor=executor)
+            returns = [entry["mean_return"] for entry in manifest["tasks"].values()]
+            print(f"{store}: {len(manifest['tasks'])} task datasets, mean trajectory return "
+                  f"{sum(returns) / len(returns):.1f}")
     return 0
 
 
@@ -163,15 +166,17 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_run_cell(args: argparse.Namespace) -> int:
-    from benchmark.grid import LocalExecutor, cell_specs, run_one
+    from benchmark.executors import executor_from_args
+    from benchmark.grid import cell_specs, run_one
 
     params, name, profile = _profile(args)
     if args.method not in params.methods:
         raise ConfigError("--method", "not a method of the grid (params.yaml 'methods')", got=args.method,
                           allowed=params.methods)
     specs = cell_specs(params, name, args.family, args.method)
-    for run_dir in LocalExecutor(args.workers if args.workers is not None else profile.workers).map(run_one, specs):
-        print(f"{run_dir}: trained and evaluated")
+    with executor_from_args(args, profile.workers) as executor:
+        for run_dir in executor.map(run_one, specs):
+            print(f"{run_dir}: trained and evaluated")
     return 0
 
 
@@ -389,7 +394,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_argument("--store-dir", help="dataset root; one store per family below it "
                                          "(default: results/<profile>/datasets)")
     sub.add_argument("--family", action="append", help="only this family (repeatable; default: every family)")
-    sub.add_argument("--workers", type=int, help="parallel processes (default: the profile's; 0 = one per core)")
+    add_executor_arguments(sub)
     sub.set_defaults(run=cmd_collect)
 
     def with_run(sub: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -426,7 +431,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "every seed of the profile, seeds in parallel processes. Finished runs are not retrained."))
     sub.add_argument("--method", required=True, help="a method of params.yaml's 'methods'")
     sub.add_argument("--family", required=True, help=f"one of: {', '.join(FAMILIES)}")
-    sub.add_argument("--workers", type=int, help="parallel processes (default: the profile's; 0 = one per core)")
+    add_executor_arguments(sub)
     sub.set_defaults(run=cmd_run_cell)
 
     for command, function, text in (

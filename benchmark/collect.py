@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import multiprocessing
 import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -36,6 +35,8 @@ from benchmark.datasets import (
     write_task_dataset,
 )
 from benchmark.errors import ConfigError
+from benchmark.executors import Executor, LocalExecutor
+from benchmark.io import remove_interrupted_writes
 from benchmark.progress import progress_bar
 from benchmark.provenance import library_versions
 from benchmark.tasks import Task
@@ -133,8 +134,12 @@ def finished_tasks(store: str | os.PathLike[str], config: CollectConfig, tasks: 
 
 
 def collect(tasks: Sequence[Task], config: CollectConfig, seed: int, store: str | os.PathLike[str],
-            log: Callable[[str], None] = print) -> dict[str, Any]:
-    """Collect every task's dataset into ``store``, resuming a previous run; return the final manifest."""
+            log: Callable[[str], None] = print, executor: Executor | None = None) -> dict[str, Any]:
+    """Collect every task's dataset into ``store``, resuming a previous run; return the final manifest.
+
+    Batches run on ``executor`` (default: a local pool of ``config.workers`` processes); a batch whose worker
+    died is simply run again, since it writes the same bytes.
+    """
     store = str(store)
     Path(store).mkdir(parents=True, exist_ok=True)
     manifest = read_store_manifest(store)
@@ -150,35 +155,31 @@ def collect(tasks: Sequence[Task], config: CollectConfig, seed: int, store: str 
     write_store_manifest(store, _sorted_manifest(manifest))
     if not jobs:
         return manifest
-    workers = min(config.workers or os.cpu_count() or 1, len(jobs))
-    with progress_bar(total=len(tasks), initial=len(done), desc="tasks collected", unit="task",
-                      position=0) as overall:
-        if workers == 1:
-            results = (run_job(job, position=1) for job in jobs)
-            pool = None
-        else:
-            # Spawned (not forked) workers: torch's thread pools do not survive a fork reliably.
-            pool = multiprocessing.get_context("spawn").Pool(workers)
-            results = pool.imap_unordered(_run_job_in_worker,
-                                          [(job, 1 + job.index % workers) for job in jobs])
-        try:
-            for entries in results:
+    own_executor = executor is None
+    executor = executor or LocalExecutor(config.workers)
+    try:
+        with progress_bar(total=len(tasks), initial=len(done), desc="tasks collected", unit="task",
+                          position=0) as overall:
+            slots = max(1, getattr(executor, "workers", 1))
+            for _, entries in executor.imap_unordered(_run_job_in_worker,
+                                                      [(job, 1 + job.index % slots) for job in jobs]):
                 manifest["tasks"].update(entries)
                 write_store_manifest(store, _sorted_manifest(manifest))
                 overall.update(len(set(entries) - done))
-        finally:
-            if pool is not None:
-                pool.terminate()
-                pool.join()
+    finally:
+        if own_executor:
+            executor.close()
     return manifest
 
 
 def _remove_unlisted_files(store: str, manifest: Mapping[str, Any]) -> None:
-    """Delete data files the manifest does not vouch for (stale tasks, or a batch killed mid-way)."""
+    """Delete data files the manifest does not vouch for (stale tasks, or a batch killed mid-way), and the
+    temporary files of writes that a kill interrupted."""
     listed = {entry["file"] for entry in manifest["tasks"].values()}
     for path in Path(store).glob("*.npz"):
         if path.name not in listed:
             path.unlink()
+    remove_interrupted_writes(store)
 
 
 def _sorted_manifest(manifest: Mapping[str, Any]) -> dict[str, Any]:

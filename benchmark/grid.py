@@ -1,16 +1,14 @@
-"""Grid cells and the executor that runs them.
+"""Grid cells: what one cell's runs are, and how one run is done.
 
 A cell is one method on one family; it trains and evaluates every seed of the profile (a DVC stage per
-cell, so a changed method parameter reruns only that method's cells). Seeds of a cell run in parallel
-processes of the local pool, one torch thread each; a run whose finished checkpoint matches its
-configuration is not retrained, so a killed cell resumes where it stopped.
+cell, so a changed method parameter reruns only that method's cells). Seeds of a cell are independent units
+for an executor (`benchmark.executors`: the local process pool, one torch thread per worker, or Ray); a run
+whose finished checkpoint matches its configuration is not retrained, so a killed cell resumes where it
+stopped, and a unit whose worker died can simply run again.
 """
 
 from __future__ import annotations
 
-import multiprocessing
-import os
-from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -56,20 +54,6 @@ def run_one(spec: RunSpec) -> str:
     trainer.train()
     evaluate_run(trainer, tasks, store)
     return str(run_dir)
-
-
-class LocalExecutor:
-    """Runs independent runs in a pool of spawned processes (or inline with one worker)."""
-
-    def __init__(self, workers: int = 0) -> None:
-        self.workers = workers or os.cpu_count() or 1
-
-    def map(self, function: Callable[[RunSpec], str], specs: Sequence[RunSpec]) -> list[str]:
-        if self.workers == 1 or len(specs) == 1:
-            return [function(spec) for spec in specs]
-        # Spawned, not forked: torch's thread pools do not survive a fork reliably.
-        with multiprocessing.get_context("spawn").Pool(min(self.workers, len(specs))) as pool:
-            return pool.map(function, specs, chunksize=1)
 
 
 def cell_specs(params: Params, profile_name: str, family: str, method: str) -> list[RunSpec]:

@@ -46,6 +46,19 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO]:
         raise
 
 
+def remove_interrupted_writes(directory: str | os.PathLike[str]) -> list[Path]:
+    """Delete the temporary files that `atomic_open` leaves when a process is killed mid-write.
+
+    Resuming code calls this on the directories it writes to, so that a killed run leaves no trace in its
+    outputs (nor in what DVC hashes).
+    """
+    removed = []
+    for path in Path(directory).glob(".*.tmp"):
+        path.unlink(missing_ok=True)
+        removed.append(path)
+    return removed
+
+
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
     """Write ``text`` to ``path`` atomically (UTF-8, "\\n" line ends)."""
     with atomic_open(path, "w") as handle:

@@ -36,7 +36,7 @@ from benchmark import seeding
 from benchmark.brac import BRAC, BRACConfig
 from benchmark.errors import TrainingDivergedError
 from benchmark.evaluation import Evaluator
-from benchmark.io import atomic_open, atomic_write_text, csv_text
+from benchmark.io import atomic_open, atomic_write_text, csv_text, remove_interrupted_writes
 from benchmark.meta_batches import MultiTaskData
 from benchmark.task_encoder import Objective, Phase, TaskEncoder
 
@@ -264,6 +264,8 @@ class MetaTrainer:
 
     def try_resume(self, log: Callable[[str], None] = print) -> bool:
         """Load the run directory's checkpoint if it belongs to this run; return whether it did."""
+        if self.run_dir.exists():
+            remove_interrupted_writes(self.run_dir)
         path = self.run_dir / CHECKPOINT_NAME
         if not path.exists():
             return False
