@@ -41,16 +41,16 @@ profiles:
     seeds: 1
     curve_sets: [recombination, id, ood]
     metatrain:
-      pretrain_steps: 30
-      behaviour_steps: 30
-      meta_steps: 60
+      pretrain_steps: 20
+      behaviour_steps: 20
+      meta_steps: 40
       meta_batch_tasks: 4
       context_size: 32
       batch_per_task: 16
-      eval_every: 30
+      eval_every: 20
       eval_episodes: 1
       score_last_k: 2
-      checkpoint_every: 30
+      checkpoint_every: 20
       log_every: 10
       torch_threads: 1
       brac: {hidden_sizes: [64, 64]}
@@ -64,7 +64,7 @@ profiles:
       pearl: {hidden_sizes: [64, 64]}
       focal: {hidden_sizes: [64, 64]}
       csro: {hidden_sizes: [64, 64], club_hidden_sizes: [64, 64]}
-      corro: {generator_steps: 30}
+      corro: {generator_steps: 20}
 
   mini:
     seed: 0

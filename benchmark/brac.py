@@ -30,6 +30,7 @@ from torch import Tensor, nn
 
 from benchmark.errors import ConfigError
 from benchmark.networks import mlp
+from benchmark.optim import Adam
 from benchmark.sac import squashed_gaussian_sample
 
 _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
@@ -201,9 +202,9 @@ class BRAC(nn.Module):
                                             config.log_std_max)
         self.log_alpha = nn.Parameter(torch.tensor(math.log(config.alpha) if config.alpha > 0 else 0.0),
                                       requires_grad=config.dual_alpha)
-        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=config.actor_learning_rate)
-        self.behaviour_optimizer = torch.optim.Adam(self.behaviour.parameters(), lr=config.behaviour_learning_rate)
-        self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=config.alpha_learning_rate)
+        self.actor_optimizer = Adam(self.actor.parameters(), lr=config.actor_learning_rate)
+        self.behaviour_optimizer = Adam(self.behaviour.parameters(), lr=config.behaviour_learning_rate)
+        self.alpha_optimizer = Adam([self.log_alpha], lr=config.alpha_learning_rate)
 
     @property
     def alpha(self) -> Tensor:

@@ -40,12 +40,22 @@ class EvaluationResult:
 
 
 class Evaluator:
-    """Evaluates a policy on a fixed list of tasks; environments and context choices are built once."""
+    """Evaluates a policy on a fixed list of tasks; environments and context choices are built once.
 
-    def __init__(self, data: MultiTaskData, episodes: int, seed: int) -> None:
+    ``env_cache`` ((task id, episode) -> environment) lets several evaluators of one run share environments:
+    building one costs 20-150 ms, and each episode starts from its own seeded reset anyway.
+    """
+
+    def __init__(self, data: MultiTaskData, episodes: int, seed: int,
+                 env_cache: dict[tuple[str, int], object] | None = None) -> None:
         self.data = data
         self.slots: list[tuple[int, int]] = [(row, e) for row in range(data.n_tasks) for e in range(episodes)]
-        self.envs = [make_env(data.tasks[row]) for row, _ in self.slots]
+        cache = {} if env_cache is None else env_cache
+        for row, e in self.slots:
+            key = (data.tasks[row].task_id, e)
+            if key not in cache:
+                cache[key] = make_env(data.tasks[row])
+        self.envs = [cache[(data.tasks[row].task_id, e)] for row, e in self.slots]
         self.reset_seeds = [seeding.int_seed(seed, "eval", data.tasks[row].task_id, e, "reset")
                             for row, e in self.slots]
         self.context_choice = [
@@ -86,10 +96,6 @@ class Evaluator:
         episodes = [EpisodeReturn(self.data.tasks[row].task_id, self.data.tasks[row].set, e, float(ret), int(n))
                     for (row, e), ret, n in zip(self.slots, returns, lengths, strict=True)]
         return EvaluationResult(episodes, codes.numpy())
-
-    def close(self) -> None:
-        for env in self.envs:
-            env.close()
 
 
 def mean_return(episodes: Sequence[EpisodeReturn]) -> float:

@@ -470,7 +470,8 @@ def normalisation_references(scores: pd.DataFrame, normalisation: Normalisation)
     """Per family the ``offset`` and ``scale`` of `Normalisation` (``normalised = (score − offset) / scale``).
 
     Raises:
-        ConfigError: a given ``high`` is below the family's ``low``.
+        ConfigError: a given ``high`` is below the family's ``low``. (An *observed* high below a given low, when
+        every run is worse than the random policy, is not an error: the scale is then ``low − high``.)
     """
     frame = validate_run_scores(scores)
     rows = []
@@ -482,11 +483,14 @@ def normalisation_references(scores: pd.DataFrame, normalisation: Normalisation)
             offset, scale = float(values.mean()), float(values.std(ddof=0))
         else:
             offset = float((normalisation.low or {}).get(family, values.min()))
-            high = float((normalisation.high or {}).get(family, values.max()))
-            if high < offset:
+            given_high = (normalisation.high or {}).get(family)
+            if given_high is not None and given_high < offset:
                 raise ConfigError(f"normalisation.high.{family}", f"must not be below low ({offset:g})",
-                                  got=high)
-            scale = high - offset
+                                  got=given_high)
+            # An observed high below a given low means every run scored below the random policy: the scale
+            # then spans [best run, random], so every normalised score is <= 0 and the ordering is kept.
+            high = float(given_high) if given_high is not None else float(values.max())
+            scale = abs(high - offset)
         rows.append({"family": family, "kind": normalisation.kind, "offset": offset,
                      "scale": scale if scale > 0 else 1.0})
     return pd.DataFrame(rows, columns=list(NORMALISATION_COLUMNS))

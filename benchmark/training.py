@@ -38,6 +38,7 @@ from benchmark.errors import TrainingDivergedError
 from benchmark.evaluation import Evaluator
 from benchmark.io import atomic_open, atomic_write_text, csv_text, remove_interrupted_writes
 from benchmark.meta_batches import MultiTaskData
+from benchmark.optim import Adam
 from benchmark.task_encoder import Objective, Phase, TaskEncoder
 
 CHECKPOINT_NAME = "checkpoint.pt"
@@ -126,14 +127,16 @@ class MetaTrainer:
         self.rng = seeding.rng(seed, "batches")
         self.objectives = {o.name: o for o in encoder.objectives()}
         self.objective_optimizers = {
-            o.name: torch.optim.Adam(o.parameters, lr=o.learning_rate)
+            o.name: Adam(o.parameters, lr=o.learning_rate)
             for o in encoder.objectives() if o.phase in (Phase.GENERATOR, Phase.ENCODER)}
         self.meta_objectives = list(encoder.objectives_in(Phase.META_TRAINING))
-        self.critic_optimizer = torch.optim.Adam(self._critic_param_groups())
+        self.critic_optimizer = Adam(self._critic_param_groups())
         self.iteration = 0
         self.loss_rows: list[tuple[int, str, str, float]] = []
         self.curve_rows: list[tuple[int, str, str, int, float, int]] = []
         self._evaluator: Evaluator | None = None
+        self.env_cache: dict = {}
+        """Environments of the run's evaluations, shared with the final one (`benchmark.runs.evaluate_run`)."""
         self._pretraining_mode: bool | None = None
 
     # ------------------------------------------------------------------------------------------- plumbing
@@ -236,7 +239,7 @@ class MetaTrainer:
 
     def _evaluate_curve(self, meta_step: int) -> None:
         if self._evaluator is None:
-            self._evaluator = Evaluator(self.curve_data, self.config.eval_episodes, self.eval_seed)
+            self._evaluator = Evaluator(self.curve_data, self.config.eval_episodes, self.eval_seed, self.env_cache)
         result = self._evaluator.run(self.encoder, self.brac)
         self.curve_rows += [(meta_step, e.set, e.task_id, e.episode, e.episode_return, e.length)
                             for e in result.episodes]
@@ -319,8 +322,6 @@ class MetaTrainer:
         atomic_write_text(self.run_dir / RUN_NAME, json.dumps(
             {"identity": self.identity, "iterations": self.total_iterations,
              "phases": [asdict(s) for s in self.schedule]}, indent=1, sort_keys=True) + "\n")
-        if self._evaluator is not None:
-            self._evaluator.close()
 
 
 

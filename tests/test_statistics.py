@@ -289,3 +289,13 @@ def test_csv_format_is_fixed_and_reads_back() -> None:
     assert first_row[:4] == ["halfcheetah-vel", "id", "catal", "pearl"] and "nan" in first_row
     back = pd.read_csv(pd.io.common.StringIO(text))
     assert back["welch_p"].isna().all() and back["verdict"].eq(S.INCONCLUSIVE_SMALL_N).all()
+
+
+def test_runs_all_worse_than_the_random_policy_still_normalise():
+    """Every run below the given random-policy score: the scale spans [best run, random], scores stay ordered."""
+    from benchmark.statistics import Normalisation, normalise_scores
+
+    scores = pd.DataFrame({"method": ["catal", "focal"], "family": ["hopper-params"] * 2, "setting": ["id"] * 2,
+                           "seed": [0, 0], "score": [2.0, 1.0]})
+    frame = normalise_scores(scores, Normalisation(low={"hopper-params": 5.0}))
+    assert dict(zip(frame["method"], frame["normalised"], strict=True)) == {"catal": -1.0, "focal": -4.0 / 3.0}
