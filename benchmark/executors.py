@@ -30,6 +30,8 @@ manifest vouches for, so running a unit again after its worker died gives the fi
 
 from __future__ import annotations
 
+import abc
+
 import argparse
 import concurrent.futures
 import importlib.util
@@ -131,20 +133,20 @@ def _describe(index: int, unit: object) -> str:
 # --------------------------------------------------------------------------------------------------------------
 
 
-class Executor:
+class Executor(abc.ABC):
     """Runs a function over independent units. Subclasses implement `imap_unordered`.
 
     Use as a context manager (``with executor_from_args(...) as executor:``) so that a Ray connection the
     executor opened is closed; the local pool holds nothing between calls.
     """
 
+    @abc.abstractmethod
     def imap_unordered(self, function: Callable[[U], R], units: Sequence[U]) -> Iterator[tuple[int, R]]:
         """``(index, function(units[index]))`` for every unit, in the order they finish.
 
         ``function`` must be importable by name in the workers (a module-level function of an installed
         package); units and results must be picklable. Stopping the iteration early stops the workers.
         """
-        raise NotImplementedError
 
     def map(self, function: Callable[[U], R], units: Sequence[U]) -> list[R]:
         """``[function(unit) for unit in units]``, computed by the executor's workers, in the units' order."""
