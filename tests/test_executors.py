@@ -143,19 +143,15 @@ def test_importing_the_executors_does_not_import_ray():
 @pytest.fixture(scope="module")
 def tiny_family(tmp_path_factory):
     """Hopper tasks (3 train, 1 per test set) with tiny datasets, their manifest, and the collection config."""
-    from benchmark.collect import collect
-    from benchmark.config import CollectConfig, SplitConfig
-    from benchmark.families import get_family
-    from benchmark.sac import SACConfig
-    from benchmark.splits import build_family_tasks
+    import dataclasses
+
+    from tiny_data import TINY_COLLECT, tiny_hopper_family
+
     from benchmark.tasks import write_manifest
 
     root = tmp_path_factory.mktemp("tiny")
-    tasks = build_family_tasks(get_family("hopper-params"),
-                               SplitConfig(n_train=3, n_recombination=1, n_id=1, n_ood=1, probes={}), seed=0)
-    config = CollectConfig(sac_steps=250, warmup_steps=100, n_trajectories=1, batch_tasks=3, workers=1,
-                           sac=SACConfig(hidden_sizes=(16, 16), batch_size=16))
-    collect(tasks, config, seed=0, store=root / "store", log=lambda _: None)
+    config = dataclasses.replace(TINY_COLLECT, batch_tasks=3)
+    tasks = tiny_hopper_family(root / "store", config)
     write_manifest(root / "tasks.csv", tasks)
     return tasks, config, root
 

@@ -7,16 +7,12 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+from tiny_data import tiny_hopper_family
 
 from benchmark.brac import BRAC, BRACConfig, TanhGaussianPolicy, kl_estimate
-from benchmark.collect import collect
-from benchmark.config import CollectConfig, SplitConfig
 from benchmark.errors import TrainingDivergedError
-from benchmark.families import get_family
 from benchmark.methods import METHODS, parse_method_config
 from benchmark.runs import CODES_NAME, RETURNS_NAME, SCORE_NAME, build_trainer, evaluate_run, load_trained
-from benchmark.sac import SACConfig
-from benchmark.splits import build_family_tasks
 from benchmark.training import CHECKPOINT_NAME, CURVE_NAME, LOSSES_NAME, MetaTrainConfig
 
 TINY_TRAIN = MetaTrainConfig(pretrain_steps=4, behaviour_steps=4, meta_steps=8, meta_batch_tasks=3, context_size=8,
@@ -33,14 +29,9 @@ METHOD_OVERRIDES = {
 
 @pytest.fixture(scope="module")
 def smoke_family(tmp_path_factory):
-    """Hopper tasks (3 train, 1 per test set, the mass probe) with tiny offline datasets."""
-    root = tmp_path_factory.mktemp("family")
-    tasks = build_family_tasks(get_family("hopper-params"),
-                               SplitConfig(n_train=3, n_recombination=1, n_id=1, n_ood=1, probes={}), seed=0)
-    config = CollectConfig(sac_steps=250, warmup_steps=100, n_trajectories=1, batch_tasks=8, workers=1,
-                           sac=SACConfig(hidden_sizes=(16, 16), batch_size=16))
-    collect(tasks, config, seed=0, store=root / "store", log=lambda _: None)
-    return tasks, root / "store"
+    """Hopper tasks (3 train, 1 per test set) with tiny offline datasets."""
+    store = tmp_path_factory.mktemp("family") / "store"
+    return tiny_hopper_family(store), store
 
 
 def trainer_for(smoke_family, run_dir, method="catal", config=TINY_TRAIN, seed_index=0):
