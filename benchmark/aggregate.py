@@ -11,6 +11,7 @@ byte-identical for identical runs.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 from collections.abc import Sequence
@@ -30,9 +31,7 @@ CURVE_COLUMNS = ("method", "family", "seed", "step", "setting", "task_id", "epis
 
 
 def _read(path: Path) -> pd.DataFrame:
-    if not path.exists():
-        raise DataIntegrityError(f"{path}: missing; the run has not been evaluated (run its grid cell)")
-    return pd.read_csv(path, keep_default_na=False)
+    return pd.read_csv(io.StringIO(_read_text(path)), keep_default_na=False)
 
 
 def gather(runs_root: str | os.PathLike[str], families: Sequence[str], methods: Sequence[str], seeds: int

@@ -6,17 +6,14 @@ stages compare learned returns against (issue 10: "returns move clearly away fro
 
 from __future__ import annotations
 
-import csv
-import io
 from collections.abc import Sequence
 from dataclasses import dataclass
-
-import numpy as np
 
 from benchmark import seeding
 from benchmark.envs import make_env
 from benchmark.progress import progress
-from benchmark.tasks import Task, format_value
+from benchmark.io import csv_text
+from benchmark.tasks import Task
 
 
 @dataclass(frozen=True)
@@ -49,10 +46,6 @@ def random_rollouts(tasks: Sequence[Task], seed: int, episodes_per_task: int) ->
 
 
 def results_csv(results: Sequence[EpisodeResult]) -> str:
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(["task_id", "episode", "return", "length", "terminated"])
-    for r in results:
-        writer.writerow([r.task_id, r.episode, format_value(np.round(r.episode_return, 6)), r.length,
-                         int(r.terminated)])
-    return buffer.getvalue()
+    return csv_text(["task_id", "episode", "return", "length", "terminated"],
+                    [(r.task_id, r.episode, round(r.episode_return, 6), r.length, int(r.terminated))
+                     for r in results])
