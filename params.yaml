@@ -85,7 +85,7 @@ profiles:
     rollout:
       episodes_per_task: 2
     collect:
-      sac_steps: 10000
+      sac_steps: 6000
       warmup_steps: 1000
       n_trajectories: 20
       batch_tasks: 8
@@ -95,13 +95,13 @@ profiles:
     seeds: 3
     curve_sets: [recombination, id, ood]
     metatrain:
-      pretrain_steps: 1000
-      behaviour_steps: 1000
-      meta_steps: 5000
+      pretrain_steps: 500
+      behaviour_steps: 500
+      meta_steps: 2500
       meta_batch_tasks: 8
       context_size: 64
       batch_per_task: 32
-      eval_every: 1000
+      eval_every: 500
       eval_episodes: 2
       score_last_k: 3
       checkpoint_every: 500
@@ -111,7 +111,7 @@ profiles:
     method_configs:
       pearl: {}
       focal: {}
-      corro: {generator_steps: 1000}
+      corro: {generator_steps: 500}
       csro: {}
       catal: {}
       catal-i: {}
