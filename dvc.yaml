@@ -54,39 +54,44 @@ stages:
         - results/${profile}/datasets/${item}:
             persist: true
 
-  # One cell = one method on one family, every seed of the profile (seeds run in parallel inside the stage:
-  # dvc repro runs stages one at a time). Pretraining, meta-training and evaluation share the cell's process,
-  # because a Python start with torch costs ~2.5 s and three stages per cell would triple it.
+  # One cell = one family: every method of the grid, every seed, its runs spread over the executor's workers
+  # (dvc repro runs stages one at a time, so per-method stages would leave a core idle and pay a Python start
+  # with torch, ~2.5 s, per method). DVC reruns a family's stage when any method's parameters change, but
+  # the stage skips every run already evaluated under the same identity (method, config, sizes, tasks, code:
+  # benchmark/runs.py), so only the changed method retrains. Pretraining, meta-training and evaluation share
+  # the run's process for the same reason. The code deps are benchmark/runs.py's TRAINING_SOURCES.
   cell:
-    matrix:
-      family: ${families}
-      method: ${methods}
-    cmd: python -m benchmark run-cell --profile ${profile} --family ${item.family} --method ${item.method}
-    deps:
-      - benchmark/brac.py
-      - benchmark/dm_control_env.py
-      - benchmark/envs.py
-      - benchmark/evaluation.py
-      - benchmark/grid.py
-      - benchmark/meta_batches.py
-      - benchmark/methods.py
-      - benchmark/runs.py
-      - benchmark/task_encoder.py
-      - benchmark/training.py
-      - baselines
-      - catal
-      - results/${profile}/tasks/${item.family}.csv
-      - results/${profile}/datasets/${item.family}
-    params:
-      - profiles.${profile}.seed
-      - profiles.${profile}.seeds
-      - profiles.${profile}.curve_sets
-      - profiles.${profile}.metatrain
-      - profiles.${profile}.method_configs.${item.method}
-    outs:
-      # persist: a killed cell resumes from its runs' checkpoints instead of starting over.
-      - results/${profile}/runs/${item.family}/${item.method}:
-          persist: true
+    foreach: ${families}
+    do:
+      cmd: python -m benchmark run-cell --profile ${profile} --family ${item}
+      deps:
+        - benchmark/brac.py
+        - benchmark/dm_control_env.py
+        - benchmark/envs.py
+        - benchmark/evaluation.py
+        - benchmark/grid.py
+        - benchmark/meta_batches.py
+        - benchmark/methods.py
+        - benchmark/networks.py
+        - benchmark/optim.py
+        - benchmark/runs.py
+        - benchmark/task_encoder.py
+        - benchmark/training.py
+        - baselines
+        - catal
+        - results/${profile}/tasks/${item}.csv
+        - results/${profile}/datasets/${item}
+      params:
+        - methods
+        - profiles.${profile}.seed
+        - profiles.${profile}.seeds
+        - profiles.${profile}.curve_sets
+        - profiles.${profile}.metatrain
+        - profiles.${profile}.method_configs
+      outs:
+        # persist: a killed cell resumes from its runs' checkpoints, and unchanged runs are kept as they are.
+        - results/${profile}/runs/${item}:
+            persist: true
 
   aggregate:
     cmd: python -m benchmark aggregate --profile ${profile}

@@ -168,15 +168,19 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def cmd_run_cell(args: argparse.Namespace) -> int:
     from benchmark.executors import executor_from_args
     from benchmark.grid import cell_specs, run_one
+    from benchmark.progress import progress
 
     params, name, profile = _profile(args)
-    if args.method not in params.methods:
-        raise ConfigError("--method", "not a method of the grid (params.yaml 'methods')", got=args.method,
-                          allowed=params.methods)
-    specs = cell_specs(params, name, args.family, args.method)
+    methods = args.method or params.methods
+    for method in methods:
+        if method not in params.methods:
+            raise ConfigError("--method", "not a method of the grid (params.yaml 'methods')", got=method,
+                              allowed=params.methods)
+    specs = cell_specs(params, name, args.family, methods)
     with executor_from_args(args, profile.workers) as executor:
-        for run_dir in executor.map(run_one, specs):
-            print(f"{run_dir}: trained and evaluated")
+        for _index, outcome in progress(executor.imap_unordered(run_one, specs), total=len(specs),
+                                        desc=f"{args.family} runs"):
+            print(outcome)
     return 0
 
 
@@ -426,10 +430,13 @@ def build_parser() -> argparse.ArgumentParser:
     sub.set_defaults(run=cmd_evaluate)
 
     sub = with_profile(commands.add_parser(
-        "run-cell", help="train and evaluate every seed of one grid cell (a method on a family)",
-        description="The grid's unit of work: pretrain, meta-train and evaluate one method on one family for "
-                    "every seed of the profile, seeds in parallel processes. Finished runs are not retrained."))
-    sub.add_argument("--method", required=True, help="a method of params.yaml's 'methods'")
+        "run-cell", help="train and evaluate every run of one grid cell (every method and seed on a family)",
+        description="The grid's unit of work (one DVC stage per family): pretrain, meta-train and evaluate "
+                    "every method of the grid on one family for every seed of the profile, runs in parallel "
+                    "processes. Runs already evaluated under the same method, config, sizes and code are "
+                    "skipped; killed runs resume from their checkpoints."))
+    sub.add_argument("--method", action="append",
+                     help="only this method of params.yaml's 'methods' (repeatable; default: every method)")
     sub.add_argument("--family", required=True, help=f"one of: {', '.join(FAMILIES)}")
     add_executor_arguments(sub)
     sub.set_defaults(run=cmd_run_cell)

@@ -1,14 +1,20 @@
 """Grid cells: what one cell's runs are, and how one run is done.
 
-A cell is one method on one family; it trains and evaluates every seed of the profile (a DVC stage per
-cell, so a changed method parameter reruns only that method's cells). Seeds of a cell are independent units
-for an executor (`benchmark.executors`: the local process pool, one torch thread per worker, or Ray); a run
-whose finished checkpoint matches its configuration is not retrained, so a killed cell resumes where it
-stopped, and a unit whose worker died can simply run again.
+A cell is one family: every method of the grid on it, every seed of the profile (one DVC stage per family).
+Its runs are independent units for an executor (`benchmark.executors`: the local process pool, one torch
+thread per worker, or Ray), so both cores stay busy even when the profile has one seed. A run is identified
+by its method, config, sizes, tasks, seed and training code (`benchmark.runs.build_trainer`):
+
+- a run already evaluated under the same identity is skipped, so a changed method parameter retrains only
+  that method's runs although DVC reruns the family's stage;
+- a run whose checkpoint has the same identity resumes from it, so a killed cell continues where it stopped
+  and a unit whose worker died can simply run again;
+- anything else starts from scratch.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,10 +40,10 @@ def results_dir(profile: str) -> Path:
 
 
 def run_one(spec: RunSpec) -> str:
-    """Train (resuming if possible) and evaluate one run; returns the run directory."""
+    """Train (resuming if possible) and evaluate one run, unless it is up to date; says which it did."""
     from benchmark.config import load_params
     from benchmark.methods import parse_method_config
-    from benchmark.runs import build_trainer, evaluate_run, run_directory
+    from benchmark.runs import build_trainer, evaluate_run, is_evaluated, run_directory
 
     params = load_params(spec.params_path)
     profile = params.selected(spec.profile)
@@ -50,14 +56,17 @@ def run_one(spec: RunSpec) -> str:
     run_dir = run_directory(root / "runs", spec.family, spec.method, spec.seed_index)
     trainer = build_trainer(spec.method, method_config, tasks, store, profile.metatrain, profile.seed,
                             spec.seed_index, run_dir, profile.curve_sets)
+    if is_evaluated(trainer):
+        return f"{run_dir}: up to date"
     trainer.try_resume(log=lambda _: None)
     trainer.train()
     evaluate_run(trainer, tasks, store)
-    return str(run_dir)
+    return f"{run_dir}: trained and evaluated"
 
 
-def cell_specs(params: Params, profile_name: str, family: str, method: str) -> list[RunSpec]:
+def cell_specs(params: Params, profile_name: str, family: str, methods: Sequence[str]) -> list[RunSpec]:
+    """The runs of ``methods`` on ``family``, method by method, every seed of the profile."""
     profile: ProfileConfig = params.selected(profile_name)
     get_family(family, where="--family")
     return [RunSpec(params.source, profile_name, family, method, seed, str(results_dir(profile_name)))
-            for seed in range(profile.seeds)]
+            for method in methods for seed in range(profile.seeds)]

@@ -14,6 +14,7 @@ the variance of method differences); evaluation has its own stream ``(profile se
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
 from collections.abc import Callable, Sequence
@@ -40,6 +41,28 @@ RETURNS_NAME = "returns.csv"
 CODES_NAME = "codes.npz"
 SCORE_NAME = "score.json"
 ALTERNATIVE_SCORE_RULE = "mean return over the last k evaluations of the learning curve"
+
+TRAINING_SOURCES = ("benchmark/brac.py", "benchmark/dm_control_env.py", "benchmark/envs.py",
+                    "benchmark/evaluation.py", "benchmark/grid.py", "benchmark/meta_batches.py",
+                    "benchmark/methods.py", "benchmark/networks.py", "benchmark/optim.py", "benchmark/runs.py",
+                    "benchmark/task_encoder.py", "benchmark/training.py", "baselines", "catal")
+"""The code a run's result depends on (the cell stage's code deps in dvc.yaml; a test keeps the two equal)."""
+_SOURCE_ROOT = Path(__file__).resolve().parents[1]
+
+
+def training_code_digest() -> str:
+    """sha256 over `TRAINING_SOURCES`' Python files: part of a run's identity, so that a changed loss or
+    network retrains the run instead of resuming or reusing a checkpoint made by the old code."""
+    digest = hashlib.sha256()
+    for source in TRAINING_SOURCES:
+        path = _SOURCE_ROOT / source
+        for file in sorted(path.rglob("*.py")) if path.is_dir() else [path]:
+            digest.update(file.relative_to(_SOURCE_ROOT).as_posix().encode() + b"\0" + file.read_bytes())
+    return digest.hexdigest()
+
+
+def identity_digest(identity: Any) -> str:
+    return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()
 
 
 def run_directory(root: str | os.PathLike[str], family: str, method: str, seed_index: int) -> Path:
@@ -69,6 +92,7 @@ def build_trainer(method: str, method_config: Any, tasks: Sequence[Task], store:
         "family": family, "seed_index": seed_index, "profile_seed": profile_seed,
         "metatrain": dataclasses.asdict(config), "train_tasks": [t.task_id for t in train],
         "curve_tasks": [t.task_id for t in curve], "torch_threads": torch.get_num_threads(),
+        "code_sha256": training_code_digest(),
     }
     return MetaTrainer(encoder, brac, train_data, curve_data, config, seed,
                        seeding.int_seed(profile_seed, "evaluation", family, seed_index), run_dir, identity)
@@ -97,9 +121,22 @@ def evaluate_run(trainer: MetaTrainer, tasks: Sequence[Task], store: str | os.Pa
     score = score_record(result.episodes, trainer.curve_rows, trainer.config.score_last_k)
     atomic_write_text(trainer.run_dir / SCORE_NAME, json.dumps(
         {"rule": {"last": SCORE_RULE, "mean_last_k": ALTERNATIVE_SCORE_RULE}, "k": trainer.config.score_last_k,
-         "scores": score, "versions": library_versions()},
+         "scores": score, "versions": library_versions(), "run_identity_sha256": identity_digest(trainer.identity)},
         indent=1, sort_keys=True) + "\n")
     return score
+
+
+def is_evaluated(trainer: MetaTrainer) -> bool:
+    """Whether ``trainer``'s run directory holds a finished evaluation of this very run (same identity), so
+    that rerunning a cell retrains and re-evaluates only the runs whose method, sizes or code changed."""
+    path = trainer.run_dir / SCORE_NAME
+    if not path.exists():
+        return False
+    try:
+        recorded = json.loads(path.read_text()).get("run_identity_sha256")
+    except (json.JSONDecodeError, AttributeError):
+        return False
+    return recorded == identity_digest(trainer.identity)
 
 
 def _policy_dims(trainer: MetaTrainer) -> list[int]:

@@ -96,7 +96,14 @@ def test_two_runs_from_clean_are_byte_identical_and_reruns_are_granular(tmp_path
     params["profiles"]["smoke"]["method_configs"]["focal"]["z_loss_weight"] = 5.0
     (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     changed = json.loads(dvc(project, "status", "--json").stdout)
-    assert set(changed) == {"cell@hopper-params-focal"}, changed
+    assert set(changed) == {"cell@hopper-params"}, changed
+    runs = project / "results" / "smoke" / "runs" / "hopper-params"
+    before = tree_hashes(runs)
+    log = dvc(project, "repro", "cell@hopper-params").stdout
+    assert "focal/seed0: trained and evaluated" in log and "catal/seed0: up to date" in log, log
+    after = tree_hashes(runs)
+    assert {k for k in before if before[k] != after[k]} == {f"focal/seed0/{name}" for name in (
+        "checkpoint.pt", "losses.csv", "curve.csv", "returns.csv", "codes.npz", "score.json", "run.json")}
 
 
 def test_a_malformed_params_file_stops_before_any_stage(tmp_path):

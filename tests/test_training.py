@@ -12,7 +12,8 @@ from tiny_data import tiny_hopper_family
 from benchmark.brac import BRAC, BRACConfig, TanhGaussianPolicy, kl_estimate
 from benchmark.errors import TrainingDivergedError
 from benchmark.methods import METHODS, parse_method_config
-from benchmark.runs import CODES_NAME, RETURNS_NAME, SCORE_NAME, build_trainer, evaluate_run, load_trained
+from benchmark.runs import (CODES_NAME, RETURNS_NAME, SCORE_NAME, build_trainer, evaluate_run, is_evaluated,
+                            load_trained)
 from benchmark.training import CHECKPOINT_NAME, CURVE_NAME, LOSSES_NAME, MetaTrainConfig
 
 TINY_TRAIN = MetaTrainConfig(pretrain_steps=4, behaviour_steps=4, meta_steps=8, meta_batch_tasks=3, context_size=8,
@@ -115,6 +116,30 @@ def test_a_checkpoint_of_another_configuration_is_not_resumed(smoke_family, tmp_
     messages = []
     assert not changed.try_resume(messages.append)
     assert "different configuration" in messages[0]
+
+
+def test_a_run_is_up_to_date_only_once_evaluated_under_the_same_identity(smoke_family, tmp_path, monkeypatch):
+    trainer = trainer_for(smoke_family, tmp_path)
+    trainer.train()
+    assert not is_evaluated(trainer)
+    evaluate_run(trainer, *smoke_family)
+    assert is_evaluated(trainer_for(smoke_family, tmp_path))
+    assert not is_evaluated(trainer_for(smoke_family, tmp_path, config=dataclasses.replace(TINY_TRAIN, meta_steps=9)))
+    # Changed training code is a different run too: neither reused nor resumed.
+    monkeypatch.setattr("benchmark.runs.training_code_digest", lambda: "0" * 64)
+    changed_code = trainer_for(smoke_family, tmp_path)
+    assert not is_evaluated(changed_code)
+    assert not changed_code.try_resume(lambda _: None)
+
+
+def test_the_code_digest_covers_exactly_the_cell_stages_code_deps():
+    import yaml
+    from repo_paths import REPO
+
+    from benchmark.runs import TRAINING_SOURCES
+
+    deps = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]["cell"]["do"]["deps"]
+    assert sorted(d for d in deps if not d.startswith("results/")) == sorted(TRAINING_SOURCES)
 
 
 def test_evaluating_an_untrained_run_is_refused(smoke_family, tmp_path):
