@@ -201,6 +201,10 @@ stages:
     deps:
       - benchmark/report.py
       - benchmark/paper_data/published_tables.csv
+      - results/${profile}/scores.csv
+      - results/${profile}/random_rollouts
+      # for the offline data's returns (manifest.json of each family's store)
+      - results/${profile}/datasets
       - results/${profile}/tables
       - results/${profile}/statistics
       - results/${profile}/disentanglement.csv

@@ -301,8 +301,9 @@ def cmd_disentanglement(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     import pandas as pd
 
+    from benchmark.datasets import read_store_manifest
     from benchmark.provenance import library_versions
-    from benchmark.report import report_markdown
+    from benchmark.report import learning_signal_frame, report_markdown
     from benchmark.tables import SCORE_RULE
 
     params, name, profile = _profile(args)
@@ -313,8 +314,15 @@ def cmd_report(args: argparse.Namespace) -> int:
     figure_claims = pd.read_csv(root / "figure_claims.csv", keep_default_na=False, na_values=["nan"])
     versions = pd.read_csv(root / "scores.csv", nrows=1).filter(like="_version").iloc[0]
     versions = {k.removesuffix("_version"): str(v) for k, v in versions.items()} or library_versions()
+    data_return = {}
+    for family in params.families:
+        entries = read_store_manifest(root / "datasets" / family)["tasks"].values()
+        data_return[family] = sum(e["mean_return"] for e in entries if e["set"] == TRAIN_SET) / sum(
+            e["set"] == TRAIN_SET for e in entries)
+    signal = learning_signal_frame(_run_scores(name), _random_policy_scores(name, params.families), data_return,
+                                   params.families)
     text = report_markdown(name, profile, params.families, params.methods, tables, comparisons, versions,
-                           SCORE_RULE, disentanglement, figure_claims)
+                           SCORE_RULE, disentanglement, figure_claims, signal)
     atomic_write_text(root / "REPORT.md", text)
     print(root / "REPORT.md")
     return 0

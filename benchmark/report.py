@@ -87,9 +87,56 @@ def _paper_table_markdown(spec) -> str:
     return render_markdown(cells, spec, score_rule="as published (the paper does not state its score rule)")
 
 
+def learning_signal_frame(run_scores: pd.DataFrame, random_return: Mapping[str, float],
+                          data_return: Mapping[str, float], families: Sequence[str]) -> pd.DataFrame:
+    """Per family: is there something to learn, and did the methods learn it beyond seed noise?
+
+    ``random_return``: the random policy's mean return over the test tasks; ``data_return``: the mean return of
+    the offline trajectories of the training tasks; ``run_scores``: per-run scores on the test sets. The
+    methods' spread (best minus worst method mean) is set against the median over methods of the seeds'
+    standard deviation: a ratio well above 1 means the sizes let methods differ beyond noise.
+    """
+    rows = []
+    for family in families:
+        runs = run_scores[run_scores["family"] == family]
+        per_seed = runs.groupby(["method", "seed"])["score"].mean()  # a run's mean over the test sets
+        by_method = per_seed.groupby(level="method")
+        means = by_method.mean()
+        noise = float(by_method.std(ddof=1).median()) if len(per_seed) > len(means) else math.nan
+        spread = float(means.max() - means.min()) if len(means) else math.nan
+        rows.append({
+            "family": family, "random": random_return.get(family, math.nan), "data": data_return.get(family, math.nan),
+            "methods_mean": float(means.mean()) if len(means) else math.nan,
+            "worst": float(means.min()) if len(means) else math.nan,
+            "worst_method": means.idxmin() if len(means) else "",
+            "best": float(means.max()) if len(means) else math.nan,
+            "best_method": means.idxmax() if len(means) else "",
+            "seed_std": noise, "spread_over_noise": spread / noise if noise and not math.isnan(noise) else math.nan,
+        })
+    return pd.DataFrame(rows)
+
+
+def _signal_section(signal: pd.DataFrame) -> list[str]:
+    lines = ["## Do these sizes carry signal?", "",
+             "The offline data must carry behaviour (SAC's trajectories above the random policy), meta-training "
+             "must move returns away from the random policy's, and methods must differ by more than seed noise. "
+             "Returns are means over the recombination, ID and OOD test tasks (the data column: over the "
+             "training tasks' kept trajectories); the last column is (best − worst method mean) / the median "
+             "over methods of the seeds' standard deviation.", "",
+             "| family | random policy | offline data | meta-trained, mean over methods | worst method | "
+             "best method | seed std | spread / noise |", "|---|---|---|---|---|---|---|---|"]
+    for r in signal.itertuples(index=False):
+        lines.append(f"| {family_short_name(r.family)} | {_fmt(r.random)} | {_fmt(r.data)} | "
+                     f"{_fmt(r.methods_mean)} | {method_label(r.worst_method) if r.worst_method else '—'} "
+                     f"{_fmt(r.worst)} | {method_label(r.best_method) if r.best_method else '—'} {_fmt(r.best)} | "
+                     f"{_fmt(r.seed_std)} | {_fmt(r.spread_over_noise)} |")
+    return lines + [""]
+
+
 def report_markdown(profile_name: str, profile: ProfileConfig, families: Sequence[str], methods: Sequence[str],
                     tables_markdown: Mapping[str, str], comparisons: pd.DataFrame, versions: Mapping[str, str],
-                    score_rule: str, disentanglement: pd.DataFrame, figure_claims: pd.DataFrame) -> str:
+                    score_rule: str, disentanglement: pd.DataFrame, figure_claims: pd.DataFrame,
+                    signal: pd.DataFrame) -> str:
     claims = claims_frame(comparisons)
     counts = claims["verdict"].value_counts() if len(claims) else pd.Series(dtype=int)
     splits, collect, meta = profile.splits, profile.collect, profile.metatrain
@@ -127,6 +174,7 @@ def report_markdown(profile_name: str, profile: ProfileConfig, families: Sequenc
         "- library versions: " + ", ".join(f"{k} {v}" for k, v in sorted(versions.items())),
         "",
     ]
+    lines += _signal_section(signal)
     for spec in (TABLE1, TABLE2):
         lines += [f"## {spec.title}", "", "Ours:", "", tables_markdown[spec.name].rstrip(), "",
                   "The paper's:", "", _paper_table_markdown(spec).rstrip(), ""]
