@@ -78,6 +78,14 @@ def claims_frame(comparisons: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _sign_agreements(claims: pd.DataFrame) -> str:
+    """"k of n claims": how often our mean difference points the way the paper's side says (yes: > 0)."""
+    stated = [(r.paper.startswith("yes"), r.difference) for r in claims.itertuples(index=False)
+              if r.paper.startswith(("yes", "no")) and not math.isnan(r.difference)]
+    agree = sum((difference > 0) == paper_yes for paper_yes, difference in stated)
+    return f"{agree} of {len(stated)} claims"
+
+
 def _paper_table_markdown(spec) -> str:
     published = published_tables()
     rows = published[published["table"] == spec.name]
@@ -156,6 +164,9 @@ def report_markdown(profile_name: str, profile: ProfileConfig, families: Sequenc
         "Rule: *held* if our difference is positive, its 95 % bootstrap CI excludes 0 and the Holm-corrected "
         "Welch p < 0.05; *not held* if the difference is ≤ 0 and the CI's upper end is ≤ 0; otherwise "
         "*inconclusive* (always with fewer than 2 seeds).",
+        "",
+        f"Direction alone, without any test: our mean difference has the paper's sign in "
+        f"{_sign_agreements(claims)}.",
         "",
         "## What was run",
         "",
