@@ -217,15 +217,16 @@ def cmd_tables(args: argparse.Namespace) -> int:
     return 0
 
 
-def _random_policy_scores(name: str, families) -> dict[str, float]:
-    """Per family, the random policy's mean return over its test tasks (the 0 of min-max normalisation)."""
+def _random_policy_scores(name: str, families, task_sets: Sequence[str] = TEST_SETS) -> dict[str, float]:
+    """Per family, the random policy's mean return over its tasks of ``task_sets`` (over the test tasks: the 0
+    of min-max normalisation)."""
     import pandas as pd
 
     low = {}
     for family in families:
         frame = pd.read_csv(f"results/{name}/random_rollouts/{family}.csv")
         sets = frame["task_id"].str.split("/").str[1]
-        low[family] = float(frame.loc[sets.isin(TEST_SETS), "return"].mean())
+        low[family] = float(frame.loc[sets.isin(task_sets), "return"].mean())
     return low
 
 
@@ -319,8 +320,8 @@ def cmd_report(args: argparse.Namespace) -> int:
         entries = read_store_manifest(root / "datasets" / family)["tasks"].values()
         data_return[family] = sum(e["mean_return"] for e in entries if e["set"] == TRAIN_SET) / sum(
             e["set"] == TRAIN_SET for e in entries)
-    signal = learning_signal_frame(_run_scores(name), _random_policy_scores(name, params.families), data_return,
-                                   params.families)
+    signal = learning_signal_frame(_run_scores(name), _random_policy_scores(name, params.families, [TRAIN_SET]),
+                                   data_return, _random_policy_scores(name, params.families), params.families)
     text = report_markdown(name, profile, params.families, params.methods, tables, comparisons, versions,
                            SCORE_RULE, disentanglement, figure_claims, signal)
     atomic_write_text(root / "REPORT.md", text)

@@ -95,12 +95,19 @@ def _paper_table_markdown(spec) -> str:
     return render_markdown(cells, spec, score_rule="as published (the paper does not state its score rule)")
 
 
-def learning_signal_frame(run_scores: pd.DataFrame, random_return: Mapping[str, float],
-                          data_return: Mapping[str, float], families: Sequence[str]) -> pd.DataFrame:
+SIGNAL_SPREAD = 2.0
+"""Below this (best − worst method mean) / seed std, the report flags a family's method differences as noise."""
+
+
+def learning_signal_frame(run_scores: pd.DataFrame, random_train: Mapping[str, float],
+                          data_return: Mapping[str, float], random_test: Mapping[str, float],
+                          families: Sequence[str]) -> pd.DataFrame:
     """Per family: is there something to learn, and did the methods learn it beyond seed noise?
 
-    ``random_return``: the random policy's mean return over the test tasks; ``data_return``: the mean return of
-    the offline trajectories of the training tasks; ``run_scores``: per-run scores on the test sets. The
+    ``data_return``: the mean return of the training tasks' offline trajectories, against ``random_train``, the
+    random policy's mean return on the same tasks; ``run_scores``: per-run scores on the test sets, against
+    ``random_test``, the random policy's on the test tasks (returns depend on the task, so each comparison
+    stays within one set of tasks). The
     methods' spread (best minus worst method mean) is set against the median over methods of the seeds'
     standard deviation: a ratio well above 1 means the sizes let methods differ beyond noise.
     """
@@ -113,7 +120,8 @@ def learning_signal_frame(run_scores: pd.DataFrame, random_return: Mapping[str, 
         noise = float(by_method.std(ddof=1).median()) if len(per_seed) > len(means) else math.nan
         spread = float(means.max() - means.min()) if len(means) else math.nan
         rows.append({
-            "family": family, "random": random_return.get(family, math.nan), "data": data_return.get(family, math.nan),
+            "family": family, "random_train": random_train.get(family, math.nan),
+            "data": data_return.get(family, math.nan), "random": random_test.get(family, math.nan),
             "methods_mean": float(means.mean()) if len(means) else math.nan,
             "worst": float(means.min()) if len(means) else math.nan,
             "worst_method": means.idxmin() if len(means) else "",
@@ -128,16 +136,31 @@ def _signal_section(signal: pd.DataFrame) -> list[str]:
     lines = ["## Do these sizes carry signal?", "",
              "The offline data must carry behaviour (SAC's trajectories above the random policy), meta-training "
              "must move returns away from the random policy's, and methods must differ by more than seed noise. "
-             "Returns are means over the recombination, ID and OOD test tasks (the data column: over the "
-             "training tasks' kept trajectories); the last column is (best − worst method mean) / the median "
-             "over methods of the seeds' standard deviation.", "",
-             "| family | random policy | offline data | meta-trained, mean over methods | worst method | "
-             "best method | seed std | spread / noise |", "|---|---|---|---|---|---|---|---|"]
+             "The first two columns are mean returns on the training tasks (the offline data: its kept "
+             "trajectories), the others on the recombination, ID and OOD test tasks; the last column is "
+             "(best − worst method mean) / the median over methods of the seeds' standard deviation.", "",
+             "| family | random policy, train | offline data, train | random policy, test | meta-trained, mean "
+             "over methods | worst method | best method | seed std | spread / noise |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in signal.itertuples(index=False):
-        lines.append(f"| {family_short_name(r.family)} | {_fmt(r.random)} | {_fmt(r.data)} | "
+        lines.append(f"| {family_short_name(r.family)} | {_fmt(r.random_train)} | {_fmt(r.data)} | {_fmt(r.random)} | "
                      f"{_fmt(r.methods_mean)} | {method_label(r.worst_method) if r.worst_method else '—'} "
                      f"{_fmt(r.worst)} | {method_label(r.best_method) if r.best_method else '—'} {_fmt(r.best)} | "
                      f"{_fmt(r.seed_std)} | {_fmt(r.spread_over_noise)} |")
+    lines.append("")
+    no_behaviour = [family_short_name(r.family) for r in signal.itertuples(index=False)
+                    if not r.data > r.random_train]
+    no_learning = [family_short_name(r.family) for r in signal.itertuples(index=False)
+                   if not r.methods_mean > r.random]
+    no_spread = [family_short_name(r.family) for r in signal.itertuples(index=False)
+                 if not r.spread_over_noise >= SIGNAL_SPREAD]
+    for names, meaning in (
+            (no_behaviour, "the offline data does not beat the random policy: SAC had too few steps to learn"),
+            (no_learning, "meta-training does not beat the random policy"),
+            (no_spread, f"the methods' spread is below {SIGNAL_SPREAD:g}x the seed noise (or there is one seed): "
+                        "their differences there are not distinguishable from noise")):
+        if names:
+            lines.append(f"- {', '.join(names)}: {meaning}.")
     return lines + [""]
 
 
