@@ -370,14 +370,17 @@ def split_by_group(groups: np.ndarray, test_fraction: float, seed: int) -> tuple
     """Boolean (train, test) row masks keeping every group on one side.
 
     The sorted distinct groups are permuted by ``default_rng(seed)`` and the first
-    ``max(1, round(test_fraction · G))`` are held out; with fewer than 3 groups nothing is held out (train is
-    every row, test is empty), since two training groups are the least a regressor can generalise from.
+    ``max(1, round(test_fraction · G))`` are held out, but at least 2 when G >= 4: a factor is constant within
+    a task, so one held-out task leaves the test R² undefined. With fewer than 3 groups nothing is held out
+    (train is every row, test is empty), since two training groups are the least a regressor can generalise
+    from.
     """
     groups = np.asarray(groups).astype(str)
     distinct = np.unique(groups)
     if distinct.size < 3:
         return np.ones(len(groups), dtype=bool), np.zeros(len(groups), dtype=bool)
-    n_test = min(max(1, round(test_fraction * distinct.size)), distinct.size - 2)
+    least = 2 if distinct.size >= 4 else 1
+    n_test = min(max(least, round(test_fraction * distinct.size)), distinct.size - 2)
     held_out = distinct[np.random.default_rng(seed).permutation(distinct.size)[:n_test]]
     test = np.isin(groups, held_out)
     return ~test, test

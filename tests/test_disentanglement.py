@@ -127,6 +127,9 @@ def test_split_keeps_tasks_together_and_is_seeded():
     assert test.sum() == 9 and not set(groups[train]) & set(groups[test])
     again = D.split_by_group(groups, 0.3, seed=0)
     assert (again[1] == test).all()
+    four = np.repeat(["a", "b", "c", "d"], 2)  # 30 % of 4 rounds to 1, but one task gives no R²: hold out 2
+    assert len(set(four[D.split_by_group(four, 0.3, seed=0)[1]])) == 2
+    assert len(set(four[:6][D.split_by_group(four[:6], 0.3, seed=0)[1]])) == 1  # three tasks: one held out
     train, test = D.split_by_group(groups[:6], 0.3, seed=0)  # two tasks: no split
     assert train.all() and not test.any()
     result = D.dci(np.random.default_rng(0).normal(size=(6, 2)), np.repeat([[1.0], [2.0]], 3, axis=0), groups[:6])
