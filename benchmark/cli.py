@@ -19,7 +19,15 @@ from benchmark.errors import CatalBenchError, ConfigError
 from benchmark.executors import add_executor_arguments
 from benchmark.families import FAMILIES, HORIZON, get_family
 from benchmark.io import atomic_write_text
-from benchmark.tasks import PROBE_PREFIX, TEST_SETS, TRAIN_SET, Task, check_set_name, read_manifest, write_manifest
+from benchmark.tasks import (
+    PROBE_PREFIX,
+    TEST_SETS,
+    TRAIN_SET,
+    Task,
+    check_set_name,
+    read_manifest,
+    write_manifest,
+)
 
 DEFAULT_PARAMS = "params.yaml"
 
@@ -302,9 +310,8 @@ def cmd_disentanglement(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from benchmark.datasets import read_store_manifest
     from benchmark.provenance import library_versions
-    from benchmark.report import learning_signal_frame, report_markdown
+    from benchmark.report import learning_signal_frame, offline_data_returns, report_markdown
     from benchmark.tables import SCORE_RULE
 
     params, name, profile = _profile(args)
@@ -315,13 +322,9 @@ def cmd_report(args: argparse.Namespace) -> int:
     figure_claims = pd.read_csv(root / "figure_claims.csv", keep_default_na=False, na_values=["nan"])
     versions = pd.read_csv(root / "scores.csv", nrows=1).filter(like="_version").iloc[0]
     versions = {k.removesuffix("_version"): str(v) for k, v in versions.items()} or library_versions()
-    data_return = {}
-    for family in params.families:
-        entries = read_store_manifest(root / "datasets" / family)["tasks"].values()
-        data_return[family] = sum(e["mean_return"] for e in entries if e["set"] == TRAIN_SET) / sum(
-            e["set"] == TRAIN_SET for e in entries)
     signal = learning_signal_frame(_run_scores(name), _random_policy_scores(name, params.families, [TRAIN_SET]),
-                                   data_return, _random_policy_scores(name, params.families), params.families)
+                                   offline_data_returns(root, params.families),
+                                   _random_policy_scores(name, params.families), params.families)
     text = report_markdown(name, profile, params.families, params.methods, tables, comparisons, versions,
                            SCORE_RULE, disentanglement, figure_claims, signal)
     atomic_write_text(root / "REPORT.md", text)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 import pandas as pd
 
@@ -25,6 +26,7 @@ from benchmark.tables import (
     published_tables,
     render_markdown,
 )
+from benchmark.tasks import TRAIN_SET
 
 CAVEAT_SIMULATOR = (
     "Our environments are gymnasium v5 on MuJoCo {mujoco}; the paper's baselines used mujoco-py 1.31/2.0 and "
@@ -99,6 +101,18 @@ SIGNAL_SPREAD = 2.0
 """Below this (best − worst method mean) / seed std, the report flags a family's method differences as noise."""
 
 
+def offline_data_returns(results_root: Path, families: Sequence[str]) -> dict[str, float]:
+    """Per family, the mean return of the training tasks' kept trajectories (from the store's manifest)."""
+    from benchmark.datasets import read_store_manifest
+
+    returns = {}
+    for family in families:
+        train = [e["mean_return"] for e in read_store_manifest(results_root / "datasets" / family)["tasks"].values()
+                 if e["set"] == TRAIN_SET]
+        returns[family] = sum(train) / len(train)
+    return returns
+
+
 def learning_signal_frame(run_scores: pd.DataFrame, random_train: Mapping[str, float],
                           data_return: Mapping[str, float], random_test: Mapping[str, float],
                           families: Sequence[str]) -> pd.DataFrame:
@@ -107,28 +121,27 @@ def learning_signal_frame(run_scores: pd.DataFrame, random_train: Mapping[str, f
     ``data_return``: the mean return of the training tasks' offline trajectories, against ``random_train``, the
     random policy's mean return on the same tasks; ``run_scores``: per-run scores on the test sets, against
     ``random_test``, the random policy's on the test tasks (returns depend on the task, so each comparison
-    stays within one set of tasks). The
-    methods' spread (best minus worst method mean) is set against the median over methods of the seeds'
-    standard deviation: a ratio well above 1 means the sizes let methods differ beyond noise.
+    stays within one set of tasks). The methods' spread (best minus worst method mean) is set against the
+    median over methods of the seeds' standard deviation: a ratio well above 1 means the sizes let methods
+    differ beyond noise.
     """
     rows = []
     for family in families:
-        runs = run_scores[run_scores["family"] == family]
-        per_seed = runs.groupby(["method", "seed"])["score"].mean()  # a run's mean over the test sets
-        by_method = per_seed.groupby(level="method")
-        means = by_method.mean()
-        noise = float(by_method.std(ddof=1).median()) if len(per_seed) > len(means) else math.nan
-        spread = float(means.max() - means.min()) if len(means) else math.nan
-        rows.append({
-            "family": family, "random_train": random_train.get(family, math.nan),
-            "data": data_return.get(family, math.nan), "random": random_test.get(family, math.nan),
-            "methods_mean": float(means.mean()) if len(means) else math.nan,
-            "worst": float(means.min()) if len(means) else math.nan,
-            "worst_method": means.idxmin() if len(means) else "",
-            "best": float(means.max()) if len(means) else math.nan,
-            "best_method": means.idxmax() if len(means) else "",
-            "seed_std": noise, "spread_over_noise": spread / noise if noise and not math.isnan(noise) else math.nan,
-        })
+        row = {"family": family, "random_train": random_train.get(family, math.nan),
+               "data": data_return.get(family, math.nan), "random": random_test.get(family, math.nan),
+               "methods_mean": math.nan, "worst": math.nan, "worst_method": "", "best": math.nan,
+               "best_method": "", "seed_std": math.nan, "spread_over_noise": math.nan}
+        per_seed = run_scores[run_scores["family"] == family].groupby(["method", "seed"])["score"].mean()
+        if len(per_seed):  # a run's score here is its mean over the test sets
+            by_method = per_seed.groupby(level="method")
+            means = by_method.mean()
+            row.update(methods_mean=float(means.mean()), worst=float(means.min()), worst_method=means.idxmin(),
+                       best=float(means.max()), best_method=means.idxmax())
+            if len(per_seed) > len(means):  # some method has two seeds or more
+                row["seed_std"] = float(by_method.std(ddof=1).median())
+                if row["seed_std"] > 0:
+                    row["spread_over_noise"] = (row["best"] - row["worst"]) / row["seed_std"]
+        rows.append(row)
     return pd.DataFrame(rows)
 
 
