@@ -22,6 +22,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from benchmark import noise
 from benchmark.networks import mlp, rlkit_init_
 from benchmark.task_encoder import Objective, Phase, TaskCode, TaskEncoder, TransitionBatch, transition_dim
 
@@ -107,7 +108,7 @@ class TransitionCVAE(nn.Module):
     def decode(self, obs: Tensor, actions: Tensor, u: Tensor | None = None) -> tuple[Tensor, Tensor]:
         """(s', r) at (s, a); u ~ N(0, I) when not given, which is how negatives are drawn."""
         if u is None:
-            u = torch.randn(*obs.shape[:-1], self.latent_dim, device=obs.device, dtype=obs.dtype)
+            u = noise.randn((*obs.shape[:-1], self.latent_dim), like=obs)
         out = self.decoder(torch.cat([obs, actions, u], dim=-1))
         return out[..., :self.obs_dim], out[..., self.obs_dim:]
 
@@ -116,7 +117,7 @@ class TransitionCVAE(nn.Module):
         mean over transitions of -1/2 sum_l (1 + log var - mu^2 - var)."""
         out = self.encoder(batch.transitions())
         mean, log_var = out[..., :self.latent_dim], out[..., self.latent_dim:]
-        u = mean + torch.exp(0.5 * log_var) * torch.randn_like(mean)
+        u = mean + torch.exp(0.5 * log_var) * noise.randn_like(mean)
         next_obs, reward = self.decode(batch.obs, batch.actions, u)
         kl = -0.5 * (1 + log_var - mean ** 2 - log_var.exp()).sum(dim=-1)
         return {"cvae_next_obs": F.mse_loss(next_obs, batch.next_obs), "cvae_reward": F.mse_loss(reward, batch.rewards),
@@ -156,11 +157,11 @@ class CORRO(TaskEncoder):
         if self.config.negatives == "none":
             # CORRO's "None" ablation: random transitions of any task; (s, a) not kept.
             flat = batch.transitions().reshape(-1, transition_dim(self.obs_dim, self.action_dim))
-            return flat[torch.randint(flat.shape[0], (q, k), device=obs.device)]
+            return flat[noise.randint(0, flat.shape[0], (q, k), device=obs.device)]
         obs_k = obs.unsqueeze(1).expand(q, k, -1)
         actions_k = actions.unsqueeze(1).expand(q, k, -1)
         if self.config.negatives == "reward_randomize":
-            rewards_k = rewards.unsqueeze(1) + self.config.reward_std * torch.randn(q, k, 1, device=obs.device)
+            rewards_k = rewards.unsqueeze(1) + self.config.reward_std * noise.randn((q, k, 1), like=obs)
             next_obs_k = next_obs.unsqueeze(1).expand(q, k, -1)
         else:
             assert self.generator is not None
@@ -177,9 +178,9 @@ class CORRO(TaskEncoder):
         transition of the query's row (CORRO: two random transitions of one training task)."""
         t, n = batch.n_tasks, batch.n_transitions
         n_queries = min(self.config.max_queries, t * n)
-        flat_index = torch.randperm(t * n, device=batch.obs.device)[:n_queries]
+        flat_index = noise.randperm(t * n, device=batch.obs.device)[:n_queries]
         rows, cols = flat_index // n, flat_index % n
-        key_cols = (cols + torch.randint(1, max(n, 2), cols.shape, device=cols.device)) % n
+        key_cols = (cols + noise.randint(1, max(n, 2), cols.shape, device=cols.device)) % n
         transitions = batch.transitions()
         query_x, key_x = transitions[rows, cols], transitions[rows, key_cols]
         negative_x = self.make_negatives(batch.obs[rows, cols], batch.actions[rows, cols],

@@ -21,16 +21,14 @@ from the method under test would make the regulariser itself depend on the repre
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
 
 import torch
 from torch import Tensor, nn
 
+from benchmark import noise
 from benchmark.errors import ConfigError
 from benchmark.networks import mlp
-from benchmark.optim import Adam
 from benchmark.sac import squashed_gaussian_sample
 
 _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
@@ -155,8 +153,8 @@ class TanhGaussianPolicy(nn.Module):
     def sample(self, x: Tensor, n_samples: int = 1) -> tuple[Tensor, Tensor]:
         """``n_samples`` reparametrised actions per input and their log-probabilities: ``[S, B, act]``, ``[S, B]``."""
         mean, log_std = self(x)
-        noise = torch.randn(n_samples, *mean.shape, dtype=mean.dtype, device=mean.device)
-        return squashed_gaussian_sample(mean.expand_as(noise), log_std.expand_as(noise), noise)
+        eps = noise.randn((n_samples, *mean.shape), like=mean)
+        return squashed_gaussian_sample(mean.expand_as(eps), log_std.expand_as(eps), eps)
 
     def log_prob(self, x: Tensor, action: Tensor) -> Tensor:
         return squashed_gaussian_log_prob(*self(x), action)
@@ -180,7 +178,10 @@ class TwinQ(nn.Module):
 
 
 class BRAC(nn.Module):
-    """Actor, twin critics with targets, behaviour policy and (optionally) a dual α.
+    """Actor, twin critics with targets, behaviour policy and (optionally) a dual α: networks and losses only.
+
+    The optimisers belong to the trainer (`benchmark.training`), which minimises these losses either on the
+    networks themselves or, for stacked seeds, on stacked copies of their weights (`benchmark.stacked_seeds`).
 
     Args:
         obs_dim, act_dim: sizes of s and a.
@@ -202,26 +203,22 @@ class BRAC(nn.Module):
                                             config.log_std_max)
         self.log_alpha = nn.Parameter(torch.tensor(math.log(config.alpha) if config.alpha > 0 else 0.0),
                                       requires_grad=config.dual_alpha)
-        self.actor_optimizer = Adam(self.actor.parameters(), lr=config.actor_learning_rate)
-        self.behaviour_optimizer = Adam(self.behaviour.parameters(), lr=config.behaviour_learning_rate)
-        self.alpha_optimizer = Adam([self.log_alpha], lr=config.alpha_learning_rate)
 
     @property
     def alpha(self) -> Tensor:
-        return self.log_alpha.exp() if self.config.alpha > 0 else torch.zeros(())
+        return self.log_alpha.exp() if self.config.alpha > 0 else torch.zeros((), device=self.log_alpha.device)
 
     def behaviour_input(self, obs: Tensor, task_index: Tensor) -> Tensor:
         """``cat(s, one_hot(task))``, broadcasting the task over the transitions of each row ``[T, N, ...]``."""
-        one_hot = nn.functional.one_hot(task_index, self.n_tasks).to(obs.dtype)
+        # A comparison, not F.one_hot: one_hot checks its input's range with a data-dependent read, which vmap
+        # (stacked seeds) cannot batch.
+        tasks = torch.arange(self.n_tasks, device=task_index.device)
+        one_hot = (task_index[:, None] == tasks).to(obs.dtype)
         return torch.cat((obs, one_hot[:, None, :].expand(*obs.shape[:-1], self.n_tasks)), dim=-1)
 
-    def behaviour_step(self, obs: Tensor, actions: Tensor, task_index: Tensor) -> dict[str, Tensor]:
-        """One maximum-likelihood step of π_β on ``[T, N, ...]`` data; returns ``{"behaviour_nll": ...}``."""
-        loss = behaviour_cloning_loss(self.behaviour.log_prob(self.behaviour_input(obs, task_index), actions))
-        self.behaviour_optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        self.behaviour_optimizer.step()
-        return {"behaviour_nll": loss.detach()}
+    def behaviour_loss(self, obs: Tensor, actions: Tensor, task_index: Tensor) -> Tensor:
+        """Maximum likelihood of π_β on ``[T, N, ...]`` data (the trainer's ``behaviour_nll``)."""
+        return behaviour_cloning_loss(self.behaviour.log_prob(self.behaviour_input(obs, task_index), actions))
 
     def critic_loss_terms(self, obs: Tensor, actions: Tensor, rewards: Tensor, next_obs: Tensor,
                           terminated: Tensor, z: Tensor) -> Tensor:
@@ -234,8 +231,13 @@ class BRAC(nn.Module):
         q = self.critic(torch.cat((obs, actions, z), dim=-1))
         return critic_loss(q, target)
 
-    def actor_step(self, obs: Tensor, z: Tensor, behaviour_input: Tensor) -> dict[str, Tensor]:
-        """Actor (and dual α) step on a flat batch; z is detached here: the actor never trains the encoder."""
+    def actor_loss_terms(self, obs: Tensor, z: Tensor, behaviour_input: Tensor) -> tuple[Tensor, dict[str, Tensor]]:
+        """The actor's loss (plus the dual α's, when learned) on a flat batch, and the named terms to log.
+
+        z is detached here: the actor never trains the encoder. The two losses touch disjoint parameters (the
+        actor sees α detached, the dual step the KL detached), so one backward pass of their sum gives each its
+        own gradient.
+        """
         policy_input = torch.cat((obs, z.detach()), dim=-1)
         actions, log_prob = self.actor.sample(policy_input, self.config.kl_samples)
         with torch.no_grad():
@@ -244,40 +246,27 @@ class BRAC(nn.Module):
         kl = kl_estimate(log_prob, behaviour_log_prob)
         critic_input = torch.cat((obs.expand(actions.shape[0], *obs.shape), actions,
                                   z.detach().expand(actions.shape[0], *z.shape)), dim=-1)
-        # The actor loss backpropagates through the critics to the action only: switching their weights' grads
-        # off skips computing weight gradients that the critic optimiser must not see anyway.
-        self.critic.requires_grad_(False)
-        q_pi = self.critic(critic_input).mean(dim=1)
-        self.critic.requires_grad_(True)
+        # The actor loss backpropagates through the critics to the action only: detached critic weights skip
+        # computing weight gradients that the critic optimiser must not see anyway.
+        frozen = {name: p.detach() for name, p in self.critic.named_parameters()}
+        q_pi = torch.func.functional_call(self.critic, frozen, (critic_input,)).mean(dim=1)
         alpha = self.alpha.detach()
         loss = actor_loss(q_pi, kl, alpha)
-        self.actor_optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        self.actor_optimizer.step()
-        terms = {"actor": loss.detach(), "kl": kl.detach().mean(), "alpha": alpha}
-        if self.config.dual_alpha:
-            dual = alpha_loss(self.log_alpha, kl, self.config.target_divergence)
-            self.alpha_optimizer.zero_grad(set_to_none=True)
-            dual.backward()
-            self.alpha_optimizer.step()
-            terms["alpha_loss"] = dual.detach()
-        return terms
+        terms = {"actor": loss, "kl": kl.mean(), "alpha": alpha}
+        if not self.config.dual_alpha:
+            return loss, terms
+        terms["alpha_loss"] = alpha_loss(self.log_alpha, kl, self.config.target_divergence)
+        return loss + terms["alpha_loss"], terms
+
+    def target_pairs(self) -> list[tuple[str, str]]:
+        """(target, source) parameter names, relative to this module, of the Polyak-averaged critics."""
+        return [(f"critic_target.{name}", f"critic.{name}") for name, _ in self.critic.named_parameters()]
 
     @torch.no_grad()
     def update_targets(self) -> None:
-        for target, source in zip(self.critic_target.parameters(), self.critic.parameters(), strict=True):
-            target.lerp_(source, self.config.tau)
+        torch._foreach_lerp_(list(self.critic_target.parameters()), list(self.critic.parameters()), self.config.tau)
 
     @torch.no_grad()
     def act(self, obs: Tensor, z: Tensor) -> Tensor:
         """Deterministic action tanh(μ(s, z)) for evaluation."""
         return self.actor.deterministic(torch.cat((obs, z), dim=-1))
-
-    def optimizer_state(self) -> dict[str, Any]:
-        return {"actor": self.actor_optimizer.state_dict(), "behaviour": self.behaviour_optimizer.state_dict(),
-                "alpha": self.alpha_optimizer.state_dict()}
-
-    def load_optimizer_state(self, state: Mapping[str, Any]) -> None:
-        self.actor_optimizer.load_state_dict(state["actor"])
-        self.behaviour_optimizer.load_state_dict(state["behaviour"])
-        self.alpha_optimizer.load_state_dict(state["alpha"])

@@ -84,7 +84,8 @@ class Evaluator:
             live = np.flatnonzero(active)
             if len(live) == 0:
                 break
-            actions = brac.act(torch.as_tensor(obs[live], dtype=torch.float32), policy_z[live]).numpy()
+            live_obs = torch.as_tensor(obs[live], dtype=torch.float32, device=policy_z.device)
+            actions = brac.act(live_obs, policy_z[live]).cpu().numpy()
             for slot, action in zip(live, actions, strict=True):
                 next_obs, reward, terminated, truncated, _ = self.envs[slot].step(action)
                 obs[slot] = next_obs
@@ -95,7 +96,7 @@ class Evaluator:
         encoder.train(was_training)
         episodes = [EpisodeReturn(self.data.tasks[row].task_id, self.data.tasks[row].set, e, float(ret), int(n))
                     for (row, e), ret, n in zip(self.slots, returns, lengths, strict=True)]
-        return EvaluationResult(episodes, codes.numpy())
+        return EvaluationResult(episodes, codes.cpu().numpy())
 
 
 def mean_return(episodes: Sequence[EpisodeReturn]) -> float:

@@ -28,9 +28,12 @@ class RLBatch:
 
 
 class MultiTaskData:
-    """The offline data of a list of tasks; row ``i`` of a batch comes from ``datasets[task_rows[i]]``."""
+    """The offline data of a list of tasks; row ``i`` of a batch comes from ``datasets[task_rows[i]]``.
 
-    def __init__(self, datasets: Sequence[TaskDataset]) -> None:
+    The tensors live on ``device`` (a training run's); indices are drawn on the CPU and sent along.
+    """
+
+    def __init__(self, datasets: Sequence[TaskDataset], device: torch.device | str = "cpu") -> None:
         if not datasets:
             raise ValueError("MultiTaskData needs at least one task dataset")
         self.tasks = [d.task for d in datasets]
@@ -38,8 +41,10 @@ class MultiTaskData:
         self.offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]])
         self.sizes = sizes
 
+        self.device = torch.device(device)
+
         def stacked(name: str) -> Tensor:
-            return torch.from_numpy(np.concatenate([d.arrays[name] for d in datasets]))
+            return torch.from_numpy(np.concatenate([d.arrays[name] for d in datasets])).to(self.device)
 
         self.obs, self.actions, self.next_obs = stacked("obs"), stacked("actions"), stacked("next_obs")
         self.rewards = stacked("rewards")[:, None]
@@ -61,14 +66,14 @@ class MultiTaskData:
         return self.actions.shape[1]
 
     def _gather(self, index: np.ndarray, task_rows: np.ndarray) -> RLBatch:
-        flat = torch.from_numpy(index.reshape(-1))
+        flat = torch.from_numpy(index.reshape(-1)).to(self.device)
         shape = index.shape
 
         def take(array: Tensor) -> Tensor:
             return array.index_select(0, flat).view(*shape, *array.shape[1:])
 
         batch = TransitionBatch(take(self.obs), take(self.actions), take(self.rewards), take(self.next_obs),
-                                torch.from_numpy(task_rows.astype(np.int64)))
+                                torch.from_numpy(task_rows.astype(np.int64)).to(self.device))
         return RLBatch(batch, take(self.terminated))
 
     def sample(self, rng: np.random.Generator, task_rows: np.ndarray, n: int) -> RLBatch:

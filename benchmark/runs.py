@@ -34,6 +34,7 @@ from benchmark.meta_batches import MultiTaskData
 from benchmark.methods import build_encoder
 from benchmark.provenance import library_versions
 from benchmark.tables import SCORE_RULE
+from benchmark.task_encoder import TaskEncoder
 from benchmark.tasks import TRAIN_SET, Task
 from benchmark.training import CHECKPOINT_NAME, MetaTrainConfig, MetaTrainer
 
@@ -69,9 +70,30 @@ def run_directory(root: str | os.PathLike[str], family: str, method: str, seed_i
     return Path(root) / family / method / f"seed{seed_index}"
 
 
-def load_data(store: str | os.PathLike[str], tasks: Sequence[Task]) -> MultiTaskData:
-    """The tasks' offline data, each file validated against the store and task manifests."""
-    return MultiTaskData([load_task_dataset(store, task) for task in tasks])
+def load_data(store: str | os.PathLike[str], tasks: Sequence[Task], device: str = "cpu") -> MultiTaskData:
+    """The tasks' offline data on ``device``, each file validated against the store and task manifests."""
+    return MultiTaskData([load_task_dataset(store, task) for task in tasks], device)
+
+
+def build_networks(method: str, method_config: Any, train_data: MultiTaskData, config: MetaTrainConfig,
+                   seed: int) -> tuple[TaskEncoder, BRAC, torch.Generator]:
+    """Encoder and BRAC initialised from ``seed``, on ``config.device``, and the torch generator of the run's
+    noise.
+
+    The networks are built on the CPU from torch's global generator, so initial weights depend on the seed
+    only, whatever the device. On the CPU the noise generator continues that same stream, as a run always
+    did; on a GPU it is a generator of that device seeded from the run's seed.
+    """
+    torch.manual_seed(seed)
+    encoder = build_encoder(method, train_data.obs_dim, train_data.act_dim, method_config)
+    brac = BRAC(train_data.obs_dim, train_data.act_dim, encoder.policy_input_dim, train_data.n_tasks, config.brac)
+    device = torch.device(config.device)
+    if device.type == "cpu":
+        generator = torch.Generator()
+        generator.set_state(torch.get_rng_state())
+    else:
+        generator = torch.Generator(device).manual_seed(seeding.int_seed(seed, "noise"))
+    return encoder.to(device), brac.to(device), generator
 
 
 def build_trainer(method: str, method_config: Any, tasks: Sequence[Task], store: str | os.PathLike[str],
@@ -82,11 +104,9 @@ def build_trainer(method: str, method_config: Any, tasks: Sequence[Task], store:
     family = tasks[0].family
     train = [t for t in tasks if t.set == TRAIN_SET]
     curve = [t for t in tasks if t.set in curve_sets]
-    train_data, curve_data = load_data(store, train), load_data(store, curve)
+    train_data, curve_data = load_data(store, train, config.device), load_data(store, curve, config.device)
     seed = seeding.int_seed(profile_seed, "metatrain", family, seed_index)
-    torch.manual_seed(seed)
-    encoder = build_encoder(method, train_data.obs_dim, train_data.act_dim, method_config)
-    brac = BRAC(train_data.obs_dim, train_data.act_dim, encoder.policy_input_dim, train_data.n_tasks, config.brac)
+    encoder, brac, generator = build_networks(method, method_config, train_data, config, seed)
     identity = {
         "method": method, "method_config": dataclasses.asdict(method_config) if method_config else None,
         "family": family, "seed_index": seed_index, "profile_seed": profile_seed,
@@ -94,7 +114,7 @@ def build_trainer(method: str, method_config: Any, tasks: Sequence[Task], store:
         "curve_tasks": [t.task_id for t in curve], "torch_threads": torch.get_num_threads(),
         "code_sha256": training_code_digest(),
     }
-    return MetaTrainer(encoder, brac, train_data, curve_data, config, seed,
+    return MetaTrainer(encoder, brac, train_data, curve_data, config, seed, generator,
                        seeding.int_seed(profile_seed, "evaluation", family, seed_index), run_dir, identity)
 
 
@@ -103,7 +123,7 @@ def evaluate_run(trainer: MetaTrainer, tasks: Sequence[Task], store: str | os.Pa
     if not (trainer.run_dir / CHECKPOINT_NAME).exists() or trainer.iteration < trainer.total_iterations:
         raise CatalBenchError(f"{trainer.run_dir}: the run is not trained to the end; run `train` first")
     test = [t for t in tasks if t.set != TRAIN_SET]
-    evaluator = Evaluator(load_data(store, test), trainer.config.eval_episodes, trainer.eval_seed, trainer.env_cache)
+    evaluator = Evaluator(load_data(store, test, trainer.config.device), trainer.config.eval_episodes, trainer.eval_seed, trainer.env_cache)
     result = evaluator.run(trainer.encoder, trainer.brac)
     rows = [(e.set, e.task_id, e.episode, e.episode_return, e.length) for e in result.episodes]
     atomic_write_text(trainer.run_dir / RETURNS_NAME, csv_text(["set", "task_id", "episode", "return", "length"], rows))

@@ -38,6 +38,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from benchmark import noise
 from benchmark.networks import mlp
 
 
@@ -274,7 +275,7 @@ class GaussianTransitionEncoder(nn.Module):
 
 def reparameterised_sample(mean: Tensor, std: Tensor) -> Tensor:
     """z = mu + sigma * eps, eps ~ N(0, I): differentiable in mu and sigma."""
-    return mean + std * torch.randn_like(std)
+    return mean + std * noise.randn_like(std)
 
 
 def mean_aggregate(means: Tensor) -> Tensor:

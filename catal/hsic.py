@@ -17,6 +17,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from benchmark import noise
+
 MIN_BANDWIDTH = 1e-4
 """Floor on the median-heuristic bandwidth: a dimension that has collapsed to a constant would otherwise give
 sigma = 0 and a NaN kernel. Its centred Gram matrix is then ~0 and so is its HSIC with anything."""
@@ -130,7 +132,7 @@ def independence_loss(samples: Tensor, max_samples: int = 256) -> Tensor:
     if d < 2:
         raise ValueError("the independence loss needs at least two latent dimensions")
     if n > max_samples:
-        samples = samples[torch.randperm(n, device=samples.device)[:max_samples]]
+        samples = samples[noise.randperm(n, device=samples.device)[:max_samples]]
     matrix = hsic_matrix(samples)
     off_diagonal = matrix.sum() - matrix.diagonal().sum()
     return off_diagonal / (d * (d - 1))

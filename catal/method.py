@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
+from benchmark import noise
 from benchmark.task_encoder import (
     GaussianTransitionEncoder,
     TaskCode,
@@ -210,7 +211,7 @@ class CATAL(TaskEncoder):
         if c.independence:
             losses["indep"] = independence_loss(z1.reshape(-1, self.latent_dim), c.hsic_max_samples)
 
-        permutation = torch.randperm(batch.n_tasks, device=z1.device)
+        permutation = noise.randperm(batch.n_tasks, device=z1.device)
         z2, mean2 = pair_partners(z1, permutation), pair_partners(mean, permutation)
         if self.uses_indicator:
             local_indicator = self.soft_indicator(mean, mean2)

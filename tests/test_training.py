@@ -12,6 +12,7 @@ from tiny_data import tiny_hopper_family
 from benchmark.brac import BRAC, BRACConfig, TanhGaussianPolicy, kl_estimate
 from benchmark.errors import TrainingDivergedError
 from benchmark.methods import METHODS, parse_method_config
+from benchmark.optim import Adam
 from benchmark.runs import (CODES_NAME, RETURNS_NAME, SCORE_NAME, build_trainer, evaluate_run, is_evaluated,
                             load_trained)
 from benchmark.training import CHECKPOINT_NAME, CURVE_NAME, LOSSES_NAME, MetaTrainConfig
@@ -181,6 +182,12 @@ class PushFirstActionUp(torch.nn.Module):
         return torch.stack((q, q))
 
 
+def minimise(optimizer: Adam, loss: torch.Tensor) -> None:
+    optimizer.zero_grad()
+    loss.backward()
+    optimizer.step()
+
+
 def test_a_large_alpha_keeps_the_actor_near_the_behaviour_policy():
     """After cloning π_β, BRAC with α large pulls the actor onto π_β against a critic that wants a_0 = +1;
     with α = 0 the actor follows the critic away from the data."""
@@ -191,13 +198,20 @@ def test_a_large_alpha_keeps_the_actor_near_the_behaviour_policy():
     gaps, kls = {}, {}
     for alpha in (0.0, 100.0):
         torch.manual_seed(1)
-        brac = BRAC(6, 2, 0, 4, BRACConfig(hidden_sizes=(32, 32), alpha=alpha, kl_samples=8))
+        config = BRACConfig(hidden_sizes=(32, 32), alpha=alpha, kl_samples=8)
+        brac = BRAC(6, 2, 0, 4, config)
+        behaviour_optimizer = Adam(brac.behaviour.parameters(), lr=config.behaviour_learning_rate)
         for _ in range(300):
-            brac.behaviour_step(obs, actions, task_index)
+            minimise(behaviour_optimizer, brac.behaviour_loss(obs, actions, task_index))
         flat_obs, z = obs.reshape(-1, 6), torch.zeros(128, 0)
         behaviour_input = brac.behaviour_input(obs, task_index).reshape(128, -1)
         brac.critic = PushFirstActionUp()
-        kls[alpha] = [float(brac.actor_step(flat_obs, z, behaviour_input)["kl"]) for _ in range(600)]
+        actor_optimizer = Adam(brac.actor.parameters(), lr=config.actor_learning_rate)
+        kls[alpha] = []
+        for _ in range(600):
+            loss, terms = brac.actor_loss_terms(flat_obs, z, behaviour_input)
+            minimise(actor_optimizer, loss)
+            kls[alpha].append(float(terms["kl"].detach()))
         with torch.no_grad():
             gaps[alpha] = float((brac.actor.deterministic(flat_obs) - brac.behaviour.deterministic(behaviour_input))
                                 .abs().mean())

@@ -78,7 +78,8 @@ def test_brac_update_with_context(benchmark, matmul_peak: float, profile_name: s
                             parse_method_config("catal", profile.method_configs.get("catal")))
     data = synthetic_data(16, 2 * EPISODE)
     brac = BRAC(OBS_DIM, ACT_DIM, encoder.policy_input_dim, data.n_tasks, config.brac)
-    trainer = MetaTrainer(encoder, brac, data, data, config, seed=0, eval_seed=1, run_dir="unused",
+    trainer = MetaTrainer(encoder, brac, data, data, config, seed=0,
+                          noise_generator=torch.Generator().manual_seed(0), eval_seed=1, run_dir="unused",
                           identity={"bench": profile_name})
     trainer._set_trainable("meta")
     benchmark.group = "brac-update"
