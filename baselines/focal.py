@@ -56,8 +56,10 @@ def distance_metric_loss(z: Tensor, task_index: Tensor, positive_epsilon: float 
     rows, cols = torch.triu_indices(t, t, offset=1, device=z.device)
     distance = ((z[rows] - z[cols]) ** 2).mean(dim=-1)
     same = task_index[rows] == task_index[cols]
-    positive = torch.sqrt(distance[same] + positive_epsilon).sum()
-    negative = (1.0 / (distance[~same] + negative_epsilon)).sum()
+    # Masks by torch.where, not boolean indexing: the pair counts vary from batch to batch, and vmap (stacked
+    # seeds) cannot batch a tensor whose shape depends on the data.
+    positive = torch.where(same, torch.sqrt(distance + positive_epsilon), 0.0).sum()
+    negative = torch.where(same, 0.0, 1.0 / (distance + negative_epsilon)).sum()
     return positive / (same.sum() + count_epsilon) + negative / ((~same).sum() + count_epsilon)
 
 

@@ -90,6 +90,7 @@ def run_job(job: CollectionJob, position: int = 0) -> dict[str, dict[str, Any]]:
     label = job.tasks[0].task_id if len(job.tasks) == 1 else f"{job.tasks[0].task_id} +{len(job.tasks) - 1}"
     with progress_bar(total=job.config.sac_steps, desc=label, unit="step", position=position, leave=False) as bar:
         experiences = train_sac(job.tasks, job.config.sac, job.config.sac_steps, job.config.warmup_steps, seeds,
+                                device=job.config.device,
                                 on_step=lambda done: bar.update(done - bar.n))
     entries = {}
     for task, experience in zip(job.tasks, experiences, strict=True):

@@ -12,6 +12,7 @@ a reader sees a profile in one place.
 from __future__ import annotations
 
 import dataclasses
+import re
 import types
 import typing
 from collections.abc import Mapping
@@ -28,6 +29,8 @@ from benchmark.tasks import TEST_SETS
 from benchmark.training import MetaTrainConfig
 
 PROFILES = ("smoke", "mini", "paper")
+DEVICE_PATTERN = r"cpu|cuda(:[0-9]+)?"
+"""The devices a profile may name (``collect.device``, ``metatrain.device``)."""
 """The profiles the pipeline knows. A params file may define others; these three must exist."""
 
 
@@ -94,6 +97,9 @@ class CollectConfig:
     """Parallel processes; 0 = one per CPU core. Never changes the data, only the wall-clock."""
     torch_threads: int = 1
     """Torch threads per process; recorded, because results differ between thread counts."""
+    device: str = "cpu"
+    """Where the SAC updates run: ``cpu``, or ``cuda`` / ``cuda:N`` when a GPU exists. Recorded with the data,
+    because results differ between devices."""
     sac: SACConfig = field(default_factory=SACConfig)
     """The SAC agent's hyper-parameters."""
 
@@ -215,6 +221,8 @@ def _validate_profile(profile: ProfileConfig, where: str, source: str) -> Profil
                  getattr(collect, name), source)
     _require(0 <= collect.warmup_steps < collect.sac_steps, f"{where}.collect.warmup_steps",
              "must be non-negative and smaller than sac_steps", collect.warmup_steps, source)
+    _require(re.fullmatch(DEVICE_PATTERN, collect.device) is not None, f"{where}.collect.device",
+             "must be 'cpu', 'cuda' or 'cuda:N'", collect.device, source)
     _require(collect.workers >= 0, f"{where}.collect.workers", "must be 0 (one per core) or more", collect.workers,
              source)
     # Every episode lasts at most HORIZON steps, so this many steps always complete enough trajectories.
@@ -226,6 +234,10 @@ def _validate_profile(profile: ProfileConfig, where: str, source: str) -> Profil
                  "score_last_k", "checkpoint_every", "log_every", "torch_threads", "meta_steps"):
         _require(getattr(metatrain, name) >= 1, f"{where}.metatrain.{name}", "must be at least 1",
                  getattr(metatrain, name), source)
+    _require(metatrain.seed_batch >= 1, f"{where}.metatrain.seed_batch", "must be at least 1 (1 = one seed per "
+             "process)", metatrain.seed_batch, source)
+    _require(re.fullmatch(DEVICE_PATTERN, metatrain.device) is not None, f"{where}.metatrain.device",
+             "must be 'cpu', 'cuda' or 'cuda:N'", metatrain.device, source)
     for name in ("pretrain_steps", "behaviour_steps"):
         _require(getattr(metatrain, name) >= 0, f"{where}.metatrain.{name}", "must be a non-negative integer",
                  getattr(metatrain, name), source)
@@ -326,3 +338,15 @@ def _parse_value(annotation: Any, value: object, where: str, source: str) -> Any
             raise ConfigError(where, "is not an allowed value", got=value, allowed=args, source=source)
         return value
     raise TypeError(f"parse_dataclass cannot handle annotation {annotation!r} at {where}")
+
+
+def resolve_device(name: str, field_name: str) -> Any:
+    """The ``torch.device`` a config names; a GPU that this machine lacks is a `ConfigError` naming the field,
+    raised before any work starts rather than deep inside the first tensor operation."""
+    import torch  # here, so that reading a params file does not need torch
+
+    device = torch.device(name)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ConfigError(field_name, "names a GPU, but torch finds no CUDA device on this machine", got=name,
+                          allowed=["cpu"])
+    return device

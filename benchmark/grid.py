@@ -1,9 +1,11 @@
 """Grid cells: what one cell's runs are, and how one run is done.
 
 A cell is one family: every method of the grid on it, every seed of the profile (one DVC stage per family).
-Its runs are independent units for an executor (`benchmark.executors`: the local process pool, one torch
-thread per worker, or Ray), so both cores stay busy even when the profile has one seed. A run is identified
-by its method, config, sizes, tasks, seed and training code (`benchmark.runs.build_trainer`):
+Its units are independent tasks for an executor (`benchmark.executors`: the local process pool, one torch
+thread per worker, or Ray), so both cores stay busy even when the profile has one seed. A unit is one run, or
+with ``metatrain.seed_batch`` = S > 1 up to S seeds of one method trained together with stacked weights
+(`benchmark.stacked_seeds`). A run is identified by its method, config, sizes, tasks, seed and training code
+(`benchmark.runs.build_trainer`):
 
 - a run already evaluated under the same identity is skipped, so a changed method parameter retrains only
   that method's runs although DVC reruns the family's stage;
@@ -25,13 +27,14 @@ from benchmark.tasks import read_manifest
 
 @dataclass(frozen=True)
 class RunSpec:
-    """Everything a worker process needs to train and evaluate one seed of a cell (all plain data)."""
+    """Everything a worker process needs to train and evaluate one unit of a cell (all plain data)."""
 
     params_path: str
     profile: str
     family: str
     method: str
-    seed_index: int
+    seed_indices: tuple[int, ...]
+    """The unit's seeds: one, or a group trained with stacked weights."""
     results_root: str
 
 
@@ -40,10 +43,15 @@ def results_dir(profile: str) -> Path:
 
 
 def run_one(spec: RunSpec) -> str:
-    """Train (resuming if possible) and evaluate one run, unless it is up to date; says which it did."""
+    """Train (resuming if possible) and evaluate one unit's runs, unless they are up to date; says which it did.
+
+    A stacked group is trained again as a whole when any of its runs is not up to date (its runs are
+    deterministic, so the others come out as they were).
+    """
     from benchmark.config import load_params
     from benchmark.methods import parse_method_config
     from benchmark.runs import build_trainer, evaluate_run, is_evaluated, run_directory
+    from benchmark.stacked_seeds import StackedSeedsTrainer
 
     params = load_params(spec.params_path)
     profile = params.selected(spec.profile)
@@ -53,20 +61,26 @@ def run_one(spec: RunSpec) -> str:
     method_config = parse_method_config(spec.method, profile.method_configs.get(spec.method),
                                         where=f"profiles.{spec.profile}.method_configs.{spec.method}",
                                         source=params.source)
-    run_dir = run_directory(root / "runs", spec.family, spec.method, spec.seed_index)
-    trainer = build_trainer(spec.method, method_config, tasks, store, profile.metatrain, profile.seed,
-                            spec.seed_index, run_dir, profile.curve_sets)
-    if is_evaluated(trainer):
-        return f"{run_dir}: up to date"
+    runs = [build_trainer(spec.method, method_config, tasks, store, profile.metatrain, profile.seed, seed,
+                          run_directory(root / "runs", spec.family, spec.method, seed), profile.curve_sets)
+            for seed in spec.seed_indices]
+    where = ", ".join(str(run.run_dir) for run in runs)
+    if all(is_evaluated(run) for run in runs):
+        return f"{where}: up to date"
+    trainer = runs[0] if len(runs) == 1 else StackedSeedsTrainer(runs)
     trainer.try_resume(log=lambda _: None)
     trainer.train()
-    evaluate_run(trainer, tasks, store)
-    return f"{run_dir}: trained and evaluated"
+    for run in runs:
+        evaluate_run(run, tasks, store)
+    return f"{where}: trained and evaluated" + (f" ({len(runs)} stacked seeds)" if len(runs) > 1 else "")
 
 
 def cell_specs(params: Params, profile_name: str, family: str, methods: Sequence[str]) -> list[RunSpec]:
-    """The runs of ``methods`` on ``family``, method by method, every seed of the profile."""
+    """The units of ``methods`` on ``family``, method by method: every seed of the profile, in groups of
+    ``metatrain.seed_batch`` consecutive seeds."""
     profile: ProfileConfig = params.selected(profile_name)
     get_family(family, where="--family")
-    return [RunSpec(params.source, profile_name, family, method, seed, str(results_dir(profile_name)))
-            for method in methods for seed in range(profile.seeds)]
+    seeds, size = list(range(profile.seeds)), profile.metatrain.seed_batch
+    groups = [tuple(seeds[i:i + size]) for i in range(0, len(seeds), size)]
+    return [RunSpec(params.source, profile_name, family, method, group, str(results_dir(profile_name)))
+            for method in methods for group in groups]

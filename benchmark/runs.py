@@ -27,6 +27,7 @@ import torch
 from benchmark import seeding
 from benchmark.brac import BRAC
 from benchmark.datasets import load_task_dataset, npz_bytes
+from benchmark.config import resolve_device
 from benchmark.errors import CatalBenchError
 from benchmark.evaluation import EpisodeReturn, Evaluator, mean_return
 from benchmark.io import atomic_write_bytes, atomic_write_text, csv_text
@@ -84,10 +85,10 @@ def build_networks(method: str, method_config: Any, train_data: MultiTaskData, c
     only, whatever the device. On the CPU the noise generator continues that same stream, as a run always
     did; on a GPU it is a generator of that device seeded from the run's seed.
     """
+    device = resolve_device(config.device, "metatrain.device")
     torch.manual_seed(seed)
     encoder = build_encoder(method, train_data.obs_dim, train_data.act_dim, method_config)
     brac = BRAC(train_data.obs_dim, train_data.act_dim, encoder.policy_input_dim, train_data.n_tasks, config.brac)
-    device = torch.device(config.device)
     if device.type == "cpu":
         generator = torch.Generator()
         generator.set_state(torch.get_rng_state())

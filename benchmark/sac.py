@@ -189,11 +189,14 @@ class BatchedSAC:
         act_dim: action size; actions lie in [-1, 1].
         seeds: one seed per agent. Agent k's initial weights and its sampling noise come only from ``seeds[k]``.
         config: hyperparameters shared by all agents.
+        device: where the weights live and updates run (``cpu``, ``cuda``). Initial weights are drawn on the
+            CPU, so they do not depend on it; the noise comes from generators of that device.
 
     Tensors of a batch have a leading agent dimension: obs ``[K, B, obs_dim]``, rewards ``[K, B]``, ...
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, seeds: Sequence[int], config: SACConfig) -> None:
+    def __init__(self, obs_dim: int, act_dim: int, seeds: Sequence[int], config: SACConfig,
+                 device: torch.device | str = "cpu") -> None:
         if len(seeds) < 1:
             raise ValueError("BatchedSAC needs at least one seed (one agent)")
         self.obs_dim, self.act_dim, self.config = int(obs_dim), int(act_dim), config
@@ -203,7 +206,8 @@ class BatchedSAC:
         self.actor = StackedMLP(k, (obs_dim, *hidden, 2 * act_dim))
         self.critic = StackedMLP(2 * k, (obs_dim + act_dim, *hidden, 1))
         self.critic_target = StackedMLP(2 * k, (obs_dim + act_dim, *hidden, 1))
-        self.log_alpha = torch.nn.Parameter(torch.full((k,), math.log(config.initial_temperature)))
+        self.device = torch.device(device)
+        self.log_alpha = torch.nn.Parameter(torch.full((k,), math.log(config.initial_temperature), device=self.device))
         self.target_entropy = -config.target_entropy_scale * act_dim
         self.generators = []
         for agent, seed in enumerate(self.seeds):
@@ -211,7 +215,10 @@ class BatchedSAC:
             self.actor.init_group(agent, init)
             for head in range(2):
                 self.critic.init_group(head * k + agent, init)
-            self.generators.append(torch.Generator().manual_seed(seeding.int_seed(seed, "sac", "noise")))
+            self.generators.append(
+                torch.Generator(self.device).manual_seed(seeding.int_seed(seed, "sac", "noise")))
+        for network in (self.actor, self.critic, self.critic_target):
+            network.to(self.device)
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.requires_grad_(False)
 
@@ -238,7 +245,7 @@ class BatchedSAC:
     # ----------------------------------------------------------------------------------------- sampling
     def _draw_noise(self, shape: tuple[int, ...]) -> Tensor:
         """Standard normal noise ``[K, *shape]``, agent k's slice drawn from agent k's own generator."""
-        noise = torch.empty(self.n_agents, *shape)
+        noise = torch.empty(self.n_agents, *shape, device=self.device)
         for agent, generator in enumerate(self.generators):
             noise[agent].normal_(generator=generator)
         return noise
@@ -262,13 +269,14 @@ class BatchedSAC:
         Stochastic actions sample the agent's own noise stream; deterministic ones are ``tanh(μ)``.
         """
         with torch.no_grad():
-            x = torch.as_tensor(np.asarray(obs, dtype=np.float32)).view(self.n_agents, 1, self.obs_dim)
+            x = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device).view(self.n_agents, 1,
+                                                                                          self.obs_dim)
             mean, log_std = self._policy(x)
             if deterministic:
                 action = torch.tanh(mean)
             else:
                 action = torch.tanh(mean + log_std.exp() * self._draw_noise((1, self.act_dim)))
-            return action.view(self.n_agents, self.act_dim).numpy()
+            return action.view(self.n_agents, self.act_dim).cpu().numpy()
 
     # ----------------------------------------------------------------------------------------- learning
     def critic_target_values(self, rewards: Tensor, next_obs: Tensor, terminated: Tensor, noise: Tensor) -> Tensor:

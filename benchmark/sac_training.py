@@ -24,6 +24,7 @@ import numpy as np
 import torch
 
 from benchmark import seeding
+from benchmark.config import resolve_device
 from benchmark.envs import make_env
 from benchmark.errors import TrainingDivergedError
 from benchmark.sac import BatchedSAC, SACConfig
@@ -45,7 +46,7 @@ def _check_finite(info: dict[str, float], step: int, tasks: Sequence[Task]) -> N
 
 
 def train_sac(tasks: Sequence[Task], config: SACConfig, total_steps: int, warmup_steps: int, seeds: Sequence[int],
-              on_step: Callable[[int], None] | None = None) -> list[dict[str, np.ndarray]]:
+              on_step: Callable[[int], None] | None = None, device: str = "cpu") -> list[dict[str, np.ndarray]]:
     """Train one SAC agent per task, all in lock-step, for ``total_steps`` environment steps each.
 
     Args:
@@ -56,6 +57,7 @@ def train_sac(tasks: Sequence[Task], config: SACConfig, total_steps: int, warmup
         seeds: one seed per task; every random stream of task k derives from ``seeds[k]``.
         on_step: called with the number of lock-step iterations done (each is one env step per task), every
             `PROGRESS_EVERY` iterations and at the end; meant for a progress bar.
+        device: where the agents' updates run (`BatchedSAC`); environments and the buffer stay on the CPU.
 
     Returns:
         Per task, in order, every transition it experienced, ``N = total_steps`` rows: ``obs`` float32
@@ -71,6 +73,7 @@ def train_sac(tasks: Sequence[Task], config: SACConfig, total_steps: int, warmup
     if total_steps < 1 or not 0 <= warmup_steps <= total_steps:
         raise ValueError(f"need total_steps >= 1 and 0 <= warmup_steps <= total_steps, "
                          f"got {total_steps} and {warmup_steps}")
+    resolve_device(device, "collect.device")
     envs = [make_env(task) for task in tasks]
     obs_dim = envs[0].observation_space.shape[0]
     act_dim = envs[0].action_space.shape[0]
@@ -83,7 +86,7 @@ def train_sac(tasks: Sequence[Task], config: SACConfig, total_steps: int, warmup
         if not (np.all(space.low == -1.0) and np.all(space.high == 1.0)):
             raise ValueError(f"{task.task_id}: SAC here assumes actions in [-1, 1], got [{space.low}, {space.high}]")
 
-    agent = BatchedSAC(obs_dim, act_dim, [seeding.int_seed(s, "sac", "agent") for s in seeds], config)
+    agent = BatchedSAC(obs_dim, act_dim, [seeding.int_seed(s, "sac", "agent") for s in seeds], config, device)
     warmup_rngs = [seeding.rng(s, "sac", "warmup") for s in seeds]
     replay_rngs = [seeding.rng(s, "sac", "replay") for s in seeds]
 
@@ -102,7 +105,7 @@ def train_sac(tasks: Sequence[Task], config: SACConfig, total_steps: int, warmup
     batch_arrays = (np.zeros((k, batch_size, obs_dim), np.float32), np.zeros((k, batch_size, act_dim), np.float32),
                     np.zeros((k, batch_size), np.float32), np.zeros((k, batch_size, obs_dim), np.float32),
                     np.zeros((k, batch_size), np.float32))
-    batch_tensors = tuple(torch.from_numpy(a) for a in batch_arrays)
+    host_tensors = tuple(torch.from_numpy(a) for a in batch_arrays)
     batch_obs, batch_actions, batch_rewards, batch_next_obs, batch_terminated = batch_arrays
 
     episode = [0] * k
@@ -138,7 +141,8 @@ def train_sac(tasks: Sequence[Task], config: SACConfig, total_steps: int, warmup
                 np.take(row["next_obs"], index, axis=0, out=batch_next_obs[i])
                 # Termination only: a truncated transition is bootstrapped (benchmark.sac.critic_target).
                 batch_terminated[i] = row["terminated"][index]
-            _check_finite(agent.update(*batch_tensors), step, tasks)
+            # On the CPU .to() returns the staging tensors themselves; on a GPU it copies them over.
+            _check_finite(agent.update(*(t.to(agent.device) for t in host_tensors)), step, tasks)
         if on_step is not None and ((step + 1) % PROGRESS_EVERY == 0 or step + 1 == total_steps):
             on_step(step + 1)
     for env in envs:

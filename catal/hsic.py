@@ -89,17 +89,28 @@ class _HSICMatrix(torch.autograd.Function):
     it with ``torch.autograd.gradcheck``.
     """
 
+    # Written in the functorch style (forward without ctx, then setup_context), so that vmap can batch it
+    # (stacked seeds, `benchmark.stacked_seeds`): the intermediates the backward needs are extra outputs.
+    generate_vmap_rule = True
+
     @staticmethod
-    def forward(ctx: torch.autograd.function.FunctionCtx, samples: Tensor, bandwidth: Tensor) -> Tensor:
+    def forward(samples: Tensor, bandwidth: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         n = samples.shape[0]
         grams, differences = _scaled_differences(samples, bandwidth)
         centred = _centred_grams(grams)
-        ctx.save_for_backward(grams, differences, centred, bandwidth)
         flat = centred.flatten(start_dim=1)
-        return flat @ flat.t() / (n - 1) ** 2
+        return flat @ flat.t() / (n - 1) ** 2, grams, differences, centred
 
     @staticmethod
-    def backward(ctx: torch.autograd.function.FunctionCtx, grad_matrix: Tensor) -> tuple[Tensor, None]:
+    def setup_context(ctx: torch.autograd.function.FunctionCtx, inputs: tuple[Tensor, Tensor],
+                      output: tuple[Tensor, Tensor, Tensor, Tensor]) -> None:
+        _matrix, grams, differences, centred = output
+        ctx.mark_non_differentiable(grams, differences, centred)
+        ctx.save_for_backward(grams, differences, centred, inputs[1])
+
+    @staticmethod
+    def backward(ctx: torch.autograd.function.FunctionCtx, grad_matrix: Tensor, *_intermediates: Tensor
+                 ) -> tuple[Tensor, None]:
         grams, differences, centred, bandwidth = ctx.saved_tensors
         d, n, _ = grams.shape
         weights = (grad_matrix + grad_matrix.t()) / (n - 1) ** 2
@@ -117,7 +128,7 @@ def hsic_matrix(samples: Tensor, bandwidth: Tensor | None = None) -> Tensor:
     """
     if bandwidth is None:
         bandwidth = median_bandwidth(samples)
-    return _HSICMatrix.apply(samples, bandwidth.detach())
+    return _HSICMatrix.apply(samples, bandwidth.detach())[0]
 
 
 def independence_loss(samples: Tensor, max_samples: int = 256) -> Tensor:
