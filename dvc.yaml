@@ -73,8 +73,10 @@ stages:
         - benchmark/meta_batches.py
         - benchmark/methods.py
         - benchmark/networks.py
+        - benchmark/noise.py
         - benchmark/optim.py
         - benchmark/runs.py
+        - benchmark/stacked_seeds.py
         - benchmark/task_encoder.py
         - benchmark/training.py
         - baselines

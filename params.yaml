@@ -37,6 +37,7 @@ profiles:
       batch_tasks: 4
       workers: 0
       torch_threads: 1
+      device: cpu              # cpu | cuda | cuda:N (the SAC updates)
       sac: {hidden_sizes: [64, 64], batch_size: 64}
     seeds: 1
     curve_sets: [recombination, id, ood]
@@ -53,6 +54,8 @@ profiles:
       checkpoint_every: 20
       log_every: 10
       torch_threads: 1
+      device: cpu              # cpu | cuda | cuda:N
+      seed_batch: 1            # seeds of a method trained together with stacked weights (for a GPU)
       brac: {hidden_sizes: [64, 64]}
     # Small networks so that every method and ablation runs in seconds; the other profiles keep the defaults.
     method_configs:
@@ -91,6 +94,7 @@ profiles:
       batch_tasks: 8
       workers: 0
       torch_threads: 1
+      device: cpu              # cpu | cuda | cuda:N (the SAC updates)
       sac: {hidden_sizes: [128, 128], batch_size: 128}
     seeds: 3
     curve_sets: [recombination, id, ood]
@@ -107,6 +111,8 @@ profiles:
       checkpoint_every: 500
       log_every: 10
       torch_threads: 1
+      device: cpu              # cpu | cuda | cuda:N
+      seed_batch: 1            # seeds of a method trained together with stacked weights (for a GPU)
       brac: {hidden_sizes: [128, 128]}
     method_configs:
       pearl: {}
@@ -144,6 +150,7 @@ profiles:
       batch_tasks: 8
       workers: 0
       torch_threads: 1
+      device: cpu              # cpu | cuda | cuda:N (the SAC updates)
       sac: {hidden_sizes: [256, 256], batch_size: 256}
     seeds: 5
     curve_sets: [recombination, id, ood]
@@ -160,6 +167,8 @@ profiles:
       checkpoint_every: 1000
       log_every: 10
       torch_threads: 1
+      device: cpu              # cpu | cuda | cuda:N
+      seed_batch: 1            # seeds of a method trained together with stacked weights (for a GPU)
       brac: {hidden_sizes: [256, 256]}
     method_configs:
       pearl: {}

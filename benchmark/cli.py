@@ -131,8 +131,10 @@ def cmd_collect(args: argparse.Namespace) -> int:
     return 0
 
 
-def _trainer(args: argparse.Namespace):
-    """The `MetaTrainer` of the run the arguments name (shared by `train` and `evaluate`)."""
+def _trainers(args: argparse.Namespace, with_group: bool = False):
+    """The `MetaTrainer` of the run the arguments name (shared by `train` and `evaluate`); ``with_group``: of
+    every run of its stacked group (``metatrain.seed_batch``), which is trained as one."""
+    from benchmark.grid import seed_groups
     from benchmark.methods import parse_method_config
     from benchmark.runs import build_trainer, run_directory
 
@@ -144,28 +146,35 @@ def _trainer(args: argparse.Namespace):
                                         where=f"profiles.{name}.method_configs.{args.method}", source=params.source)
     tasks = read_manifest(_manifest_path(args.tasks_dir or f"results/{name}/tasks", family))
     store = Path(args.store_dir or f"results/{name}/datasets") / family
-    run_dir = run_directory(args.runs_dir or f"results/{name}/runs", family, args.method, args.seed)
-    trainer = build_trainer(args.method, method_config, tasks, store, profile.metatrain, profile.seed, args.seed,
-                            run_dir, profile.curve_sets)
-    return trainer, tasks, store
+    group = next(g for g in seed_groups(profile.seeds, profile.metatrain.seed_batch) if args.seed in g)
+    trainers = [build_trainer(args.method, method_config, tasks, store, profile.metatrain, profile.seed, seed,
+                              run_directory(args.runs_dir or f"results/{name}/runs", family, args.method, seed),
+                              profile.curve_sets)
+                for seed in (group if with_group else (args.seed,))]
+    return trainers, tasks, store
 
 
 def cmd_train(args: argparse.Namespace) -> int:
     from benchmark.progress import progress_bar
+    from benchmark.stacked_seeds import StackedSeedsTrainer
 
-    trainer, _, _ = _trainer(args)
+    runs, _, _ = _trainers(args, with_group=True)
+    trainer = runs[0] if len(runs) == 1 else StackedSeedsTrainer(runs)
     trainer.try_resume()
-    label = f"{args.method} {args.family} seed{args.seed}"
+    seeds = [run.identity["seed_index"] for run in runs]
+    label = f"{args.method} {args.family} seed{args.seed}" if len(runs) == 1 else \
+        f"{args.method} {args.family} seeds {seeds[0]}-{seeds[-1]} (stacked)"
     with progress_bar(total=trainer.total_iterations, initial=trainer.iteration, desc=label, unit="it") as bar:
         trainer.train(on_iteration=lambda i: bar.update(i - bar.n))
-    print(f"{trainer.run_dir}: trained ({trainer.total_iterations} iterations)")
+    for run in runs:
+        print(f"{run.run_dir}: trained ({trainer.total_iterations} iterations)")
     return 0
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from benchmark.runs import evaluate_run, load_trained
 
-    trainer, tasks, store = _trainer(args)
+    (trainer,), tasks, store = _trainers(args)
     load_trained(trainer, log=lambda _: None)
     scores = evaluate_run(trainer, tasks, store)
     summary = ", ".join(f"{s} {v['last']:.1f}" for s, v in scores.items() if not s.startswith(PROBE_PREFIX))
@@ -420,7 +429,8 @@ def build_parser() -> argparse.ArgumentParser:
         sub.add_argument("--method", required=True, choices=list(METHODS), metavar="METHOD",
                          help=f"one of: {', '.join(METHODS)}")
         sub.add_argument("--family", required=True, help=f"one of: {', '.join(FAMILIES)}")
-        sub.add_argument("--seed", type=int, default=0, help="seed index, 0..seeds-1 (default: %(default)s)")
+        sub.add_argument("--seed", type=int, default=0, help="seed index, 0..seeds-1; with metatrain.seed_batch > 1, `train` trains the seed's "
+                         "whole stacked group (default: %(default)s)")
         sub.add_argument("--tasks-dir", help="manifest directory (default: results/<profile>/tasks)")
         sub.add_argument("--store-dir", help="dataset root (default: results/<profile>/datasets)")
         sub.add_argument("--runs-dir", help="runs root (default: results/<profile>/runs)")

@@ -80,7 +80,11 @@ def cell_specs(params: Params, profile_name: str, family: str, methods: Sequence
     ``metatrain.seed_batch`` consecutive seeds."""
     profile: ProfileConfig = params.selected(profile_name)
     get_family(family, where="--family")
-    seeds, size = list(range(profile.seeds)), profile.metatrain.seed_batch
-    groups = [tuple(seeds[i:i + size]) for i in range(0, len(seeds), size)]
     return [RunSpec(params.source, profile_name, family, method, group, str(results_dir(profile_name)))
-            for method in methods for group in groups]
+            for method in methods for group in seed_groups(profile.seeds, profile.metatrain.seed_batch)]
+
+
+def seed_groups(seeds: int, seed_batch: int) -> list[tuple[int, ...]]:
+    """Seeds ``0 .. seeds - 1`` in groups of ``seed_batch`` consecutive ones (the last may be smaller): the
+    units that are trained together with stacked weights."""
+    return [tuple(range(start, min(start + seed_batch, seeds))) for start in range(0, seeds, seed_batch)]

@@ -26,8 +26,8 @@ import torch
 
 from benchmark import seeding
 from benchmark.brac import BRAC
-from benchmark.datasets import load_task_dataset, npz_bytes
 from benchmark.config import resolve_device
+from benchmark.datasets import load_task_dataset, npz_bytes
 from benchmark.errors import CatalBenchError
 from benchmark.evaluation import EpisodeReturn, Evaluator, mean_return
 from benchmark.io import atomic_write_bytes, atomic_write_text, csv_text
@@ -46,8 +46,9 @@ ALTERNATIVE_SCORE_RULE = "mean return over the last k evaluations of the learnin
 
 TRAINING_SOURCES = ("benchmark/brac.py", "benchmark/dm_control_env.py", "benchmark/envs.py",
                     "benchmark/evaluation.py", "benchmark/grid.py", "benchmark/meta_batches.py",
-                    "benchmark/methods.py", "benchmark/networks.py", "benchmark/optim.py", "benchmark/runs.py",
-                    "benchmark/task_encoder.py", "benchmark/training.py", "baselines", "catal")
+                    "benchmark/methods.py", "benchmark/networks.py", "benchmark/noise.py", "benchmark/optim.py",
+                    "benchmark/runs.py", "benchmark/stacked_seeds.py", "benchmark/task_encoder.py",
+                    "benchmark/training.py", "baselines", "catal")
 """The code a run's result depends on (the cell stage's code deps in dvc.yaml; a test keeps the two equal)."""
 _SOURCE_ROOT = Path(__file__).resolve().parents[1]
 
@@ -101,6 +102,7 @@ def build_trainer(method: str, method_config: Any, tasks: Sequence[Task], store:
                   config: MetaTrainConfig, profile_seed: int, seed_index: int, run_dir: str | os.PathLike[str],
                   curve_sets: Sequence[str]) -> MetaTrainer:
     """Load the data, seed torch, build encoder and BRAC, and wrap them in a `MetaTrainer`."""
+    resolve_device(config.device, "metatrain.device")  # before the data is sent there
     torch.set_num_threads(config.torch_threads)
     family = tasks[0].family
     train = [t for t in tasks if t.set == TRAIN_SET]

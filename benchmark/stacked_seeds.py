@@ -111,6 +111,8 @@ class StackedSeedsTrainer(MetaTrainer):
             self.stacked_buffers = {name: torch.stack([b[name] for b in buffers]) for name in buffers[0]}
         self._name_of = {id(p): name for name, p in self.networks.named_parameters()}
         self.seed_indices = torch.arange(len(members), device=first.train_data.device)
+        # The group runs MetaTrainer's loop on the first member's networks and data; its own batch generator
+        # (seed 0) is never drawn from, because `_inputs` draws every seed's batch from that seed's member.
         super().__init__(first.encoder, first.brac, first.train_data, first.curve_data, first.config, seed=0,
                          noise_generator=first.noise.generators[0], eval_seed=first.eval_seed,
                          run_dir=first.run_dir, identity=first.identity)

@@ -16,8 +16,9 @@ There is no method-specific branch: what differs between methods is read off the
 
 Determinism and resumption: every random draw comes from the numpy generator of the run (batches) or from
 the run's torch generator (network noise, drawn through `benchmark.noise`), both seeded from the run's seed
-and both saved in the checkpoint with every weight and optimizer moment; a run killed at any point and resumed from its last checkpoint ends
-with the same files as an uninterrupted run. A non-finite loss stops the run, naming the iteration and loss.
+and both saved in the checkpoint with every weight and optimizer moment; a run killed at any point and
+resumed from its last checkpoint ends with the same files as an uninterrupted run. A non-finite loss stops
+the run, naming the iteration and loss.
 """
 
 from __future__ import annotations

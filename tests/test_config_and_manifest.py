@@ -47,6 +47,12 @@ def write_params(tmp_path: Path, mutate) -> Path:
     (lambda r: r["profiles"]["smoke"]["splits"]["probes"]["mass-scale"].update(families=["moon"]),
      r"probes\.mass-scale\.families\[0\]: unknown family"),
     (lambda r: r["profiles"]["smoke"].update(seed=1.5), r"profiles\.smoke\.seed: must be an integer"),
+    (lambda r: r["profiles"]["smoke"]["metatrain"].update(seed_batch=0),
+     r"profiles\.smoke\.metatrain\.seed_batch: must be at least 1"),
+    (lambda r: r["profiles"]["mini"]["metatrain"].update(device="tpu"),
+     r"profiles\.mini\.metatrain\.device: must be 'cpu', 'cuda' or 'cuda:N' \(got 'tpu'\)"),
+    (lambda r: r["profiles"]["paper"]["collect"].update(device="gpu"),
+     r"profiles\.paper\.collect\.device: must be 'cpu', 'cuda' or 'cuda:N'"),
 ])
 def test_bad_params_are_refused(tmp_path, mutate, message):
     path = write_params(tmp_path, mutate)

@@ -105,6 +105,16 @@ def test_two_runs_from_clean_are_byte_identical_and_reruns_are_granular(tmp_path
     assert {k for k in before if before[k] != after[k]} == {f"focal/seed0/{name}" for name in (
         "checkpoint.pt", "losses.csv", "curve.csv", "returns.csv", "codes.npz", "score.json", "run.json")}
 
+    # Two seeds, trained as one stacked group per method: each seed still gets its own complete run directory.
+    params["profiles"]["smoke"]["seeds"] = 2
+    params["profiles"]["smoke"]["metatrain"]["seed_batch"] = 2
+    (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    log = dvc(project, "repro", "cell@hopper-params").stdout
+    assert log.count("trained and evaluated (2 stacked seeds)") == 2, log
+    for method in ("focal", "catal"):
+        for seed in (0, 1):
+            assert (runs / method / f"seed{seed}" / "score.json").exists()
+
 
 def test_a_malformed_params_file_stops_before_any_stage(tmp_path):
     project = make_project(tmp_path, lambda p: p["profiles"]["smoke"]["metatrain"].update(meta_steps=-5))

@@ -1,7 +1,9 @@
-"""Speed of one BRAC update with context (smoke and paper batch sizes) and of one environment step per family.
+"""Speed of one BRAC update with context (smoke and paper batch sizes), of S stacked seeds' update (mini and
+paper sizes, S = 1 / 3 / 5) and of one environment step per family.
 
-Run with ``make bench``. The BRAC case reports updates per second and the fraction of the single-thread matmul
-peak measured in the same session (`matmul_peak`), from an analytic count of the update's matmul FLOPs.
+Run with ``make bench``. The BRAC cases report updates per second (for stacked seeds: seed-updates, i.e. S per
+step, on one core) and the fraction of the single-thread matmul peak measured in the same session
+(`matmul_peak`), from an analytic count of the update's matmul FLOPs.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from benchmark.families import FAMILIES, get_family
 from benchmark.meta_batches import MultiTaskData
 from benchmark.methods import build_encoder, parse_method_config
 from benchmark.tasks import make_task
+from benchmark.stacked_seeds import StackedSeedsTrainer
 from benchmark.training import MetaTrainer
 from repo_paths import REPO
 
@@ -91,6 +94,39 @@ def test_brac_update_with_context(benchmark, matmul_peak: float, profile_name: s
         "profile": profile_name, "batch": rows, "context": config.meta_batch_tasks * config.context_size,
         "hidden_sizes": list(config.brac.hidden_sizes), "updates_per_s": 1.0 / seconds,
         "flop_per_update": flop, "matmul_peak": matmul_peak, "fraction_of_peak": flop / seconds / matmul_peak,
+    })
+
+
+def catal_trainer(profile_name: str, data: MultiTaskData, seed: int) -> MetaTrainer:
+    """CATAL's trainer at a profile's sizes on synthetic data, its networks initialised from ``seed``."""
+    profile = load_params(REPO / "params.yaml").selected(profile_name)
+    torch.manual_seed(seed)
+    encoder = build_encoder("catal", OBS_DIM, ACT_DIM, parse_method_config("catal", profile.method_configs.get("catal")))
+    brac = BRAC(OBS_DIM, ACT_DIM, encoder.policy_input_dim, data.n_tasks, profile.metatrain.brac)
+    return MetaTrainer(encoder, brac, data, data, profile.metatrain, seed=seed,
+                       noise_generator=torch.Generator().manual_seed(seed), eval_seed=1, run_dir=f"unused{seed}",
+                       identity={"bench": profile_name, "seed_index": seed})
+
+
+@pytest.mark.parametrize("profile_name", ["mini", "paper"])
+@pytest.mark.parametrize("seeds", [0, 1, 3, 5], ids=["separate", "stacked-1", "stacked-3", "stacked-5"])
+def test_stacked_seeds_update(benchmark, matmul_peak: float, profile_name: str, seeds: int) -> None:
+    """One BRAC meta-step of CATAL for S stacked seeds (``seeds`` = 0: one ordinary, unstacked run)."""
+    torch.set_num_threads(1)
+    data = synthetic_data(16, 2 * EPISODE)
+    members = [catal_trainer(profile_name, data, seed) for seed in range(max(seeds, 1))]
+    trainer = members[0] if seeds == 0 else StackedSeedsTrainer(members)
+    trainer._set_trainable("meta")
+    config = trainer.config
+    benchmark.group = f"stacked-seeds-{profile_name}"
+    benchmark.pedantic(trainer._meta_step, rounds=15 if profile_name == "paper" else 60, warmup_rounds=2)
+    seconds = benchmark.stats.stats.median
+    s = max(seeds, 1)
+    flop = s * brac_update_flop(config.brac, trainer.encoder.policy_input_dim,
+                                config.meta_batch_tasks * config.batch_per_task)
+    benchmark.extra_info.update({
+        "profile": profile_name, "stacked_seeds": seeds, "seed_updates_per_s_per_core": s / seconds,
+        "flop_per_step": flop, "matmul_peak": matmul_peak, "fraction_of_peak": flop / seconds / matmul_peak,
     })
 
 
