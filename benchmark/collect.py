@@ -65,6 +65,10 @@ def _identity(config: CollectConfig) -> dict[str, Any]:
     # ``workers`` only decides how batches are spread over processes, never what they compute.
     record = dataclasses.asdict(config)
     record.pop("workers")
+    # Stores written before ``device`` existed were all made on the CPU and record no device: leaving the
+    # default out keeps them valid, while a store made on a GPU records it.
+    if record["device"] == "cpu":
+        record.pop("device")
     return json.loads(json.dumps(record))  # the form it has once read back from the manifest (tuples -> lists)
 
 
