@@ -146,3 +146,32 @@ def test_every_training_path_runs_on_a_gpu(hopper, tmp_path, method):
     StackedSeedsTrainer(runs_of(hopper, tmp_path / "stacked", method, config, seeds=range(2))).train()
     assert separate.brac.actor.net[0].weight.device.type == "cuda"
     assert (tmp_path / "stacked" / "seed1" / LOSSES_NAME).exists()
+
+
+def test_the_train_command_trains_a_seeds_whole_stacked_group(hopper, tmp_path, capsys):
+    import yaml
+
+    from benchmark.cli import main
+    from benchmark.tasks import write_manifest
+    from repo_paths import REPO
+
+    tasks, store = hopper
+    raw = yaml.safe_load((REPO / "params.yaml").read_text())
+    smoke = raw["profiles"]["smoke"]
+    smoke["seeds"] = 3
+    smoke["metatrain"].update(pretrain_steps=4, behaviour_steps=4, meta_steps=8, eval_every=4, seed_batch=2,
+                              brac={"hidden_sizes": [16, 16]})
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(raw))
+    write_manifest(tmp_path / "tasks" / "hopper-params.csv", tasks)
+    (tmp_path / "datasets").mkdir()
+    (tmp_path / "datasets" / "hopper-params").symlink_to(store)  # the layout --store-dir expects
+    run = ["--params", str(tmp_path / "params.yaml"), "--profile", "smoke", "--method", "focal",
+           "--family", "hopper-params", "--tasks-dir", str(tmp_path / "tasks"), "--store-dir", str(tmp_path / "datasets"),
+           "--runs-dir", str(tmp_path / "runs")]
+    assert main(["train", *run, "--seed", "1"]) == 0
+    out = capsys.readouterr().out
+    runs = tmp_path / "runs" / "hopper-params" / "focal"
+    assert "seed0: trained" in out and "seed1: trained" in out  # seeds 0 and 1 are one group
+    assert not (runs / "seed2").exists()
+    assert main(["evaluate", *run, "--seed", "0"]) == 0
+    assert (runs / "seed0" / SCORE_NAME).exists()
