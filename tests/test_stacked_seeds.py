@@ -150,10 +150,10 @@ def test_every_training_path_runs_on_a_gpu(hopper, tmp_path, method):
 
 def test_the_train_command_trains_a_seeds_whole_stacked_group(hopper, tmp_path, capsys):
     import yaml
+    from repo_paths import REPO
 
     from benchmark.cli import main
     from benchmark.tasks import write_manifest
-    from repo_paths import REPO
 
     tasks, store = hopper
     raw = yaml.safe_load((REPO / "params.yaml").read_text())
