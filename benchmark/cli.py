@@ -109,6 +109,15 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     return 0
 
 
+GPU_SHARE = 0.25
+"""The share of a GPU a Ray unit reserves by default when the profile trains on one: the suite's networks
+are small, so four units share a device (``--gpus-per-task`` overrides it)."""
+
+
+def gpu_share(device: str) -> float:
+    return GPU_SHARE if device.startswith("cuda") else 0.0
+
+
 def cmd_collect(args: argparse.Namespace) -> int:
     import dataclasses
 
@@ -120,7 +129,7 @@ def cmd_collect(args: argparse.Namespace) -> int:
     config = profile.collect
     if args.workers is not None:
         config = dataclasses.replace(config, workers=args.workers)
-    with executor_from_args(args, config.workers) as executor:
+    with executor_from_args(args, config.workers, gpus_per_task=gpu_share(config.device)) as executor:
         for family in args.family or params.families:
             tasks = read_manifest(_manifest_path(tasks_dir, family))
             store = Path(args.store_dir or f"results/{name}/datasets") / family
@@ -194,7 +203,7 @@ def cmd_run_cell(args: argparse.Namespace) -> int:
             raise ConfigError("--method", "not a method of the grid (params.yaml 'methods')", got=method,
                               allowed=params.methods)
     specs = cell_specs(params, name, args.family, methods)
-    with executor_from_args(args, profile.workers) as executor:
+    with executor_from_args(args, profile.workers, gpus_per_task=gpu_share(profile.metatrain.device)) as executor:
         for _index, outcome in progress(executor.imap_unordered(run_one, specs), total=len(specs),
                                         desc=f"{args.family} runs"):
             print(outcome)

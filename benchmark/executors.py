@@ -378,8 +378,8 @@ def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--cpus-per-task", type=float, default=1.0,
                        help="Ray: CPUs reserved per unit, also its thread count (default: %(default)s)")
     group.add_argument("--gpus-per-task", type=float,
-                       help="Ray: GPUs reserved per unit, a fraction shares one (default: 0, or the caller's "
-                            "choice for device=cuda)")
+                       help="Ray: GPUs reserved per unit, a fraction shares one (default: 0.25 when the "
+                            "profile's device is cuda, else 0)")
 
 
 def executor_from_args(args: argparse.Namespace, default_workers: int, *,
