@@ -438,8 +438,9 @@ def build_parser() -> argparse.ArgumentParser:
         sub.add_argument("--method", required=True, choices=list(METHODS), metavar="METHOD",
                          help=f"one of: {', '.join(METHODS)}")
         sub.add_argument("--family", required=True, help=f"one of: {', '.join(FAMILIES)}")
-        sub.add_argument("--seed", type=int, default=0, help="seed index, 0..seeds-1; with metatrain.seed_batch > 1, `train` trains the seed's "
-                         "whole stacked group (default: %(default)s)")
+        sub.add_argument("--seed", type=int, default=0,
+                         help="seed index, 0..seeds-1; with metatrain.seed_batch > 1, `train` trains the seed's "
+                              "whole stacked group (default: %(default)s)")
         sub.add_argument("--tasks-dir", help="manifest directory (default: results/<profile>/tasks)")
         sub.add_argument("--store-dir", help="dataset root (default: results/<profile>/datasets)")
         sub.add_argument("--runs-dir", help="runs root (default: results/<profile>/runs)")

@@ -42,7 +42,9 @@ class NoiseSource:
 
     def load_state(self, states: Sequence[Tensor]) -> None:
         for generator, state in zip(self.generators, states, strict=True):
-            generator.set_state(state)
+            # A generator's state is a CPU byte tensor, even a GPU generator's; a checkpoint loaded with
+            # map_location="cuda" has moved it.
+            generator.set_state(state.cpu())
 
 
 _active: NoiseSource | None = None

@@ -126,7 +126,8 @@ def evaluate_run(trainer: MetaTrainer, tasks: Sequence[Task], store: str | os.Pa
     if not (trainer.run_dir / CHECKPOINT_NAME).exists() or trainer.iteration < trainer.total_iterations:
         raise CatalBenchError(f"{trainer.run_dir}: the run is not trained to the end; run `train` first")
     test = [t for t in tasks if t.set != TRAIN_SET]
-    evaluator = Evaluator(load_data(store, test, trainer.config.device), trainer.config.eval_episodes, trainer.eval_seed, trainer.env_cache)
+    evaluator = Evaluator(load_data(store, test, trainer.config.device), trainer.config.eval_episodes,
+                          trainer.eval_seed, trainer.env_cache)
     result = evaluator.run(trainer.encoder, trainer.brac)
     rows = [(e.set, e.task_id, e.episode, e.episode_return, e.length) for e in result.episodes]
     atomic_write_text(trainer.run_dir / RETURNS_NAME, csv_text(["set", "task_id", "episode", "return", "length"], rows))

@@ -107,7 +107,7 @@ class StackedSeedsTrainer(MetaTrainer):
         buffers = [dict(n.named_buffers()) for n in networks]
         with torch.no_grad():
             self.stacked_parameters = {name: torch.stack([p[name] for p in by_name]).requires_grad_(True)
-                               for name in by_name[0]}
+                                       for name in by_name[0]}
             self.stacked_buffers = {name: torch.stack([b[name] for b in buffers]) for name in buffers[0]}
         self._name_of = {id(p): name for name, p in self.networks.named_parameters()}
         self.seed_indices = torch.arange(len(members), device=first.train_data.device)
@@ -132,7 +132,8 @@ class StackedSeedsTrainer(MetaTrainer):
         per_seed = [sample(m.rng) for m in self.members]
         return tuple(_Stacked(values) for values in zip(*per_seed, strict=True))
 
-    def _minimise(self, optimizers: Sequence[Adam], loss: LossFunction, *inputs: Any) -> tuple[dict[str, Tensor], Any]:
+    def _minimise(self, optimizers: Sequence[Adam], loss: LossFunction,
+                  *inputs: Any) -> tuple[dict[str, Tensor], Any]:
         trained = {id(t) for o in optimizers for group in o.param_groups for t in group["params"]}
         weights = {name: t if id(t) in trained else t.detach() for name, t in self.stacked_parameters.items()}
         weights |= self.stacked_buffers

@@ -219,7 +219,8 @@ class MetaTrainer:
         """One iteration's data, drawn from the run's batch generator."""
         return sample(self.rng)
 
-    def _minimise(self, optimizers: Sequence[Adam], loss: LossFunction, *inputs: Any) -> tuple[dict[str, Tensor], Any]:
+    def _minimise(self, optimizers: Sequence[Adam], loss: LossFunction,
+                  *inputs: Any) -> tuple[dict[str, Tensor], Any]:
         """One step of ``optimizers`` on ``loss(*inputs)``; returns its detached terms and auxiliary output."""
         with drawing_from(self.noise):
             total, terms, aux = loss(*inputs)
@@ -254,7 +255,8 @@ class MetaTrainer:
         def loss(batch: TransitionBatch) -> tuple[Tensor, dict[str, Tensor], tuple[()]]:
             terms = objective.loss(batch)
             total = objective.total(terms)
-            return total, {f"{objective.name}/{k}": v for k, v in terms.items()} | {f"{objective.name}/total": total}, ()
+            logged = {f"{objective.name}/{k}": v for k, v in terms.items()} | {f"{objective.name}/total": total}
+            return total, logged, ()
         return loss
 
     def _behaviour_loss(self, batch: TransitionBatch) -> tuple[Tensor, dict[str, Tensor], tuple[()]]:
@@ -299,7 +301,8 @@ class MetaTrainer:
         return losses
 
     def _behaviour_step(self) -> dict[str, Tensor]:
-        terms, _ = self._minimise([self.behaviour_optimizer], self._behaviour_loss, *self._inputs(self._behaviour_batch))
+        batch = self._inputs(self._behaviour_batch)
+        terms, _ = self._minimise([self.behaviour_optimizer], self._behaviour_loss, *batch)
         return terms
 
     def _meta_step(self) -> dict[str, Tensor]:
