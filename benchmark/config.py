@@ -29,9 +29,9 @@ from benchmark.tasks import TEST_SETS
 from benchmark.training import MetaTrainConfig
 
 PROFILES = ("smoke", "mini", "paper")
+"""The profiles the pipeline knows. A params file may define others; these three must exist."""
 DEVICE_PATTERN = r"cpu|cuda(:[0-9]+)?"
 """The devices a profile may name (``collect.device``, ``metatrain.device``)."""
-"""The profiles the pipeline knows. A params file may define others; these three must exist."""
 
 
 @dataclass(frozen=True)
