@@ -24,6 +24,7 @@ import math
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from benchmark import noise
@@ -170,8 +171,19 @@ class TwinQ(nn.Module):
         super().__init__()
         self.q1, self.q2 = mlp(in_dim, hidden_sizes, 1), mlp(in_dim, hidden_sizes, 1)
 
-    def forward(self, x: Tensor) -> Tensor:
-        return torch.stack((self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)))
+    def forward(self, x: Tensor, detach_weights: bool = False) -> Tensor:
+        """``detach_weights``: the gradient reaches x only, not the weights (the actor's loss)."""
+        if not detach_weights:
+            return torch.stack((self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)))
+        return torch.stack((_with_detached_weights(self.q1, x).squeeze(-1),
+                            _with_detached_weights(self.q2, x).squeeze(-1)))
+
+
+def _with_detached_weights(network: nn.Sequential, x: Tensor) -> Tensor:
+    """``network(x)`` computed with its linear layers' weights detached (what nn.Linear computes, F.linear)."""
+    for layer in network:
+        x = F.linear(x, layer.weight.detach(), layer.bias.detach()) if isinstance(layer, nn.Linear) else layer(x)
+    return x
 
 
 # -------------------------------------------------------------------------------------------------- learner
@@ -248,8 +260,7 @@ class BRAC(nn.Module):
                                   z.detach().expand(actions.shape[0], *z.shape)), dim=-1)
         # The actor loss backpropagates through the critics to the action only: detached critic weights skip
         # computing weight gradients that the critic optimiser must not see anyway.
-        frozen = {name: p.detach() for name, p in self.critic.named_parameters()}
-        q_pi = torch.func.functional_call(self.critic, frozen, (critic_input,)).mean(dim=1)
+        q_pi = self.critic(critic_input, detach_weights=True).mean(dim=1)
         alpha = self.alpha.detach()
         loss = actor_loss(q_pi, kl, alpha)
         terms = {"actor": loss, "kl": kl.mean(), "alpha": alpha}

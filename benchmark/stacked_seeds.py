@@ -100,7 +100,7 @@ class StackedSeedsTrainer(MetaTrainer):
                 raise ValueError(f"{member.run_dir} and {first.run_dir} differ in more than their seed; only "
                                  "runs of one method, config, family and code can be stacked")
         self.members = list(members)
-        networks = [_Networks(m.encoder, m.brac) for m in members]
+        self._member_networks = networks = [_Networks(m.encoder, m.brac) for m in members]
         self.networks = networks[0]
         """The first member's networks: the module every seed's loss is evaluated on (with swapped weights)."""
         by_name = [dict(n.named_parameters()) for n in networks]
@@ -117,8 +117,9 @@ class StackedSeedsTrainer(MetaTrainer):
                          noise_generator=first.noise.generators[0], eval_seed=first.eval_seed,
                          run_dir=first.run_dir, identity=first.identity)
         self.noise = NoiseSource([m.noise.generators[0] for m in members])
+        # Each stacked optimiser and its counterpart in every member (both built by `_build_optimizers`).
         self._optimizer_pairs: list[tuple[Adam, list[Adam]]] = [
-            (mine, [theirs(m) for m in members]) for mine, theirs in self._optimizer_accessors()]
+            (mine, [m.optimizers()[name] for m in members]) for name, mine in self.optimizers().items()]
 
     # ------------------------------------------------------------------------ what MetaTrainer delegates
     def _trained(self, parameters: Iterable[Tensor]) -> list[Tensor]:
@@ -198,23 +199,11 @@ class StackedSeedsTrainer(MetaTrainer):
         return True
 
     # ----------------------------------------------------------------------------- members <-> stack
-    def _optimizer_accessors(self) -> list[tuple[Adam, Callable[[MetaTrainer], Adam]]]:
-        """Each stacked optimiser and how to find its counterpart in a member (built in the same order)."""
-        pairs: list[tuple[Adam, Callable[[MetaTrainer], Adam]]] = [
-            (self.critic_optimizer, lambda m: m.critic_optimizer),
-            (self.actor_optimizer, lambda m: m.actor_optimizer),
-            (self.alpha_optimizer, lambda m: m.alpha_optimizer),
-            (self.behaviour_optimizer, lambda m: m.behaviour_optimizer)]
-        for name, optimizer in self.objective_optimizers.items():
-            pairs.append((optimizer, lambda m, name=name: m.objective_optimizers[name]))
-        return pairs
-
     @torch.no_grad()
     def _sync_members(self) -> None:
         """Give every member its seed's slice of the weights and Adam moments, and the group's iteration."""
-        for index, member in enumerate(self.members):
+        for index, (member, networks) in enumerate(zip(self.members, self._member_networks, strict=True)):
             member.iteration = self.iteration
-            networks = _Networks(member.encoder, member.brac)
             for name, tensor in networks.named_parameters():
                 tensor.copy_(self.stacked_parameters[name][index])
             for name, tensor in networks.named_buffers():
@@ -230,8 +219,8 @@ class StackedSeedsTrainer(MetaTrainer):
     @torch.no_grad()
     def _restack(self) -> None:
         """The inverse of `_sync_members`, after the members were restored from their checkpoints."""
-        networks = [dict(_Networks(m.encoder, m.brac).named_parameters()) for m in self.members]
-        buffers = [dict(_Networks(m.encoder, m.brac).named_buffers()) for m in self.members]
+        networks = [dict(n.named_parameters()) for n in self._member_networks]
+        buffers = [dict(n.named_buffers()) for n in self._member_networks]
         for name, tensor in self.stacked_parameters.items():
             tensor.copy_(torch.stack([n[name] for n in networks]))
         for name, tensor in self.stacked_buffers.items():

@@ -320,6 +320,12 @@ class MetaTrainer:
                             for e in result.episodes]
 
     # ------------------------------------------------------------------------------------- checkpoints
+    def optimizers(self) -> dict[str, Adam]:
+        """Every optimiser of the run by name (an objective's as ``objective:<name>``)."""
+        return {"critic": self.critic_optimizer, "actor": self.actor_optimizer, "alpha": self.alpha_optimizer,
+                "behaviour": self.behaviour_optimizer,
+                **{f"objective:{k}": v for k, v in sorted(self.objective_optimizers.items())}}
+
     def optimizer_states(self) -> dict[str, Any]:
         return {
             "brac_optimizers": {"actor": self.actor_optimizer.state_dict(),

@@ -177,7 +177,7 @@ class PushFirstActionUp(torch.nn.Module):
         super().__init__()
         self.obs_dim = obs_dim
 
-    def forward(self, x):
+    def forward(self, x, detach_weights=False):
         q = 50.0 * x[..., self.obs_dim]
         return torch.stack((q, q))
 

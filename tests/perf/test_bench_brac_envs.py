@@ -8,10 +8,10 @@ step, on one core) and the fraction of the single-thread matmul peak measured in
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 import torch
+from repo_paths import REPO
 
 from benchmark.brac import BRAC, BRACConfig
 from benchmark.config import load_params
@@ -19,10 +19,9 @@ from benchmark.envs import make_env
 from benchmark.families import FAMILIES, get_family
 from benchmark.meta_batches import MultiTaskData
 from benchmark.methods import build_encoder, parse_method_config
-from benchmark.tasks import make_task
 from benchmark.stacked_seeds import StackedSeedsTrainer
+from benchmark.tasks import make_task
 from benchmark.training import MetaTrainer
-from repo_paths import REPO
 
 OBS_DIM, ACT_DIM, EPISODE = 17, 6, 200
 
@@ -70,20 +69,22 @@ def brac_update_flop(config: BRACConfig, z_dim: int, rows: int) -> int:
 
 
 
+def catal_trainer(profile_name: str, data: MultiTaskData, seed: int) -> MetaTrainer:
+    """CATAL's trainer at a profile's sizes on synthetic data, its networks initialised from ``seed``."""
+    profile = load_params(REPO / "params.yaml").selected(profile_name)
+    torch.manual_seed(seed)
+    encoder = build_encoder("catal", OBS_DIM, ACT_DIM, parse_method_config("catal", profile.method_configs.get("catal")))
+    brac = BRAC(OBS_DIM, ACT_DIM, encoder.policy_input_dim, data.n_tasks, profile.metatrain.brac)
+    return MetaTrainer(encoder, brac, data, data, profile.metatrain, seed=seed,
+                       noise_generator=torch.Generator().manual_seed(seed), eval_seed=1, run_dir=f"unused{seed}",
+                       identity={"bench": profile_name, "seed_index": seed})
+
+
 @pytest.mark.parametrize("profile_name", ["smoke", "paper"])
 def test_brac_update_with_context(benchmark, matmul_peak: float, profile_name: str) -> None:
     torch.set_num_threads(1)
-    params = load_params(REPO / "params.yaml")
-    profile = params.selected(profile_name)
-    config = profile.metatrain
-    torch.manual_seed(0)
-    encoder = build_encoder("catal", OBS_DIM, ACT_DIM,
-                            parse_method_config("catal", profile.method_configs.get("catal")))
-    data = synthetic_data(16, 2 * EPISODE)
-    brac = BRAC(OBS_DIM, ACT_DIM, encoder.policy_input_dim, data.n_tasks, config.brac)
-    trainer = MetaTrainer(encoder, brac, data, data, config, seed=0,
-                          noise_generator=torch.Generator().manual_seed(0), eval_seed=1, run_dir="unused",
-                          identity={"bench": profile_name})
+    trainer = catal_trainer(profile_name, synthetic_data(16, 2 * EPISODE), seed=0)
+    config, encoder = trainer.config, trainer.encoder
     trainer._set_trainable("meta")
     benchmark.group = "brac-update"
     benchmark.pedantic(trainer._meta_step, rounds=30 if profile_name == "paper" else 200, warmup_rounds=3)
@@ -95,17 +96,6 @@ def test_brac_update_with_context(benchmark, matmul_peak: float, profile_name: s
         "hidden_sizes": list(config.brac.hidden_sizes), "updates_per_s": 1.0 / seconds,
         "flop_per_update": flop, "matmul_peak": matmul_peak, "fraction_of_peak": flop / seconds / matmul_peak,
     })
-
-
-def catal_trainer(profile_name: str, data: MultiTaskData, seed: int) -> MetaTrainer:
-    """CATAL's trainer at a profile's sizes on synthetic data, its networks initialised from ``seed``."""
-    profile = load_params(REPO / "params.yaml").selected(profile_name)
-    torch.manual_seed(seed)
-    encoder = build_encoder("catal", OBS_DIM, ACT_DIM, parse_method_config("catal", profile.method_configs.get("catal")))
-    brac = BRAC(OBS_DIM, ACT_DIM, encoder.policy_input_dim, data.n_tasks, profile.metatrain.brac)
-    return MetaTrainer(encoder, brac, data, data, profile.metatrain, seed=seed,
-                       noise_generator=torch.Generator().manual_seed(seed), eval_seed=1, run_dir=f"unused{seed}",
-                       identity={"bench": profile_name, "seed_index": seed})
 
 
 @pytest.mark.parametrize("profile_name", ["mini", "paper"])
