@@ -6,11 +6,11 @@ stages:
     do:
       cmd: python -m benchmark build-tasks --profile ${profile} --family ${item}
       deps:
-        - benchmark/config.py
-        - benchmark/families.py
-        - benchmark/seeding.py
-        - benchmark/splits.py
-        - benchmark/tasks.py
+        - benchmark/common/seeding.py
+        - benchmark/tasks/config.py
+        - benchmark/tasks/families.py
+        - benchmark/tasks/manifest.py
+        - benchmark/tasks/splits.py
       params:
         - profiles.${profile}.seed
         - profiles.${profile}.splits
@@ -23,9 +23,9 @@ stages:
       cmd: python -m benchmark rollout --profile ${profile} --family ${item}
         --out results/${profile}/random_rollouts/${item}.csv
       deps:
-        - benchmark/dm_control_env.py
-        - benchmark/envs.py
-        - benchmark/rollout.py
+        - benchmark/tasks/dm_control_env.py
+        - benchmark/tasks/envs.py
+        - benchmark/tasks/rollout.py
         - results/${profile}/tasks/${item}.csv
       params:
         - profiles.${profile}.seed
@@ -38,12 +38,13 @@ stages:
     do:
       cmd: python -m benchmark collect --profile ${profile} --family ${item}
       deps:
-        - benchmark/collect.py
-        - benchmark/datasets.py
-        - benchmark/dm_control_env.py
-        - benchmark/envs.py
-        - benchmark/sac.py
-        - benchmark/sac_training.py
+        - benchmark/data/collect.py
+        - benchmark/data/config.py
+        - benchmark/data/sac.py
+        - benchmark/data/sac_training.py
+        - benchmark/data/store.py
+        - benchmark/tasks/dm_control_env.py
+        - benchmark/tasks/envs.py
         - results/${profile}/tasks/${item}.csv
       params:
         - profiles.${profile}.seed
@@ -58,28 +59,29 @@ stages:
   # (dvc repro runs stages one at a time, so per-method stages would leave a core idle and pay a Python start
   # with torch, ~2.5 s, per method). DVC reruns a family's stage when any method's parameters change, but
   # the stage skips every run already evaluated under the same identity (method, config, sizes, tasks, code:
-  # benchmark/runs.py), so only the changed method retrains. Pretraining, meta-training and evaluation share
-  # the run's process for the same reason. The code deps are benchmark/runs.py's TRAINING_SOURCES.
+  # benchmark/pipeline/runs.py), so only the changed method retrains. Pretraining, meta-training and evaluation share
+  # the run's process for the same reason. The code deps are benchmark/pipeline/runs.py's TRAINING_SOURCES.
   cell:
     foreach: ${families}
     do:
       cmd: python -m benchmark run-cell --profile ${profile} --family ${item}
       deps:
-        - benchmark/brac.py
-        - benchmark/dm_control_env.py
-        - benchmark/envs.py
-        - benchmark/evaluation.py
-        - benchmark/grid.py
-        - benchmark/meta_batches.py
-        - benchmark/methods.py
-        - benchmark/networks.py
-        - benchmark/noise.py
-        - benchmark/optim.py
-        - benchmark/runs.py
-        - benchmark/stacked_seeds.py
-        - benchmark/task_encoder.py
-        - benchmark/training.py
         - baselines
+        - benchmark/learning/brac.py
+        - benchmark/learning/config.py
+        - benchmark/learning/evaluation.py
+        - benchmark/learning/meta_batches.py
+        - benchmark/learning/networks.py
+        - benchmark/learning/noise.py
+        - benchmark/learning/optim.py
+        - benchmark/learning/registry.py
+        - benchmark/learning/stacked_seeds.py
+        - benchmark/learning/task_encoder.py
+        - benchmark/learning/training.py
+        - benchmark/pipeline/grid.py
+        - benchmark/pipeline/runs.py
+        - benchmark/tasks/dm_control_env.py
+        - benchmark/tasks/envs.py
         - catal
         - results/${profile}/tasks/${item}.csv
         - results/${profile}/datasets/${item}
@@ -98,7 +100,7 @@ stages:
   aggregate:
     cmd: python -m benchmark aggregate --profile ${profile}
     deps:
-      - benchmark/aggregate.py
+      - benchmark/analysis/aggregate.py
       - results/${profile}/runs
     params:
       - profiles.${profile}.seeds
@@ -113,7 +115,7 @@ stages:
   tables:
     cmd: python -m benchmark tables --profile ${profile}
     deps:
-      - benchmark/tables.py
+      - benchmark/analysis/tables.py
       - results/${profile}/scores.csv
     outs:
       - results/${profile}/tables:
@@ -122,7 +124,7 @@ stages:
   statistics:
     cmd: python -m benchmark statistics --profile ${profile}
     deps:
-      - benchmark/statistics.py
+      - benchmark/analysis/statistics.py
       - results/${profile}/scores.csv
       - results/${profile}/random_rollouts
     params:
@@ -134,8 +136,8 @@ stages:
   disentanglement:
     cmd: python -m benchmark disentanglement --profile ${profile}
     deps:
-      - benchmark/disentanglement.py
-      - benchmark/qualitative.py
+      - benchmark/analysis/disentanglement.py
+      - benchmark/analysis/figure_claims.py
       - results/${profile}/runs
       - results/${profile}/scores.csv
     params:
@@ -149,7 +151,7 @@ stages:
   fig2:
     cmd: python -m benchmark figure fig2 --profile ${profile}
     deps:
-      - benchmark/figures.py
+      - benchmark/analysis/figures.py
       - results/${profile}/runs
     outs:
       - paper_figures/${profile}/fig2.png:
@@ -159,7 +161,7 @@ stages:
   fig3:
     cmd: python -m benchmark figure fig3 --profile ${profile}
     deps:
-      - benchmark/figures.py
+      - benchmark/analysis/figures.py
       - results/${profile}/scores.csv
     outs:
       - paper_figures/${profile}/fig3.png:
@@ -169,8 +171,9 @@ stages:
   fig4:
     cmd: python -m benchmark figure fig4 --profile ${profile}
     deps:
-      - benchmark/figures.py
-      - benchmark/training.py
+      - benchmark/analysis/figures.py
+      - benchmark/learning/framework.py
+      - benchmark/learning/training.py
       - catal
     outs:
       - paper_figures/${profile}/fig4.png:
@@ -180,7 +183,7 @@ stages:
   fig5:
     cmd: python -m benchmark figure fig5 --profile ${profile}
     deps:
-      - benchmark/figures.py
+      - benchmark/analysis/figures.py
       - results/${profile}/curves.csv
     outs:
       - paper_figures/${profile}/fig5.png:
@@ -190,7 +193,7 @@ stages:
   fig6:
     cmd: python -m benchmark figure fig6 --profile ${profile}
     deps:
-      - benchmark/figures.py
+      - benchmark/analysis/figures.py
       - results/${profile}/runs
     outs:
       - paper_figures/${profile}/fig6.png:
@@ -201,8 +204,8 @@ stages:
   report:
     cmd: python -m benchmark report --profile ${profile}
     deps:
-      - benchmark/report.py
-      - benchmark/paper_data/published_tables.csv
+      - benchmark/analysis/report.py
+      - benchmark/analysis/paper_data/published_tables.csv
       - results/${profile}/scores.csv
       - results/${profile}/random_rollouts
       # for the offline data's returns (manifest.json of each family's store)

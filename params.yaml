@@ -5,7 +5,7 @@ profile: smoke
 # The task families the pipeline runs (in every profile). cheetah-run-params (dm_control) is an extra beyond
 # the paper's four; it appears as an extra column of the tables.
 families: [halfcheetah-vel, ant-dir, hopper-params, walker-params, cheetah-run-params]
-# The methods of the grid (registry names, benchmark/methods.py): Table 1's five and Table 2's ablations.
+# The methods of the grid (registry names, benchmark/learning/registry.py): Table 1's five and Table 2's ablations.
 methods: [pearl, focal, corro, csro, catal, catal-i, catal-c, catal-r, catal-icr]
 
 # Probe sets for the figures (the same in every profile; only their sizes change).

@@ -22,9 +22,16 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from benchmark import noise
-from benchmark.networks import mlp, rlkit_init_
-from benchmark.task_encoder import Objective, Phase, TaskCode, TaskEncoder, TransitionBatch, transition_dim
+from benchmark.learning import noise
+from benchmark.learning.networks import mlp, rlkit_init_
+from benchmark.learning.task_encoder import (
+    Objective,
+    Phase,
+    TaskCode,
+    TaskEncoder,
+    TransitionBatch,
+    transition_dim,
+)
 
 
 @dataclass(frozen=True)

@@ -17,8 +17,8 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from baselines.focal import FOCAL, FOCALConfig, distance_metric_loss
-from benchmark.networks import mlp, rlkit_init_
-from benchmark.task_encoder import Objective, Phase, TransitionBatch, mean_aggregate
+from benchmark.learning.networks import mlp, rlkit_init_
+from benchmark.learning.task_encoder import Objective, Phase, TransitionBatch, mean_aggregate
 
 
 @dataclass(frozen=True)

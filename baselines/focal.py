@@ -14,8 +14,14 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from benchmark.networks import mlp, rlkit_init_
-from benchmark.task_encoder import TaskCode, TaskEncoder, TransitionBatch, mean_aggregate, transition_dim
+from benchmark.learning.networks import mlp, rlkit_init_
+from benchmark.learning.task_encoder import (
+    TaskCode,
+    TaskEncoder,
+    TransitionBatch,
+    mean_aggregate,
+    transition_dim,
+)
 
 
 @dataclass(frozen=True)

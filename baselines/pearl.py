@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 from torch import Tensor, nn
 
-from benchmark.networks import rlkit_init_
-from benchmark.task_encoder import (
+from benchmark.learning.networks import rlkit_init_
+from benchmark.learning.task_encoder import (
     GaussianTransitionEncoder,
     Phase,
     TaskCode,

@@ -5,8 +5,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from benchmark.networks import mlp
-from benchmark.task_encoder import gaussian_nll
+from benchmark.learning.networks import mlp
+from benchmark.learning.task_encoder import gaussian_nll
 
 
 class TransitionDecoder(nn.Module):

@@ -17,7 +17,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from benchmark import noise
+from benchmark.learning import noise
 
 MIN_BANDWIDTH = 1e-4
 """Floor on the median-heuristic bandwidth: a dimension that has collapsed to a constant would otherwise give
@@ -90,7 +90,7 @@ class _HSICMatrix(torch.autograd.Function):
     """
 
     # Written in the functorch style (forward without ctx, then setup_context), so that vmap can batch it
-    # (stacked seeds, `benchmark.stacked_seeds`): the intermediates the backward needs are extra outputs.
+    # (stacked seeds, `benchmark.learning.stacked_seeds`): the intermediates the backward needs are extra outputs.
     generate_vmap_rule = True
 
     @staticmethod

@@ -11,7 +11,7 @@ transitions (`catal.losses`), L_recon the NLL of (s', r) decoded from (s, a, z~)
 not in the paper). The policy sees (z_l, z_g) only ("representation filtering").
 
 The ablations of Table 2 are this class with switches off (`CATALConfig.independence`, ``consistency``,
-``remapping``), registered as ``catal-i``, ``catal-c``, ``catal-r`` and ``catal-icr`` in `benchmark.methods`.
+``remapping``), registered as ``catal-i``, ``catal-c``, ``catal-r`` and ``catal-icr`` in `benchmark.learning.registry`.
 """
 
 from __future__ import annotations
@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from benchmark import noise
-from benchmark.task_encoder import (
+from benchmark.learning import noise
+from benchmark.learning.task_encoder import (
     GaussianTransitionEncoder,
     TaskCode,
     TaskEncoder,

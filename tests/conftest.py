@@ -6,7 +6,7 @@ import pytest
 import torch
 from repo_paths import REPO
 
-from benchmark.config import Params, load_params
+from benchmark.pipeline.config import Params, load_params
 
 
 @pytest.fixture(scope="session")

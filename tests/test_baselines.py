@@ -14,7 +14,7 @@ from baselines.corro import CORRO, CORROConfig, SelfAttentionAggregator, info_nc
 from baselines.csro import CSRO, CSROConfig, club_model_loss, club_upper_bound
 from baselines.focal import distance_metric_loss
 from baselines.pearl import OfflinePEARL, PEARLConfig, gaussian_kl_to_prior, product_of_gaussians
-from benchmark.task_encoder import Phase, TransitionBatch
+from benchmark.learning.task_encoder import Phase, TransitionBatch
 
 OBS_DIM, ACTION_DIM = 3, 2
 

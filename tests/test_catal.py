@@ -8,8 +8,8 @@ import pytest
 import torch
 
 import catal.method as catal_method
-from benchmark.methods import build_encoder, method
-from benchmark.task_encoder import TransitionBatch
+from benchmark.learning.registry import build_encoder, method
+from benchmark.learning.task_encoder import TransitionBatch
 from catal.hsic import hsic_matrix, independence_loss, median_bandwidth
 from catal.intervention import SoftInterventionIndicator, bernoulli_kl, indicator_prior_loss
 from catal.losses import consistency_loss, remap

@@ -8,11 +8,10 @@ import subprocess
 import sys
 
 import pytest
-
-from benchmark.cli import build_parser, main
-from benchmark.tasks import read_manifest
-
 from repo_paths import REPO
+
+from benchmark.pipeline.cli import build_parser, main
+from benchmark.tasks.manifest import read_manifest
 
 COMMANDS = ["families", "tasks", "build-tasks", "rollout", "collect", "train", "evaluate", "run-cell", "aggregate",
             "tables", "statistics", "report", "use-profile"]

@@ -12,16 +12,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from benchmark.collect import collect, plan_jobs, select_trajectories
-from benchmark.config import CollectConfig
-from benchmark.datasets import MANIFEST_NAME, load_task_dataset, read_store_manifest
-from benchmark.errors import ConfigError, DataIntegrityError
-from benchmark.families import get_family
-from benchmark.sac import SACConfig
-from benchmark.tasks import make_task
-
 from repo_paths import REPO
+
+from benchmark.common.errors import ConfigError, DataIntegrityError
+from benchmark.data.collect import collect, plan_jobs, select_trajectories
+from benchmark.data.config import CollectConfig, SACConfig
+from benchmark.data.store import MANIFEST_NAME, load_task_dataset, read_store_manifest
+from benchmark.tasks.families import get_family
+from benchmark.tasks.manifest import make_task
 
 TINY = CollectConfig(sac_steps=300, warmup_steps=100, n_trajectories=1, batch_tasks=2, workers=1,
                      sac=SACConfig(hidden_sizes=(32, 32), batch_size=32))
@@ -82,7 +80,7 @@ def test_changed_config_recollects(reference_store, tmp_path):
 
 SCRIPT = """
 import sys
-from benchmark.collect import collect
+from benchmark.data.collect import collect
 sys.path.insert(0, {tests!r})
 from test_collect import TINY, hopper_tasks
 import dataclasses

@@ -6,14 +6,13 @@ from pathlib import Path
 
 import pytest
 import yaml
-
-from benchmark.config import load_params
-from benchmark.errors import ConfigError
-from benchmark.splits import build_family_tasks
-from benchmark.families import get_family
-from benchmark.tasks import make_task, manifest_text, read_manifest, read_manifests, write_manifest
-
 from repo_paths import REPO
+
+from benchmark.common.errors import ConfigError
+from benchmark.pipeline.config import load_params
+from benchmark.tasks.families import get_family
+from benchmark.tasks.manifest import make_task, manifest_text, read_manifest, read_manifests, write_manifest
+from benchmark.tasks.splits import build_family_tasks
 
 
 def test_project_params_define_every_profile(params):

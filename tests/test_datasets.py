@@ -9,7 +9,8 @@ import json
 import numpy as np
 import pytest
 
-from benchmark.datasets import (
+from benchmark.common.errors import DataIntegrityError
+from benchmark.data.store import (
     MANIFEST_NAME,
     TaskDataset,
     load_task_dataset,
@@ -18,9 +19,8 @@ from benchmark.datasets import (
     write_store_manifest,
     write_task_dataset,
 )
-from benchmark.errors import DataIntegrityError
-from benchmark.families import get_family
-from benchmark.tasks import make_task
+from benchmark.tasks.families import get_family
+from benchmark.tasks.manifest import make_task
 
 
 def synthetic_arrays(n_episodes=3, length=5, obs_dim=11, act_dim=3, seed=0):

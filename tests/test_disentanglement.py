@@ -8,9 +8,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmark import disentanglement as D
-from benchmark.datasets import npz_bytes
-from benchmark.errors import ConfigError, DataIntegrityError
+from benchmark.analysis import disentanglement as D
+from benchmark.common.errors import ConfigError, DataIntegrityError
+from benchmark.data.store import npz_bytes
 
 N_TASKS, EPISODES = 100, 2
 

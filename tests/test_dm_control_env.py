@@ -14,9 +14,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from benchmark.envs import make_env
-from benchmark.families import HORIZON, get_family
-from benchmark.tasks import make_task
+from benchmark.tasks.envs import make_env
+from benchmark.tasks.families import HORIZON, get_family
+from benchmark.tasks.manifest import make_task
 
 FAMILY = "cheetah-run-params"
 
@@ -92,7 +92,7 @@ def test_reset_seed_reseeds_the_task_in_place():
 
 
 def test_unknown_env_id_is_refused():
-    from benchmark.dm_control_env import DmControlEnv
+    from benchmark.tasks.dm_control_env import DmControlEnv
 
     with pytest.raises(ValueError, match="domain:task"):
         DmControlEnv("cheetah-run")
@@ -104,11 +104,11 @@ def test_headless_import_is_quiet_and_lazy():
     """No display, no MUJOCO_GL: importing and stepping prints nothing; gymnasium families never load dm_control."""
     script = (
         "import os, sys\n"
-        "import benchmark.envs\n"
+        "import benchmark.tasks.envs\n"
         "assert 'dm_control' not in sys.modules\n"
-        "from benchmark.envs import make_env\n"
-        "from benchmark.families import get_family\n"
-        "from benchmark.tasks import make_task\n"
+        "from benchmark.tasks.envs import make_env\n"
+        "from benchmark.tasks.families import get_family\n"
+        "from benchmark.tasks.manifest import make_task\n"
         f"env = make_env(make_task('{FAMILY}', 'train', 0, get_family('{FAMILY}').defaults()))\n"
         "env.reset(seed=0); env.step(env.action_space.sample())\n"
         "print(os.environ['MUJOCO_GL'])\n"

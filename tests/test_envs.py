@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from benchmark.envs import make_env
-from benchmark.families import FAMILIES, HORIZON, get_family
-from benchmark.tasks import make_task
+from benchmark.tasks.envs import make_env
+from benchmark.tasks.families import FAMILIES, HORIZON, get_family
+from benchmark.tasks.manifest import make_task
 
 FAMILY_NAMES = sorted(FAMILIES)
 

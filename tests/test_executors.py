@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from benchmark.errors import ConfigError
-from benchmark.executors import LocalExecutor, RayExecutor, WorkerLostError, ray_available
+from benchmark.common.errors import ConfigError
+from benchmark.common.executors import LocalExecutor, RayExecutor, WorkerLostError, ray_available
 
 # Nothing here imports torch at module level: spawned workers import this module to find the unit functions,
 # and the cheap ones should start in a fraction of a second.
@@ -61,7 +61,7 @@ def ray_node_of_unit(seconds: float) -> str:
 
 
 def collect_job(unit) -> list[str]:
-    from benchmark.collect import run_job
+    from benchmark.data.collect import run_job
 
     job, = unit
     return sorted(run_job(job))
@@ -70,9 +70,9 @@ def collect_job(unit) -> list[str]:
 def train_tiny_run(unit: tuple) -> str:
     """One grid run (train, then evaluate) with tiny sizes; ``kill_at``: SIGKILL the worker at that iteration
     the first time, after a checkpoint, so that the retry must resume from it."""
-    from benchmark.methods import parse_method_config
-    from benchmark.runs import build_trainer, evaluate_run
-    from benchmark.tasks import read_manifest
+    from benchmark.learning.registry import parse_method_config
+    from benchmark.pipeline.runs import build_trainer, evaluate_run
+    from benchmark.tasks.manifest import read_manifest
 
     store, tasks_csv, run_dir, method, overrides, config, seed_index, kill_at = unit
     tasks = read_manifest(tasks_csv)
@@ -132,7 +132,7 @@ def test_a_worker_that_always_dies_fails_the_map_after_its_retries(tmp_path):
 
 
 def test_importing_the_executors_does_not_import_ray():
-    code = "import sys, benchmark.executors, benchmark.grid; assert 'ray' not in sys.modules"
+    code = "import sys, benchmark.common.executors, benchmark.pipeline.grid; assert 'ray' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
@@ -147,7 +147,7 @@ def tiny_family(tmp_path_factory):
 
     from tiny_data import TINY_COLLECT, tiny_hopper_family
 
-    from benchmark.tasks import write_manifest
+    from benchmark.tasks.manifest import write_manifest
 
     root = tmp_path_factory.mktemp("tiny")
     config = dataclasses.replace(TINY_COLLECT, batch_tasks=3)
@@ -308,7 +308,7 @@ def test_a_two_node_ray_cluster_on_loopback_retries_killed_workers_and_writes_th
         assert calls_of(calls, 11) == 1
 
         # The collector's jobs: the same dataset files as the local collection.
-        from benchmark.collect import plan_jobs
+        from benchmark.data.collect import plan_jobs
 
         jobs = plan_jobs(tasks, config, 0, str(tmp_path / "ray-store"))
         assert len(jobs) == 2

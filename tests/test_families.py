@@ -8,10 +8,10 @@ import re
 import mujoco
 import pytest
 
-from benchmark.envs import make_env
-from benchmark.errors import ConfigError
-from benchmark.families import FAMILIES, get_family
-from benchmark.tasks import make_task
+from benchmark.common.errors import ConfigError
+from benchmark.tasks.envs import make_env
+from benchmark.tasks.families import FAMILIES, get_family
+from benchmark.tasks.manifest import make_task
 
 FAMILY_NAMES = sorted(FAMILIES)
 

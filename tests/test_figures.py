@@ -13,11 +13,13 @@ from matplotlib.collections import PolyCollection
 from matplotlib.text import Text
 from scipy import stats
 
-from benchmark import figures as F
-from benchmark.datasets import npz_bytes
-from benchmark.disentanglement import RunCodes, load_codes
-from benchmark.methods import build_encoder
-from benchmark.training import MetaTrainConfig, phase_schedule
+from benchmark.analysis import figures as F
+from benchmark.analysis.disentanglement import RunCodes, load_codes
+from benchmark.data.store import npz_bytes
+from benchmark.learning.config import MetaTrainConfig
+from benchmark.learning.framework import describe_method
+from benchmark.learning.registry import build_encoder
+from benchmark.learning.training import phase_schedule
 
 FACTORS = {"halfcheetah-vel": ("velocity", "mass", "friction"), "ant-dir": ("direction", "mass", "friction")}
 PROBES = {"probe-mass-friction": ("mass", "friction"), "probe-velocity-only": ("velocity",),
@@ -129,7 +131,7 @@ def test_figure3_bytes_are_stable_and_matplotlib_state_is_left_alone(tmp_path):
 
 
 def test_figure4_bytes_are_stable(tmp_path):
-    _built_twice(tmp_path, lambda out: F.figure4(out))
+    _built_twice(tmp_path, lambda out: F.figure4(F.FrameworkSpec.from_dict(describe_method("catal")), out))
 
 
 def test_figure5_bytes_are_stable(tmp_path):
@@ -172,7 +174,7 @@ def test_figure3_scores_and_missing_method():
 
 def test_figure4_is_drawn_from_catal_own_names():
     encoder = build_encoder("catal", 17, 6)
-    spec = F.framework_spec("catal")
+    spec = F.FrameworkSpec.from_dict(describe_method("catal"))
     assert set(spec.loss_terms) == set(encoder.loss_weights)
     assert spec.phases == tuple(s.name for s in phase_schedule(encoder, MetaTrainConfig()))
     assert [name for name, _ in spec.modules] == [name for name, _ in encoder.named_children()]
@@ -184,12 +186,12 @@ def test_figure4_is_drawn_from_catal_own_names():
     for term, weight in encoder.loss_weights.items():
         assert any(f"λ = {weight:g}" in text for text in texts), term
     # An ablation draws fewer losses: the diagram follows the code, not a drawing.
-    ablation = F.framework_spec("catal-icr")
+    ablation = F.FrameworkSpec.from_dict(describe_method("catal-icr"))
     assert ablation.loss_terms == ("recon",)
     assert "indep" not in _texts(F.build_figure4(ablation))
     # Another method's stages: CORRO's generator phase comes first.
-    assert F.framework_spec("corro").phases[0] == "generator:generator"
-    assert "cvae_kl" in _texts(F.build_figure4(method="corro"))
+    assert F.FrameworkSpec.from_dict(describe_method("corro")).phases[0] == "generator:generator"
+    assert "cvae_kl" in _texts(F.build_figure4(F.FrameworkSpec.from_dict(describe_method("corro"))))
 
 
 def test_figure5_bands_and_single_seed():

@@ -1,10 +1,10 @@
-"""benchmark.optim.Adam takes the same steps as torch.optim.Adam and restores its state exactly."""
+"""benchmark.learning.optim.Adam takes the same steps as torch.optim.Adam and restores its state exactly."""
 
 from __future__ import annotations
 
 import torch
 
-from benchmark.optim import Adam
+from benchmark.learning.optim import Adam
 
 
 def losses_after(optimizer_class, steps=20, **kwargs):

@@ -7,7 +7,7 @@ import math
 import pandas as pd
 import pytest
 
-from benchmark.report import learning_signal_frame
+from benchmark.analysis.report import learning_signal_frame
 
 
 def test_the_signal_check_sets_the_methods_spread_against_seed_noise():
@@ -32,7 +32,7 @@ def test_one_seed_has_no_noise_estimate():
 
 
 def test_sign_agreement_counts_only_claims_the_paper_states():
-    from benchmark.report import _sign_agreements
+    from benchmark.analysis.report import _sign_agreements
 
     claims = pd.DataFrame({"paper": ["yes (1 vs 0)", "yes (Fig. 5, text)", "no (0 vs 1)", "—", "yes (2 vs 1)"],
                            "difference": [3.0, -1.0, -2.0, 5.0, math.nan]})

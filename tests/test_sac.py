@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 import torch
 
-from benchmark.errors import ConfigError
-from benchmark.families import HORIZON, get_family
-from benchmark.sac import BatchedSAC, SACConfig, critic_target
-from benchmark.sac_training import DATASET_KEYS, train_sac
-from benchmark.tasks import make_task
+from benchmark.common.errors import ConfigError
+from benchmark.data.config import SACConfig
+from benchmark.data.sac import BatchedSAC, critic_target
+from benchmark.data.sac_training import DATASET_KEYS, train_sac
+from benchmark.tasks.families import HORIZON, get_family
+from benchmark.tasks.manifest import make_task
 
 SMALL = SACConfig(hidden_sizes=(64, 64), batch_size=64)
 OBS, ACT = 17, 6

@@ -6,10 +6,10 @@ import dataclasses
 
 import pytest
 
-from benchmark.config import SplitConfig
-from benchmark.errors import SplitError
-from benchmark.families import FAMILIES, get_family
-from benchmark.splits import build_family_tasks
+from benchmark.common.errors import SplitError
+from benchmark.tasks.config import SplitConfig
+from benchmark.tasks.families import FAMILIES, get_family
+from benchmark.tasks.splits import build_family_tasks
 
 FAMILY_NAMES = sorted(FAMILIES)
 

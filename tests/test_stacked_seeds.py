@@ -11,13 +11,13 @@ import torch
 from test_training import METHOD_OVERRIDES, run_files
 from tiny_data import tiny_hopper_family
 
-from benchmark.brac import BRACConfig
-from benchmark.errors import ConfigError
-from benchmark.grid import seed_groups
-from benchmark.methods import METHODS, parse_method_config
-from benchmark.runs import SCORE_NAME, build_trainer, evaluate_run, is_evaluated, load_trained
-from benchmark.stacked_seeds import StackedSeedsTrainer
-from benchmark.training import LOSSES_NAME, MetaTrainConfig
+from benchmark.common.errors import ConfigError
+from benchmark.common.run_files import LOSSES_NAME, SCORE_NAME
+from benchmark.learning.config import BRACConfig, MetaTrainConfig
+from benchmark.learning.registry import METHODS, parse_method_config
+from benchmark.learning.stacked_seeds import StackedSeedsTrainer
+from benchmark.pipeline.grid import seed_groups
+from benchmark.pipeline.runs import build_trainer, evaluate_run, is_evaluated, load_trained
 
 SEEDS = 3
 # At least 50 iterations (PEARL has no pretraining phase), crossing every phase: generator (CORRO) or encoder
@@ -152,8 +152,8 @@ def test_the_train_command_trains_a_seeds_whole_stacked_group(hopper, tmp_path, 
     import yaml
     from repo_paths import REPO
 
-    from benchmark.cli import main
-    from benchmark.tasks import write_manifest
+    from benchmark.pipeline.cli import main
+    from benchmark.tasks.manifest import write_manifest
 
     tasks, store = hopper
     raw = yaml.safe_load((REPO / "params.yaml").read_text())

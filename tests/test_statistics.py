@@ -9,8 +9,8 @@ import pandas as pd
 import pytest
 from scipy import stats as scipy_stats
 
-from benchmark import statistics as S
-from benchmark.errors import ConfigError
+from benchmark.analysis import statistics as S
+from benchmark.common.errors import ConfigError
 
 FAST = S.StatisticsConfig(bootstrap_reps=2000, seed=11)
 
@@ -293,7 +293,7 @@ def test_csv_format_is_fixed_and_reads_back() -> None:
 
 def test_runs_all_worse_than_the_random_policy_still_normalise():
     """Every run below the given random-policy score: the scale spans [best run, random], scores stay ordered."""
-    from benchmark.statistics import Normalisation, normalise_scores
+    from benchmark.analysis.statistics import Normalisation, normalise_scores
 
     scores = pd.DataFrame({"method": ["catal", "focal"], "family": ["hopper-params"] * 2, "setting": ["id"] * 2,
                            "seed": [0, 0], "score": [2.0, 1.0]})

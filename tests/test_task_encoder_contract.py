@@ -12,10 +12,17 @@ import pytest
 import torch
 from torch import Tensor, nn
 
-from benchmark.errors import ConfigError
-from benchmark.methods import METHODS, MethodSpec, build_encoder, method, parse_method_config, register
-from benchmark.networks import mlp
-from benchmark.task_encoder import (
+from benchmark.common.errors import ConfigError
+from benchmark.learning.networks import mlp
+from benchmark.learning.registry import (
+    METHODS,
+    MethodSpec,
+    build_encoder,
+    method,
+    parse_method_config,
+    register,
+)
+from benchmark.learning.task_encoder import (
     Objective,
     Phase,
     TaskCode,

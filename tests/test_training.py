@@ -9,13 +9,21 @@ import pytest
 import torch
 from tiny_data import tiny_hopper_family
 
-from benchmark.brac import BRAC, BRACConfig, TanhGaussianPolicy, kl_estimate
-from benchmark.errors import TrainingDivergedError
-from benchmark.methods import METHODS, parse_method_config
-from benchmark.optim import Adam
-from benchmark.runs import (CODES_NAME, RETURNS_NAME, SCORE_NAME, build_trainer, evaluate_run, is_evaluated,
-                            load_trained)
-from benchmark.training import CHECKPOINT_NAME, CURVE_NAME, LOSSES_NAME, MetaTrainConfig
+from benchmark.common.errors import TrainingDivergedError
+from benchmark.common.run_files import CHECKPOINT_NAME, CURVE_NAME, LOSSES_NAME
+from benchmark.learning.brac import BRAC, TanhGaussianPolicy, kl_estimate
+from benchmark.learning.config import BRACConfig, MetaTrainConfig
+from benchmark.learning.optim import Adam
+from benchmark.learning.registry import METHODS, parse_method_config
+from benchmark.pipeline.runs import (
+    CODES_NAME,
+    RETURNS_NAME,
+    SCORE_NAME,
+    build_trainer,
+    evaluate_run,
+    is_evaluated,
+    load_trained,
+)
 
 TINY_TRAIN = MetaTrainConfig(pretrain_steps=4, behaviour_steps=4, meta_steps=8, meta_batch_tasks=3, context_size=8,
                              batch_per_task=8, eval_every=4, eval_episodes=1, score_last_k=2, checkpoint_every=3,
@@ -127,7 +135,7 @@ def test_a_run_is_up_to_date_only_once_evaluated_under_the_same_identity(smoke_f
     assert is_evaluated(trainer_for(smoke_family, tmp_path))
     assert not is_evaluated(trainer_for(smoke_family, tmp_path, config=dataclasses.replace(TINY_TRAIN, meta_steps=9)))
     # Changed training code is a different run too: neither reused nor resumed.
-    monkeypatch.setattr("benchmark.runs.training_code_digest", lambda: "0" * 64)
+    monkeypatch.setattr("benchmark.pipeline.runs.training_code_digest", lambda: "0" * 64)
     changed_code = trainer_for(smoke_family, tmp_path)
     assert not is_evaluated(changed_code)
     assert not changed_code.try_resume(lambda _: None)
@@ -137,14 +145,14 @@ def test_the_code_digest_covers_exactly_the_cell_stages_code_deps():
     import yaml
     from repo_paths import REPO
 
-    from benchmark.runs import TRAINING_SOURCES
+    from benchmark.pipeline.runs import TRAINING_SOURCES
 
     deps = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]["cell"]["do"]["deps"]
     assert sorted(d for d in deps if not d.startswith("results/")) == sorted(TRAINING_SOURCES)
 
 
 def test_evaluating_an_untrained_run_is_refused(smoke_family, tmp_path):
-    from benchmark.errors import CatalBenchError
+    from benchmark.common.errors import CatalBenchError
 
     with pytest.raises(CatalBenchError, match="run `train` first"):
         load_trained(trainer_for(smoke_family, tmp_path), log=lambda _: None)

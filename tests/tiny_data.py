@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from benchmark.collect import collect
-from benchmark.config import CollectConfig, SplitConfig
-from benchmark.families import get_family
-from benchmark.sac import SACConfig
-from benchmark.splits import build_family_tasks
-from benchmark.tasks import Task
+from benchmark.data.collect import collect
+from benchmark.data.config import CollectConfig, SACConfig
+from benchmark.tasks.config import SplitConfig
+from benchmark.tasks.families import get_family
+from benchmark.tasks.manifest import Task
+from benchmark.tasks.splits import build_family_tasks
 
 TINY_COLLECT = CollectConfig(sac_steps=250, warmup_steps=100, n_trajectories=1, batch_tasks=8, workers=1,
                              sac=SACConfig(hidden_sizes=(16, 16), batch_size=16))

@@ -13,22 +13,23 @@ import pytest
 import torch
 from repo_paths import REPO
 
-from benchmark.brac import BRAC, BRACConfig
-from benchmark.config import load_params
-from benchmark.envs import make_env
-from benchmark.families import FAMILIES, get_family
-from benchmark.meta_batches import MultiTaskData
-from benchmark.methods import build_encoder, parse_method_config
-from benchmark.stacked_seeds import StackedSeedsTrainer
-from benchmark.tasks import make_task
-from benchmark.training import MetaTrainer
+from benchmark.learning.brac import BRAC
+from benchmark.learning.config import BRACConfig
+from benchmark.learning.meta_batches import MultiTaskData
+from benchmark.learning.registry import build_encoder, parse_method_config
+from benchmark.learning.stacked_seeds import StackedSeedsTrainer
+from benchmark.learning.training import MetaTrainer
+from benchmark.pipeline.config import load_params
+from benchmark.tasks.envs import make_env
+from benchmark.tasks.families import FAMILIES, get_family
+from benchmark.tasks.manifest import make_task
 
 OBS_DIM, ACT_DIM, EPISODE = 17, 6, 200
 
 
 def synthetic_data(n_tasks: int, n_transitions: int) -> MultiTaskData:
     """Offline data of the right shapes: BRAC's speed does not depend on the values."""
-    from benchmark.datasets import TaskDataset
+    from benchmark.data.store import TaskDataset
 
     rng = np.random.default_rng(0)
     family = get_family("halfcheetah-vel")

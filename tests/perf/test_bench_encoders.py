@@ -8,12 +8,11 @@ HalfCheetah's sizes (17-d obs, 6-d actions) and every method's registered defaul
 
 from __future__ import annotations
 
-
 import pytest
 import torch
 
-from benchmark.methods import METHODS, build_encoder
-from benchmark.task_encoder import TransitionBatch
+from benchmark.learning.registry import METHODS, build_encoder
+from benchmark.learning.task_encoder import TransitionBatch
 from catal.hsic import independence_loss
 
 OBS_DIM, ACTION_DIM, N_TASKS, N_TRANSITIONS = 17, 6, 16, 64

@@ -18,10 +18,11 @@ from collections.abc import Iterator, Sequence
 import pytest
 import torch
 
-from benchmark.families import get_family
-from benchmark.sac import BatchedSAC, SACConfig
-from benchmark.sac_training import train_sac
-from benchmark.tasks import make_task
+from benchmark.data.config import SACConfig
+from benchmark.data.sac import BatchedSAC
+from benchmark.data.sac_training import train_sac
+from benchmark.tasks.families import get_family
+from benchmark.tasks.manifest import make_task
 
 OBS_DIM, ACT_DIM = 17, 6
 CONFIG = SACConfig(hidden_sizes=(256, 256), batch_size=256)

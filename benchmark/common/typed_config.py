@@ -1,0 +1,95 @@
+"""Typed parsing of YAML mappings into frozen dataclasses, field by field.
+
+Every config of the suite (profiles, SAC, BRAC, each method's hyper-parameters) is a frozen dataclass; this
+module builds one from a parsed YAML mapping and turns every unknown key, wrong type or failed check into a
+`ConfigError` that names the file and the dotted field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from collections.abc import Mapping
+from typing import Any
+
+from benchmark.common.errors import ConfigError
+
+
+def check_keys(data: Mapping[str, Any], allowed: set[str], where: str, source: str,
+                required: set[str] = frozenset()) -> None:
+    prefix = f"{where}." if where else ""
+    for key in data:
+        if key not in allowed:
+            raise ConfigError(f"{prefix}{key}", "unknown key", allowed=sorted(allowed), source=source)
+    for key in sorted(required):
+        if key not in data:
+            raise ConfigError(f"{prefix}{key}", "is required", source=source)
+
+
+def parse_dataclass(cls: type, data: object, where: str, source: str) -> Any:
+    """Build dataclass ``cls`` from a YAML mapping, checking keys and types field by field."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(where, f"must be a mapping of {cls.__name__} fields", got=data, source=source)
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    required = {name for name, f in fields.items()
+                if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING}
+    check_keys(data, set(fields), where, source, required=required)
+    values = {key: parse_value(hints[key], value, f"{where}.{key}", source) for key, value in data.items()}
+    try:
+        return cls(**values)
+    except ConfigError as exc:  # a dataclass's own __post_init__ check: report it at its place in the file
+        raise exc.relocated(f"{where}.{exc.field.rsplit('.', 1)[-1]}", source) from None
+
+
+def parse_value(annotation: Any, value: object, where: str, source: str) -> Any:
+    origin = typing.get_origin(annotation)
+    args = typing.get_args(annotation)
+    if dataclasses.is_dataclass(annotation):
+        return parse_dataclass(annotation, value, where, source)
+    if annotation is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(where, "must be true or false", got=value, source=source)
+        return value
+    if annotation is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(where, "must be an integer", got=value, source=source)
+        return value
+    if annotation is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(where, "must be a number", got=value, source=source)
+        return float(value)
+    if annotation is object:  # checked later by whoever owns the value (method configs: the registry)
+        return value
+    if annotation is str:
+        if not isinstance(value, str):
+            raise ConfigError(where, "must be a string", got=value, source=source)
+        return value
+    if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
+        if not isinstance(value, list):
+            raise ConfigError(where, "must be a list", got=value, source=source)
+        return tuple(parse_value(args[0], item, f"{where}[{i}]", source) for i, item in enumerate(value))
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(where, "must be a mapping", got=value, source=source)
+        return {str(k): parse_value(args[1], v, f"{where}.{k}", source) for k, v in value.items()}
+    if origin in (typing.Union, types.UnionType):
+        errors = []
+        for option in args:
+            if option is type(None):
+                if value is None:
+                    return None
+                continue
+            try:
+                return parse_value(option, value, where, source)
+            except ConfigError as exc:
+                errors.append(exc)
+        raise errors[0] if errors else ConfigError(where, "must not be null", source=source)
+    if origin is typing.Literal:
+        if value not in args:
+            raise ConfigError(where, "is not an allowed value", got=value, allowed=args, source=source)
+        return value
+    raise TypeError(f"parse_dataclass cannot handle annotation {annotation!r} at {where}")

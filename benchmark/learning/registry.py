@@ -1,0 +1,151 @@
+"""The registry of task-representation methods: name -> config class + constructor.
+
+Adding a method is one module implementing `benchmark.learning.task_encoder.TaskEncoder` and one `register`
+call; every grid, table and contract test then includes it (docs/architecture.md, "Adding a method").
+CATAL's ablations are entries with preset switches, not copies: ``catal-i`` is
+``CATALConfig(independence=False)``, and a params file cannot switch the independence term back on under that
+name (`MethodSpec.fixed`).
+
+The built-in methods are registered by import path ("catal.method:CATAL") and imported on first use, so that
+listing the methods, their labels and their order, which the light stages (tables, report) and params
+validation need, never imports torch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+from benchmark.common.errors import ConfigError
+from benchmark.common.typed_config import parse_dataclass
+
+if TYPE_CHECKING:
+    from benchmark.learning.task_encoder import TaskEncoder
+
+
+def _resolve(target: object) -> Any:
+    """``target`` itself, or the object a "module:attribute" string names (imported now)."""
+    if not isinstance(target, str):
+        return target
+    module, _, attribute = target.partition(":")
+    return getattr(importlib.import_module(module), attribute)
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """A registered method."""
+
+    name: str
+    """Registry key, used on the command line, in params.yaml and in result files (``catal-icr``)."""
+    label: str
+    """Row label in tables (the paper's: ``CATAL-ICR``, ``Offline PEARL``)."""
+    config: type | str
+    """Frozen dataclass of the method's hyper-parameters, or its import path ("catal.method:CATALConfig")."""
+    build: Callable[[Any, int, int], TaskEncoder] | str
+    """``build(config, obs_dim, action_dim)``, or its import path ("catal.method:CATAL")."""
+    presets: Mapping[str, object] = field(default_factory=dict)
+    """Config fields that differ from ``config_class``'s defaults under this name."""
+    fixed: tuple[str, ...] = ()
+    """Preset fields that define the entry (an ablation's switches); a params file may not change them."""
+    description: str = ""
+
+    @property
+    def config_class(self) -> type:
+        """The config dataclass (imported on first use when registered by path)."""
+        return _resolve(self.config)
+
+    @property
+    def constructor(self) -> Callable[[Any, int, int], TaskEncoder]:
+        """The encoder's constructor (imported on first use when registered by path)."""
+        return _resolve(self.build)
+
+    def default_config(self) -> Any:
+        return self.config_class(**self.presets)
+
+    def check(self) -> None:
+        """Presets must be fields of the config, and fixed fields presets (imports a path-registered method)."""
+        unknown = set(self.presets) - {f.name for f in dataclasses.fields(self.config_class)}
+        if unknown or not set(self.fixed) <= set(self.presets):
+            raise ValueError(f"method '{self.name}': presets {sorted(unknown)} are not fields of "
+                             f"{self.config_class.__name__}, or fixed fields are not presets")
+
+
+METHODS: dict[str, MethodSpec] = {}
+"""Every registered method by name, in registration order (the order of tables)."""
+
+
+def register(spec: MethodSpec, replace: bool = False) -> MethodSpec:
+    """Add ``spec`` to `METHODS`; re-registering a name needs ``replace=True``."""
+    if spec.name in METHODS and not replace:
+        raise ValueError(f"method '{spec.name}' is already registered")
+    if not isinstance(spec.config, str):  # a path-registered method is checked when first used
+        spec.check()
+    METHODS[spec.name] = spec
+    return spec
+
+
+def method(name: str) -> MethodSpec:
+    if name not in METHODS:
+        raise ConfigError("method", "unknown method", got=name, allowed=list(METHODS))
+    return METHODS[name]
+
+
+def parse_method_config(name: str, data: Mapping[str, object] | None = None, where: str = "method",
+                        source: str | None = None) -> Any:
+    """The config of method ``name``: its presets, overridden by ``data`` (a params.yaml mapping), type-checked
+    by `benchmark.pipeline.config.parse_dataclass`. Errors name the field and what is allowed."""
+    spec = method(name)
+    spec.check()
+    data = dict(data or {})
+    try:
+        parsed = parse_dataclass(spec.config_class, data, where, source or "params")
+    except ValueError as exc:  # a config's own __post_init__ check
+        raise ConfigError(where, str(exc), source=source) from None
+    for key in spec.fixed:
+        if key in data and getattr(parsed, key) != spec.presets[key]:
+            raise ConfigError(f"{where}.{key}", f"is fixed to {spec.presets[key]!r} for '{name}' (that is what "
+                              f"the name means); use another method name instead", got=data[key], source=source)
+    try:
+        return dataclasses.replace(parsed, **{k: v for k, v in spec.presets.items() if k not in data})
+    except ValueError as exc:
+        raise ConfigError(where, str(exc), source=source) from None
+
+
+def build_encoder(name: str, obs_dim: int, action_dim: int, config: Any = None) -> TaskEncoder:
+    """Construct method ``name`` for the given sizes, with ``config`` or the registered defaults."""
+    spec = method(name)
+    config = spec.default_config() if config is None else config
+    if not isinstance(config, spec.config_class):
+        raise TypeError(f"method '{name}' takes a {spec.config_class.__name__}, got {type(config).__name__}")
+    return spec.constructor(config, obs_dim, action_dim)
+
+
+_ABLATION_SWITCHES = ("independence", "consistency", "remapping")
+_CATAL = ("catal.method:CATALConfig", "catal.method:CATAL")
+
+_BUILTIN = (
+    MethodSpec("catal", "CATAL", *_CATAL,
+               description="HSIC independence + Î-gated consistency + remapped reconstruction (the paper)"),
+    MethodSpec("catal-i", "CATAL-I", *_CATAL, presets={"independence": False},
+               fixed=("independence",), description="CATAL without the independence constraint"),
+    MethodSpec("catal-c", "CATAL-C", *_CATAL, presets={"consistency": False},
+               fixed=("consistency",), description="CATAL without the consistency constraint"),
+    MethodSpec("catal-r", "CATAL-R", *_CATAL, presets={"remapping": False},
+               fixed=("remapping",), description="CATAL without remapping (decoder sees z1)"),
+    MethodSpec("catal-icr", "CATAL-ICR", *_CATAL,
+               presets={switch: False for switch in _ABLATION_SWITCHES}, fixed=_ABLATION_SWITCHES,
+               description="CATAL without independence, consistency and remapping (Gaussian encoder + decoder)"),
+    MethodSpec("pearl", "Offline PEARL", "baselines.pearl:PEARLConfig", "baselines.pearl:OfflinePEARL",
+               description="product-of-Gaussians posterior, KL to the prior, trained through the critic"),
+    MethodSpec("focal", "FOCAL", "baselines.focal:FOCALConfig", "baselines.focal:FOCAL",
+               description="distance metric loss on task codes"),
+    MethodSpec("corro", "CORRO", "baselines.corro:CORROConfig", "baselines.corro:CORRO",
+               description="InfoNCE with generated negatives, attention aggregator trained through the critic"),
+    MethodSpec("csro", "CSRO", "baselines.csro:CSROConfig", "baselines.csro:CSRO",
+               description="FOCAL's loss + CLUB bound on I(z; s, a)"),
+)
+for _spec in _BUILTIN:
+    register(_spec)

@@ -1,0 +1,91 @@
+"""Grid cells: what one cell's runs are, and how one run is done.
+
+A cell is one family: every method of the grid on it, every seed of the profile (one DVC stage per family).
+Its units are independent tasks for an executor (`benchmark.common.executors`: the local process pool, one torch
+thread per worker, or Ray), so both cores stay busy even when the profile has one seed. A unit is one run, or
+with ``metatrain.seed_batch`` = S > 1 up to S seeds of one method trained together with stacked weights
+(`benchmark.learning.stacked_seeds`). A run is identified by its method, config, sizes, tasks, seed and training code
+(`benchmark.pipeline.runs.build_trainer`):
+
+- a run already evaluated under the same identity is skipped, so a changed method parameter retrains only
+  that method's runs although DVC reruns the family's stage;
+- a run whose checkpoint has the same identity resumes from it, so a killed cell continues where it stopped
+  and a unit whose worker died can simply run again;
+- anything else starts from scratch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from benchmark.pipeline.config import Params, ProfileConfig
+from benchmark.tasks.families import get_family
+from benchmark.tasks.manifest import read_manifest
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Everything a worker process needs to train and evaluate one unit of a cell (all plain data)."""
+
+    params_path: str
+    profile: str
+    family: str
+    method: str
+    seed_indices: tuple[int, ...]
+    """The unit's seeds: one, or a group trained with stacked weights."""
+    results_root: str
+
+
+def results_dir(profile: str) -> Path:
+    return Path("results") / profile
+
+
+def run_one(spec: RunSpec) -> str:
+    """Train (resuming if possible) and evaluate one unit's runs, unless they are up to date; says which it did.
+
+    A stacked group is trained again as a whole when any of its runs is not up to date (its runs are
+    deterministic, so the others come out as they were).
+    """
+    from benchmark.common.run_files import run_directory
+    from benchmark.learning.registry import parse_method_config
+    from benchmark.learning.stacked_seeds import StackedSeedsTrainer
+    from benchmark.pipeline.config import load_params
+    from benchmark.pipeline.runs import build_trainer, evaluate_run, is_evaluated
+
+    params = load_params(spec.params_path)
+    profile = params.selected(spec.profile)
+    root = Path(spec.results_root)
+    tasks = read_manifest(root / "tasks" / f"{spec.family}.csv")
+    store = root / "datasets" / spec.family
+    method_config = parse_method_config(spec.method, profile.method_configs.get(spec.method),
+                                        where=f"profiles.{spec.profile}.method_configs.{spec.method}",
+                                        source=params.source)
+    runs = [build_trainer(spec.method, method_config, tasks, store, profile.metatrain, profile.seed, seed,
+                          run_directory(root / "runs", spec.family, spec.method, seed), profile.curve_sets)
+            for seed in spec.seed_indices]
+    where = ", ".join(str(run.run_dir) for run in runs)
+    if all(is_evaluated(run) for run in runs):
+        return f"{where}: up to date"
+    trainer = runs[0] if len(runs) == 1 else StackedSeedsTrainer(runs)
+    trainer.try_resume(log=lambda _: None)
+    trainer.train()
+    for run in runs:
+        evaluate_run(run, tasks, store)
+    return f"{where}: trained and evaluated" + (f" ({len(runs)} stacked seeds)" if len(runs) > 1 else "")
+
+
+def cell_specs(params: Params, profile_name: str, family: str, methods: Sequence[str]) -> list[RunSpec]:
+    """The units of ``methods`` on ``family``, method by method: every seed of the profile, in groups of
+    ``metatrain.seed_batch`` consecutive seeds."""
+    profile: ProfileConfig = params.selected(profile_name)
+    get_family(family, where="--family")
+    return [RunSpec(params.source, profile_name, family, method, group, str(results_dir(profile_name)))
+            for method in methods for group in seed_groups(profile.seeds, profile.metatrain.seed_batch)]
+
+
+def seed_groups(seeds: int, seed_batch: int) -> list[tuple[int, ...]]:
+    """Seeds ``0 .. seeds - 1`` in groups of ``seed_batch`` consecutive ones (the last may be smaller): the
+    units that are trained together with stacked weights."""
+    return [tuple(range(start, min(start + seed_batch, seeds))) for start in range(0, seeds, seed_batch)]

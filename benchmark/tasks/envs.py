@@ -1,0 +1,117 @@
+"""Task-conditioned environments: ``make_env(task)`` builds a gymnasium MuJoCo environment for one task.
+
+The family's ``backend`` says how: ``gymnasium.make`` of a v5 environment, or a DeepMind Control Suite task
+through the gymnasium adapter `benchmark.tasks.dm_control_env.DmControlEnv` (imported only when such a family is
+built). The task's physics factors multiply the default model arrays right after the environment is built (a
+fresh model every time, so multipliers never compound), then ``mujoco.mj_setConst`` recomputes the derived constants
+(subtree masses, the solver's inverse weights) that MuJoCo otherwise keeps from the default model. The
+family's reward replaces the environment's, and every episode is cut at `HORIZON` steps.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from benchmark.tasks.families import HORIZON, FamilySpec
+from benchmark.tasks.manifest import Task
+
+RewardFunction = Callable[[Mapping[str, float], np.ndarray, Mapping[str, Any], float], float]
+
+
+def target_velocity_reward(factors: Mapping[str, float], action: np.ndarray, info: Mapping[str, Any],
+                           env_reward: float) -> float:
+    """HalfCheetah-Vel: ``-|v_x - v_goal| - 0.05 * ||a||^2``."""
+    return -abs(float(info["x_velocity"]) - factors["velocity"]) - 0.05 * float(np.dot(action, action))
+
+
+def target_direction_reward(factors: Mapping[str, float], action: np.ndarray, info: Mapping[str, Any],
+                            env_reward: float) -> float:
+    """Ant-Dir: Ant-v5's reward with its forward term replaced by the velocity along (cos θ, sin θ).
+
+    ``healthy + v · (cos θ, sin θ) - 0.5 ||a||^2 - contact cost``: with θ = 0 this is exactly Ant-v5's reward.
+    Keeping the alive bonus and the costs is the usual Ant-Dir form; without the alive bonus an agent facing a
+    negative direction reward learns to fall over, which v5's healthy termination would reward.
+    """
+    theta = factors["direction"]
+    along = math.cos(theta) * float(info["x_velocity"]) + math.sin(theta) * float(info["y_velocity"])
+    return float(info["reward_survive"]) + along + float(info["reward_ctrl"]) + float(info["reward_contact"])
+
+
+def environment_reward(factors: Mapping[str, float], action: np.ndarray, info: Mapping[str, Any],
+                       env_reward: float) -> float:
+    """The environment's reward unchanged.
+
+    Hopper / Walker v5: ``v_x + 1 (alive) - 1e-3 ||a||^2``; dm_control cheetah-run: ``min(max(v_x, 0) / 10, 1)``.
+    """
+    return float(env_reward)
+
+
+REWARDS: dict[str, RewardFunction] = {
+    "target_velocity": target_velocity_reward,
+    "target_direction": target_direction_reward,
+    "environment": environment_reward,
+}
+"""Reward functions by the name a `FamilySpec` gives in its ``reward`` field."""
+
+
+class TaskEnv(gym.Wrapper):
+    """Applies a task's reward and exposes the task to evaluation code.
+
+    ``info["env_reward"]`` keeps the environment's own reward for diagnostics.
+    """
+
+    def __init__(self, env: gym.Env, task: Task) -> None:
+        super().__init__(env)
+        self.task = task
+        self._reward = REWARDS[task.spec.reward]
+
+    def step(self, action: np.ndarray):
+        action = np.asarray(action, dtype=np.float64)
+        obs, env_reward, terminated, truncated, info = self.env.step(action)
+        info["env_reward"] = float(env_reward)
+        return obs, self._reward(self.task.factors, action, info, float(env_reward)), terminated, truncated, info
+
+
+def apply_physics(model: mujoco.MjModel, data: mujoco.MjData, family: FamilySpec, factors: Mapping[str, float]) -> None:
+    """Multiply the model arrays named by the family's physics factors, then recompute derived constants.
+
+    ``model`` / ``data`` are the raw mujoco structs (for dm_control, ``physics.model.ptr`` / ``physics.data.ptr``).
+    Call it before the first reset: ``mj_setConst`` leaves ``data`` at the model's reference configuration.
+    """
+    for spec in family.factors:
+        if spec.kind != "physics":
+            continue
+        array = getattr(model, spec.model_field)
+        if spec.model_column is None:
+            array *= factors[spec.name]
+        else:
+            array[:, spec.model_column] *= factors[spec.name]
+    mujoco.mj_setConst(model, data)
+
+
+def make_env(task: Task, horizon: int = HORIZON) -> TaskEnv:
+    """A gymnasium environment for ``task``: factors applied, the family's reward, ``horizon``-step episodes.
+
+    The environment is deterministic: the same reset seed and the same actions give bit-identical observations.
+    Seed the action space separately (``env.action_space.seed``) when sampling random actions.
+    """
+    family = task.spec
+    if family.backend == "dm_control":
+        from benchmark.tasks.dm_control_env import (
+            DmControlEnv,  # dm_control is imported only for its families
+        )
+
+        # The wrappers gym.make adds (its env checker is disabled for every family anyway).
+        env = gym.wrappers.TimeLimit(gym.wrappers.OrderEnforcing(DmControlEnv(family.env_id, **family.env_kwargs)),
+                                     max_episode_steps=horizon)
+    else:
+        env = gym.make(family.env_id, max_episode_steps=horizon, disable_env_checker=True, **family.env_kwargs)
+    base = env.unwrapped
+    apply_physics(base.model, base.data, family, task.factors)
+    return TaskEnv(env, task)

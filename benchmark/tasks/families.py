@@ -1,0 +1,237 @@
+"""The task families: every causal factor, its ranges and how it acts, declared in one table.
+
+`FAMILIES` is the only place a family or a factor is defined. Everything else (splits, environments, tables,
+figures) reads it, so adding a family is one entry here plus, for a new kind of reward, one function in
+`benchmark.tasks.envs.REWARDS`; adding a physics factor is one `FactorSpec` naming the MuJoCo model field it scales.
+
+Values follow DESIGN.md: physics factors are multipliers of the default model values (the paper's "m * 1.2"),
+trained on [0.7, 1.3] and tested out of distribution on [0.5, 0.7) U (1.3, 1.5]; reward factors are absolute
+(target velocity in m/s, direction in radians).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from benchmark.common.errors import ConfigError
+
+HORIZON = 200
+"""Episode length in environment steps, for every family (DESIGN.md, "Tasks")."""
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A real interval; ``closed_low`` / ``closed_high`` say whether each end belongs to it."""
+
+    low: float
+    high: float
+    closed_low: bool = True
+    closed_high: bool = True
+
+    def __contains__(self, value: float) -> bool:
+        above = value >= self.low if self.closed_low else value > self.low
+        below = value <= self.high if self.closed_high else value < self.high
+        return above and below
+
+    @property
+    def length(self) -> float:
+        return self.high - self.low
+
+    def __str__(self) -> str:
+        return f"{'[' if self.closed_low else '('}{self.low:g}, {self.high:g}{']' if self.closed_high else ')'}"
+
+
+@dataclass(frozen=True)
+class FactorSpec:
+    """One causal factor of a family.
+
+    Attributes:
+        name: short identifier, used as the manifest column (``mass``, ``velocity``).
+        kind: ``physics`` factors multiply a MuJoCo model field; ``reward`` factors parametrise the reward.
+        default: the value the factor takes when a probe set holds it fixed.
+        train: the training range; ID test values are drawn from it, recombination levels lie on it.
+        ood: out-of-distribution ranges, disjoint from ``train``.
+        model_field: for physics factors, the ``mujoco.MjModel`` array the multiplier scales.
+        model_column: if set, only this column of ``model_field`` is scaled (friction: the slide column).
+        unit: printed beside values in tables.
+    """
+
+    name: str
+    kind: Literal["physics", "reward"]
+    default: float
+    train: Interval
+    ood: tuple[Interval, ...]
+    model_field: str | None = None
+    model_column: int | None = None
+    unit: str = ""
+
+    def levels(self, n_levels: int) -> tuple[float, ...]:
+        """Recombination levels: ``n_levels`` evenly spaced points from one end of the train range to the other.
+
+        With the default of 3 these are the ends and the middle (DESIGN.md).
+        """
+        return tuple(float(v) for v in np.linspace(self.train.low, self.train.high, n_levels))
+
+    def in_train_range(self, value: float) -> bool:
+        return value in self.train
+
+    def in_ood_range(self, value: float) -> bool:
+        return any(value in interval for interval in self.ood)
+
+    def check_value(self, value: object, where: str) -> float:
+        """Return ``value`` as a float if this factor allows it, else raise a `ConfigError` naming ``where``."""
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+            raise ConfigError(where, f"factor '{self.name}' must be a number", got=value)
+        number = float(value)
+        if not math.isfinite(number):
+            raise ConfigError(where, f"factor '{self.name}' must be finite", got=value)
+        if self.kind == "physics" and number <= 0:
+            raise ConfigError(where, f"factor '{self.name}' is a multiplier and must be a positive number", got=value)
+        return number
+
+
+@dataclass(frozen=True)
+class FamilySpec:
+    """A multi-task benchmark: one MuJoCo environment and the factors that vary between its tasks.
+
+    Attributes:
+        name: identifier used on the command line and in manifests (``halfcheetah-vel``).
+        short_name: the column name the paper's tables use (``halfcheetah``); other families add columns.
+        env_id: the environment the tasks are built on: a gymnasium v5 id (``HalfCheetah-v5``), or for the
+            ``dm_control`` backend a suite ``domain:task`` (``cheetah:run``).
+        reward: key into `benchmark.tasks.envs.REWARDS`, the family's reward function.
+        factors: the causal factors, in manifest column order.
+        env_kwargs: extra keyword arguments for ``gymnasium.make``, or for ``dm_control`` the suite's
+            ``environment_kwargs`` (``n_sub_steps``).
+        description: one line for ``--help`` and tables.
+        backend: what builds the environment: ``gymnasium.make``, or the DeepMind Control Suite through the
+            gymnasium adapter `benchmark.tasks.dm_control_env.DmControlEnv`. Both expose the same ``make_env`` contract.
+    """
+
+    name: str
+    short_name: str
+    env_id: str
+    reward: str
+    factors: tuple[FactorSpec, ...]
+    env_kwargs: dict[str, object] = field(default_factory=dict)
+    description: str = ""
+    backend: Literal["gymnasium", "dm_control"] = "gymnasium"
+
+    @property
+    def factor_names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in self.factors)
+
+    def factor(self, name: str) -> FactorSpec:
+        for spec in self.factors:
+            if spec.name == name:
+                return spec
+        raise ConfigError("factor", f"family '{self.name}' has no factor '{name}'", allowed=self.factor_names)
+
+    def defaults(self) -> dict[str, float]:
+        return {f.name: f.default for f in self.factors}
+
+
+def _multiplier(name: str, model_field: str, model_column: int | None = None) -> FactorSpec:
+    """A physics factor with DESIGN.md's multiplier ranges."""
+    return FactorSpec(
+        name=name,
+        kind="physics",
+        default=1.0,
+        train=Interval(0.7, 1.3),
+        ood=(Interval(0.5, 0.7, closed_high=False), Interval(1.3, 1.5, closed_low=False)),
+        model_field=model_field,
+        model_column=model_column,
+        unit="x",
+    )
+
+
+MASS = _multiplier("mass", "body_mass")
+DAMPING = _multiplier("damping", "dof_damping")
+# Only the slide column: torsional and rolling friction are tiny and scaling them changes little (measurements.md).
+FRICTION = _multiplier("friction", "geom_friction", model_column=0)
+INERTIA = _multiplier("inertia", "body_inertia")
+
+TARGET_VELOCITY = FactorSpec(
+    name="velocity",
+    kind="reward",
+    default=1.5,
+    train=Interval(0.5, 2.5),
+    ood=(Interval(0.0, 0.5, closed_high=False), Interval(2.5, 3.0, closed_low=False)),
+    unit="m/s",
+)
+TARGET_DIRECTION = FactorSpec(
+    name="direction",
+    kind="reward",
+    default=0.75 * math.pi,
+    train=Interval(0.0, 1.5 * math.pi),
+    ood=(Interval(1.5 * math.pi, 2.0 * math.pi, closed_low=False, closed_high=False),),
+    unit="rad",
+)
+
+FAMILIES: dict[str, FamilySpec] = {
+    spec.name: spec
+    for spec in (
+        FamilySpec(
+            name="halfcheetah-vel",
+            short_name="halfcheetah",
+            env_id="HalfCheetah-v5",
+            reward="target_velocity",
+            factors=(TARGET_VELOCITY, MASS, FRICTION),
+            description="run at a target forward velocity",
+        ),
+        FamilySpec(
+            name="ant-dir",
+            short_name="ant",
+            env_id="Ant-v5",
+            reward="target_direction",
+            factors=(TARGET_DIRECTION, MASS, FRICTION),
+            # 27-d observations: the 78 contact-force entries are noise for this task (DESIGN.md).
+            env_kwargs={"include_cfrc_ext_in_observation": False},
+            description="walk in a target direction",
+        ),
+        FamilySpec(
+            name="hopper-params",
+            short_name="hopper",
+            env_id="Hopper-v5",
+            reward="environment",
+            factors=(MASS, DAMPING, FRICTION, INERTIA),
+            description="hop forward as fast as possible under varied physics",
+        ),
+        FamilySpec(
+            name="walker-params",
+            short_name="walker",
+            env_id="Walker2d-v5",
+            reward="environment",
+            factors=(MASS, DAMPING, FRICTION, INERTIA),
+            description="walk forward as fast as possible under varied physics",
+        ),
+        FamilySpec(
+            name="cheetah-run-params",
+            short_name="dmc-cheetah",
+            env_id="cheetah:run",
+            # dm_control's cheetah-run: reward min(v / 10 m/s, 1) for the torso's forward (centre-of-mass) velocity,
+            # no termination. Its physics timestep and default control timestep are 0.01 s (1000 steps = the
+            # suite's 10 s episode). We hold each action for 5 physics steps (dm_control's own n_sub_steps, the
+            # counterpart of HalfCheetah-v5's frame_skip 5): one env step is 0.05 s, so HORIZON = 200 env steps
+            # is 10 s of simulated time, the suite's episode and HalfCheetah-v5's 200 steps alike. The reward is
+            # dm_control's for the control step (read after its 5 physics steps), not a sum over them.
+            env_kwargs={"n_sub_steps": 5},
+            reward="environment",
+            factors=(MASS, DAMPING, FRICTION),
+            description="DeepMind Control Suite cheetah-run under varied physics (beyond the paper)",
+            backend="dm_control",
+        ),
+    )
+}
+
+
+def get_family(name: str, where: str = "family") -> FamilySpec:
+    """Look up a family by name, with an error that lists the known ones."""
+    try:
+        return FAMILIES[name]
+    except KeyError:
+        raise ConfigError(where, "unknown family", got=name, allowed=sorted(FAMILIES)) from None

@@ -1,0 +1,132 @@
+"""The layers of docs/architecture.md, checked on the source: imports run one way, and the light stages
+never load torch."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from repo_paths import REPO
+
+ALLOWED = {
+    "benchmark.common": {"benchmark.common"},
+    "benchmark.tasks": {"benchmark.common", "benchmark.tasks"},
+    "benchmark.data": {"benchmark.common", "benchmark.tasks", "benchmark.data"},
+    "benchmark.learning": {"benchmark.common", "benchmark.tasks", "benchmark.data", "benchmark.learning"},
+    # The analysis reads files: the store's manifest reader is its one use of the data layer.
+    "benchmark.analysis": {"benchmark.common", "benchmark.tasks", "benchmark.data", "benchmark.analysis"},
+    "benchmark.pipeline": {"benchmark"},
+    "catal": {"benchmark.common", "benchmark.learning", "catal"},
+    "baselines": {"benchmark.common", "benchmark.learning", "baselines"},
+}
+"""What each package may import (prefixes). `benchmark.pipeline` sits on top and may import all of the
+harness, but neither it nor any other part of ``benchmark`` imports ``catal`` or ``baselines``: the registry
+names them by import path."""
+
+
+def _modules() -> dict[str, Path]:
+    found = {}
+    for root in ("benchmark", "catal", "baselines"):
+        for path in sorted((REPO / root).rglob("*.py")):
+            parts = path.relative_to(REPO).with_suffix("").parts
+            found[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    return found
+
+
+def _is_type_checking(node: ast.If) -> bool:
+    return isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING"
+
+
+def _imports(path: Path, top_level_only: bool = False) -> list[tuple[str, int]]:
+    """(module, line) of every import in ``path``, except those under ``if TYPE_CHECKING:``."""
+    found: list[tuple[str, int]] = []
+
+    def visit(node: ast.AST, top: bool) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.If) and _is_type_checking(child):
+                continue
+            if isinstance(child, ast.Import):
+                found.extend((alias.name, child.lineno) for alias in child.names)
+            elif isinstance(child, ast.ImportFrom) and child.module and child.level == 0:
+                found.append((child.module, child.lineno))
+                found.extend((f"{child.module}.{alias.name}", child.lineno) for alias in child.names)
+            nested = isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef))
+            if not (top_level_only and nested):
+                visit(child, top and not nested)
+
+    visit(ast.parse(path.read_text(encoding="utf-8")), True)
+    return found
+
+
+def _package(module: str) -> str:
+    parts = module.split(".")
+    return ".".join(parts[:2]) if parts[0] == "benchmark" else parts[0]
+
+
+MODULES = _modules()
+
+
+def _may_import(package: str, target: str) -> bool:
+    return target == "benchmark" or any(target == a or target.startswith(a + ".") or a == "benchmark" and
+                                        target.startswith("benchmark") for a in ALLOWED[package])
+
+
+@pytest.mark.parametrize("module", sorted(m for m in MODULES if _package(m) in ALLOWED))
+def test_imports_follow_the_layers(module):
+    package = _package(module)
+    for imported, line in _imports(MODULES[module]):
+        if imported.split(".")[0] not in {"benchmark", "catal", "baselines"}:
+            continue
+        target = _package(imported)
+        where = f"{MODULES[module].relative_to(REPO)}:{line}"
+        assert not (package.startswith("benchmark") and target in {"catal", "baselines"}), \
+            f"{where} imports {imported}: the harness names methods by import path (registry), never imports them"
+        assert _may_import(package, target), \
+            f"{where} imports {imported}, but {package} may import only {sorted(ALLOWED[package])}"
+
+
+@pytest.mark.parametrize("module", sorted(m for m in MODULES if _package(m) == "benchmark.analysis"))
+def test_the_analysis_never_imports_torch(module):
+    for imported, line in _imports(MODULES[module]):
+        assert imported.split(".")[0] != "torch", f"{MODULES[module].relative_to(REPO)}:{line} imports torch"
+
+
+def test_no_import_cycle_between_modules():
+    """Top-level imports (those run when a module loads) form no cycle."""
+    graph = {m: sorted({i for i, _ in _imports(p, top_level_only=True) if i in MODULES and i != m})
+             for m, p in MODULES.items()}
+    state: dict[str, int] = {}
+
+    def visit(node: str, path: list[str]) -> None:
+        state[node] = 1
+        for nxt in graph[node]:
+            if state.get(nxt) == 1:
+                pytest.fail("import cycle: " + " -> ".join([*path[path.index(nxt):], nxt]))
+            if nxt not in state:
+                visit(nxt, [*path, nxt])
+        state[node] = 2
+
+    for module in graph:
+        if module not in state:
+            visit(module, [module])
+
+
+def test_light_commands_load_no_torch():
+    """The CLI, params.yaml and every analysis module load without torch (each light stage is one such
+    process: tasks, aggregate, tables, statistics, disentanglement, figures 2, 3, 5, 6, report)."""
+    analysis = sorted(m for m in MODULES if _package(m) == "benchmark.analysis")
+    code = ("import sys\n"
+            "import benchmark.pipeline.cli\n"
+            f"for name in {analysis!r}: __import__(name)\n"
+            "from benchmark.pipeline.config import load_params\n"
+            "from benchmark.learning.registry import METHODS\n"
+            f"load_params({str(REPO / 'params.yaml')!r})\n"
+            "assert [s.label for s in METHODS.values()]\n"
+            "loaded = sorted(m for m in sys.modules if m == 'torch' or m.startswith('torch.'))\n"
+            "print(','.join(loaded))\n")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True)
+    assert result.stdout.strip() == "", f"torch modules loaded: {result.stdout.strip()[:200]}"
