@@ -4,7 +4,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 INSTALLED := $(VENV)/.installed
-# One torch thread per process: two single-thread workers use this machine's two cores best (measurements.md).
+# One torch thread per process: two single-thread workers use this machine's two cores best (docs/performance.md).
 export OMP_NUM_THREADS ?= 1
 export DVC_NO_ANALYTICS := 1
 export PATH := $(abspath $(BIN)):$(PATH)
@@ -15,6 +15,9 @@ help:  ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | column -t -s "$$(printf '\t')"
 
 $(INSTALLED): requirements.lock pyproject.toml
+	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null || { echo "error: catal-bench \
+	needs Python 3.11 (the lock files pin wheels for it); '$(PYTHON)' is $$($(PYTHON) --version 2>&1). Run make \
+	PYTHON=python3.11 ..." >&2; exit 1; }
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --disable-pip-version-check -r requirements.lock
 	$(BIN)/pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
@@ -29,7 +32,13 @@ $(RAY_INSTALLED): $(INSTALLED) requirements-ray.lock
 
 install-ray: $(RAY_INSTALLED)  ## add the optional Ray executor (requirements-ray.lock) to .venv
 
-test: $(RAY_INSTALLED)  ## run the test suite, Ray's two-node cluster tests included
+TEST_INSTALLED := $(VENV)/.test-installed
+$(TEST_INSTALLED): $(RAY_INSTALLED) requirements-test.lock
+	$(BIN)/pip install --quiet --disable-pip-version-check -r requirements.lock -r requirements-ray.lock \
+		-r requirements-test.lock
+	touch $@
+
+test: $(TEST_INSTALLED)  ## run the test suite, Ray's two-node cluster tests included
 	$(BIN)/python -m pytest -n 2 -q tests
 
 replicate: $(INSTALLED)  ## run the whole pipeline for PROFILE (smoke | mini | paper; default smoke)
@@ -83,11 +92,11 @@ verify: $(INSTALLED)  ## run the smoke profile twice from clean and compare the 
 	diff .verify-first.sha256 .verify-second.sha256 && echo "verify: every file of the smoke profile is identical"
 	rm -f .verify-first.sha256 .verify-second.sha256
 
-bench: $(INSTALLED)  ## the pytest-benchmark suite; figures to .benchmarks/bench.json
+bench: $(TEST_INSTALLED)  ## the pytest-benchmark suite; figures to .benchmarks/bench.json
 	$(BIN)/python -m pytest tests/perf --benchmark-only --benchmark-json=.benchmarks/bench.json -p no:xdist
 
-lock: $(INSTALLED)  ## rewrite requirements.lock from the current .venv (after adding a dependency)
-	$(BIN)/pip freeze --exclude-editable | grep -v '^catal-bench' > requirements.lock
+lock: $(TEST_INSTALLED)  ## rewrite the three lock files from .venv (after adding a dependency to pyproject.toml)
+	$(BIN)/python tools/lock_requirements.py
 
 clean:  ## remove the virtual environment and caches (results are kept)
 	rm -rf $(VENV) .pytest_cache .benchmarks

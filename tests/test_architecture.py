@@ -9,7 +9,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from repo_paths import REPO
 
 ALLOWED = {

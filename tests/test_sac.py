@@ -19,7 +19,7 @@ OBS, ACT = 17, 6
 
 @pytest.fixture(autouse=True)
 def one_thread():
-    # Results depend on the thread count (measurements.md §4d); everything here is specified for one.
+    # Results depend on the thread count (docs/performance.md); everything here is specified for one.
     previous = torch.get_num_threads()
     torch.set_num_threads(1)
     yield

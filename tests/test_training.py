@@ -9,8 +9,9 @@ import pytest
 import torch
 from tiny_data import tiny_hopper_family
 
-from benchmark.common.errors import TrainingDivergedError
-from benchmark.common.run_files import CHECKPOINT_NAME, CURVE_NAME, LOSSES_NAME
+from benchmark.analysis.aggregate import gather
+from benchmark.common.errors import DataIntegrityError, TrainingDivergedError
+from benchmark.common.run_files import CHECKPOINT_NAME, CURVE_NAME, LOSSES_NAME, PREVIOUS_CHECKPOINT_NAME
 from benchmark.learning.brac import BRAC, TanhGaussianPolicy, kl_estimate
 from benchmark.learning.config import BRACConfig, MetaTrainConfig
 from benchmark.learning.optim import Adam
@@ -117,6 +118,63 @@ def test_resume_after_a_kill_equals_an_uninterrupted_run(smoke_family, tmp_path,
     assert resumed.iteration == max(checkpoints, default=0)
     resumed.train()
     assert run_files(tmp_path / "killed") == run_files(tmp_path / "full")
+
+
+@pytest.mark.parametrize("damage", ["truncated", "garbage"])
+def test_a_damaged_checkpoint_falls_back_to_the_previous_one(smoke_family, tmp_path, damage):
+    """A damaged last checkpoint is reported in one line; the run resumes from the one before and still ends
+    with the files of an undisturbed run."""
+    full = trainer_for(smoke_family, tmp_path / "full", "pearl")
+    full.train()
+
+    def kill(iteration):
+        if iteration == 7:
+            raise Killed
+
+    with pytest.raises(Killed):
+        trainer_for(smoke_family, tmp_path / "run", "pearl").train(on_iteration=kill)
+    last = tmp_path / "run" / CHECKPOINT_NAME
+    last.write_bytes(last.read_bytes()[:100] if damage == "truncated" else b"not a checkpoint")
+    messages = []
+    resumed = trainer_for(smoke_family, tmp_path / "run", "pearl")
+    assert resumed.try_resume(messages.append)
+    assert "unreadable checkpoint" in messages[0] and PREVIOUS_CHECKPOINT_NAME in messages[0]
+    assert len(messages[0].splitlines()) == 1
+    assert resumed.iteration < 7
+    resumed.train()
+    assert run_files(tmp_path / "run") == run_files(tmp_path / "full")
+
+    (tmp_path / "run" / CHECKPOINT_NAME).write_bytes(b"x")
+    (tmp_path / "run" / PREVIOUS_CHECKPOINT_NAME).write_bytes(b"y")
+    messages.clear()
+    assert not trainer_for(smoke_family, tmp_path / "run", "pearl").try_resume(messages.append)
+    assert "from scratch" in messages[-1]
+
+
+def test_a_damaged_finished_run_is_redone_and_aggregate_refuses_it(smoke_family, tmp_path):
+    """A finished run whose returns are truncated is not up to date (the message names the file), aggregate
+    refuses it, and re-evaluating from the final checkpoint restores every file byte for byte."""
+    run_dir = tmp_path / "runs" / "hopper-params" / "catal" / "seed0"
+    trainer = trainer_for(smoke_family, run_dir)
+    trainer.train()
+    evaluate_run(trainer, *smoke_family)
+    intact = run_files(run_dir)
+    returns = run_dir / RETURNS_NAME
+    returns.write_text("".join(returns.read_text().splitlines(keepends=True)[:2]))
+    (run_dir / CURVE_NAME).unlink()
+
+    with pytest.raises(DataIntegrityError, match="returns.csv does not match the checksum"):
+        gather(tmp_path / "runs", ["hopper-params"], ["catal"], seeds=1)
+    again = trainer_for(smoke_family, run_dir)
+    notes = []
+    assert not is_evaluated(again, log=notes.append)
+    assert "curve.csv is missing" in notes[0] and "returns.csv does not match" in notes[0]
+    assert again.try_resume(lambda _: None) and again.iteration == again.total_iterations
+    evaluate_run(again, *smoke_family)
+    assert run_files(run_dir) == intact
+    assert is_evaluated(trainer_for(smoke_family, run_dir))
+    scores, _ = gather(tmp_path / "runs", ["hopper-params"], ["catal"], seeds=1)
+    assert len(scores) == len(returns.read_text().splitlines()) - 1
 
 
 def test_a_checkpoint_of_another_configuration_is_not_resumed(smoke_family, tmp_path):

@@ -22,7 +22,7 @@ import pandas as pd
 from benchmark.common.errors import DataIntegrityError
 from benchmark.common.io import atomic_write_text, csv_text
 from benchmark.common.provenance import TRACKED_LIBRARIES
-from benchmark.common.run_files import CURVE_NAME, RETURNS_NAME, SCORE_NAME, run_directory
+from benchmark.common.run_files import CURVE_NAME, RETURNS_NAME, SCORE_NAME, damaged_files, run_directory
 
 SCORE_COLUMNS = ("method", "family", "setting", "seed", "task_id", "episode", "return", "length",
                  *(f"{name}_version" for name in TRACKED_LIBRARIES))
@@ -42,6 +42,10 @@ def gather(runs_root: str | os.PathLike[str], families: Sequence[str], methods: 
             for seed in range(seeds):
                 run = run_directory(runs_root, family, method, seed)
                 versions = json.loads(_read_text(run / SCORE_NAME))["versions"]
+                problems = damaged_files(run)
+                if problems:  # a truncated returns.csv must not silently shrink the table
+                    raise DataIntegrityError(f"{run}: {'; '.join(problems)}; rerun its cell (python -m benchmark "
+                                             f"run-cell --family {family} --method {method}) to re-evaluate it")
                 returns = _read(run / RETURNS_NAME).rename(columns={"set": "setting"})
                 returns.insert(0, "seed", seed)
                 returns.insert(0, "family", family)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pandas as pd
 
@@ -24,9 +25,11 @@ from benchmark.analysis.tables import (
     published_tables,
     render_markdown,
 )
-
 from benchmark.tasks.families import FAMILIES
 from benchmark.tasks.manifest import TRAIN_SET
+
+if TYPE_CHECKING:  # the profile is only read; importing the pipeline here would reverse the layers
+    from benchmark.pipeline.config import ProfileConfig
 
 CAVEAT_SIMULATOR = (
     "Our environments are gymnasium v5 on MuJoCo {mujoco}; the paper's baselines used mujoco-py 1.31/2.0 and "

@@ -49,6 +49,10 @@ class ConfigError(CatalBenchError):
         return ConfigError(field, self.problem, got=self.got, allowed=self.allowed, source=source)
 
 
+class UsageError(CatalBenchError):
+    """A command line that does not parse: an unknown command or option, a missing or malformed argument."""
+
+
 class SplitError(CatalBenchError):
     """A task split cannot be built with the requested sizes (for example too few unseen combinations)."""
 
@@ -58,4 +62,4 @@ class DataIntegrityError(CatalBenchError):
 
 
 class TrainingDivergedError(CatalBenchError):
-    """A loss became NaN or infinite; the message names the run, the step and the loss (DESIGN.md, "Errors")."""
+    """A loss became NaN or infinite; the message names the run, the step and the loss (docs/architecture.md)."""

@@ -109,7 +109,7 @@ class UnitFailed(Exception):
 
 
 def _limit_threads(threads: int) -> None:
-    """One thread per worker by default (DESIGN.md, "Determinism": results depend on the thread count)."""
+    """One thread per worker by default (docs/protocol.md, "Simulator and versions": results depend on the thread count)."""
     for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ[name] = str(threads)
     if "torch" in sys.modules:  # set before torch is imported, the variables suffice

@@ -1,4 +1,4 @@
-"""Named random streams spawned from one root seed (DESIGN.md, "Determinism").
+"""Named random streams spawned from one root seed (docs/protocol.md, "Seeds").
 
 A stream is identified by a path of names (``("tasks", "ant-dir", "ood")``). Each name is turned into a stable
 integer with CRC-32 (Python's ``hash`` is salted per process), so the same path always gives the same stream,

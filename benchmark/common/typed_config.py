@@ -8,6 +8,8 @@ module builds one from a parsed YAML mapping and turns every unknown key, wrong 
 from __future__ import annotations
 
 import dataclasses
+import math
+import re
 import types
 import typing
 from collections.abc import Mapping
@@ -93,3 +95,60 @@ def parse_value(annotation: Any, value: object, where: str, source: str) -> Any:
             raise ConfigError(where, "is not an allowed value", got=value, allowed=args, source=source)
         return value
     raise TypeError(f"parse_dataclass cannot handle annotation {annotation!r} at {where}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Bound:
+    """A numeric bound on a config field: ``value > low`` (``strict``) or ``value >= low``."""
+
+    low: float
+    strict: bool = False
+
+    def admits(self, value: float) -> bool:
+        return value > self.low if self.strict else value >= self.low
+
+    def __str__(self) -> str:
+        return f"{'>' if self.strict else '>='} {self.low:g}"
+
+
+RANGE_RULES: tuple[tuple[str, Bound], ...] = (
+    (r".*hidden_sizes", Bound(1)),
+    (r".*_dim", Bound(1)),
+    (r"(n|max)_.*|.*_samples", Bound(1)),
+    (r".*_steps", Bound(0)),
+    (r".*learning_rate", Bound(0, strict=True)),
+    (r".*temperature", Bound(0, strict=True)),
+    (r".*_std|min_variance|.*_epsilon", Bound(0, strict=True)),
+    (r"lambda_.*|.*_lambda|.*_weight", Bound(0)),
+)
+"""Bounds by field name, for configs that declare none of their own (the methods', built-in and plug-in):
+widths and latent sizes >= 1, counts >= 1, step counts >= 0, rates, temperatures and scales > 0, loss
+weights >= 0. The first matching pattern applies; a field states its own bound, or ``None`` for none, with
+``dataclasses.field(metadata={"bound": Bound(...)})``. Every float must also be finite."""
+
+
+def _bound_of(field: dataclasses.Field) -> Bound | None:
+    if "bound" in field.metadata:
+        return field.metadata["bound"]
+    for pattern, bound in RANGE_RULES:
+        if re.fullmatch(pattern, field.name):
+            return bound
+    return None
+
+
+def check_ranges(config: Any, where: str, source: str | None) -> None:
+    """Refuse a config field outside its bound (`RANGE_RULES`), or a float that is not finite, with a
+    `ConfigError` naming the file and the dotted field. One mechanism for every method's config, so a
+    negative width or a zero latent size fails here, not as a traceback or a NaN loss deep in training."""
+    for field in dataclasses.fields(config):
+        value = getattr(config, field.name)
+        values = value if isinstance(value, tuple) else (value,)
+        numbers = [v for v in values if isinstance(v, (int, float)) and not isinstance(v, bool)]
+        if any(isinstance(v, float) and not math.isfinite(v) for v in numbers):
+            raise ConfigError(f"{where}.{field.name}", "must be a finite number", got=value, source=source)
+        bound = _bound_of(field)
+        if bound is None or not numbers:
+            continue
+        if not all(bound.admits(v) for v in numbers) or (isinstance(value, tuple) and not value):
+            what = "every entry must be" if isinstance(value, tuple) else "must be"
+            raise ConfigError(f"{where}.{field.name}", f"{what} {bound}", got=value, source=source)

@@ -1,7 +1,7 @@
 """BRAC with policy regularisation: the one offline meta-learner every method is trained with.
 
 Wu, Tucker & Nachum, "Behavior Regularized Offline Reinforcement Learning" (2019, arXiv:1911.11361), in the
-form of the CATAL paper's Eq. 13 and DESIGN.md ("Meta-training"):
+form of the CATAL paper's Eq. 13 and docs/protocol.md ("Meta-training: BRAC"):
 
 - twin Q networks Q_i(s, a, z) with Polyak-averaged targets (τ, γ);
 - a tanh-Gaussian actor π(a | s, z);

@@ -13,7 +13,7 @@ from benchmark.common.errors import ConfigError
 
 @dataclass(frozen=True)
 class BRACConfig:
-    """BRAC's hyper-parameters. The CATAL paper gives none; defaults follow DESIGN.md and the SAC/BRAC papers."""
+    """BRAC's hyper-parameters. The CATAL paper gives none; defaults follow docs/protocol.md ("Meta-training: BRAC") and the SAC/BRAC papers."""
 
     hidden_sizes: tuple[int, ...] = (256, 256)
     """Widths of the actor, each critic and the behaviour policy (ReLU)."""
@@ -24,9 +24,9 @@ class BRACConfig:
     behaviour_learning_rate: float = 1e-3
     """Adam step size of the behaviour-cloning fit of π_β."""
     gamma: float = 0.99
-    """Discount γ. DESIGN.md."""
+    """Discount γ (docs/protocol.md)."""
     tau: float = 0.005
-    """Polyak rate of the target critics. DESIGN.md."""
+    """Polyak rate of the target critics (docs/protocol.md)."""
     alpha: float = 1.0
     """Weight α of KL(π ‖ π_β) in the actor loss (fixed), or its initial value when ``dual_alpha``."""
     dual_alpha: bool = False
@@ -77,13 +77,13 @@ class MetaTrainConfig:
     meta_batch_tasks: int = 16
     """Tasks per meta-batch, drawn with replacement from the training tasks (CORRO: 16)."""
     context_size: int = 64
-    """Transitions in a task's training context (DESIGN.md: 64)."""
+    """Transitions in a task's training context (docs/protocol.md, "Context": 64)."""
     batch_per_task: int = 16
     """Transitions per task in each BRAC or behaviour-cloning batch (16 x 16 = 256 in all)."""
     eval_every: int = 1000
     """Meta-training iterations between evaluations of the learning curve (and one after the last)."""
     eval_episodes: int = 3
-    """Deterministic episodes per test task, each with its own context trajectory (DESIGN.md: 3)."""
+    """Deterministic episodes per test task, each with its own context trajectory (docs/protocol.md, "Evaluation and scoring": 3)."""
     score_last_k: int = 3
     """The alternative score rule: the mean of the last k evaluations of the curve."""
     checkpoint_every: int = 500

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from benchmark.common.errors import ConfigError
-from benchmark.common.typed_config import parse_dataclass
+from benchmark.common.typed_config import check_ranges, parse_dataclass
 
 if TYPE_CHECKING:
     from benchmark.learning.task_encoder import TaskEncoder
@@ -109,9 +109,11 @@ def parse_method_config(name: str, data: Mapping[str, object] | None = None, whe
             raise ConfigError(f"{where}.{key}", f"is fixed to {spec.presets[key]!r} for '{name}' (that is what "
                               f"the name means); use another method name instead", got=data[key], source=source)
     try:
-        return dataclasses.replace(parsed, **{k: v for k, v in spec.presets.items() if k not in data})
+        config = dataclasses.replace(parsed, **{k: v for k, v in spec.presets.items() if k not in data})
     except ValueError as exc:
         raise ConfigError(where, str(exc), source=source) from None
+    check_ranges(config, where, source)
+    return config
 
 
 def build_encoder(name: str, obs_dim: int, action_dim: int, config: Any = None) -> TaskEncoder:

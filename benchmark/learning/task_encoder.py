@@ -1,4 +1,4 @@
-"""The one interface every task-representation method implements (DESIGN.md, "The one interface").
+"""The one interface every task-representation method implements (docs/architecture.md, "Where to add things").
 
 A method is configuration + networks + losses, and nothing else: it never opens files, builds environments or
 owns a training loop. Five methods (CATAL and its ablations, Offline PEARL, FOCAL, CORRO, CSRO) differ only in

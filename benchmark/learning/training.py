@@ -1,6 +1,6 @@
 """The one training loop every method shares: encoder pretraining, then BRAC meta-training.
 
-Schedule (DESIGN.md, "Meta-training"), as one sequence of iterations so that a checkpoint can sit anywhere:
+Schedule (docs/protocol.md, "Meta-training: BRAC"), as one sequence of iterations so that a checkpoint can sit anywhere:
 
 1. ``generator:<name>`` phases: each `Phase.GENERATOR` objective of the method (CORRO's CVAE), on its own.
 2. ``encoder``: every `Phase.ENCODER` objective steps once per iteration on a shared meta-batch of contexts
@@ -38,7 +38,13 @@ from torch import Tensor
 from benchmark.common import seeding
 from benchmark.common.errors import TrainingDivergedError
 from benchmark.common.io import atomic_open, atomic_write_text, csv_text, remove_interrupted_writes
-from benchmark.common.run_files import CHECKPOINT_NAME, CURVE_NAME, LOSSES_NAME, RUN_NAME
+from benchmark.common.run_files import (
+    CHECKPOINT_NAME,
+    CURVE_NAME,
+    LOSSES_NAME,
+    PREVIOUS_CHECKPOINT_NAME,
+    RUN_NAME,
+)
 from benchmark.learning.brac import BRAC
 from benchmark.learning.config import MetaTrainConfig
 from benchmark.learning.evaluation import Evaluator
@@ -326,22 +332,38 @@ class MetaTrainer:
         self.loss_rows, self.curve_rows = list(state["loss_rows"]), list(state["curve_rows"])
 
     def save_checkpoint(self) -> None:
-        with atomic_open(self.run_dir / CHECKPOINT_NAME, "wb") as handle:
+        """Write the checkpoint atomically, keeping the one before as `PREVIOUS_CHECKPOINT_NAME`: a checkpoint
+        damaged after it was written (a truncated copy, a bad disk) then costs one interval, not the run."""
+        path = self.run_dir / CHECKPOINT_NAME
+        if path.exists():
+            os.replace(path, self.run_dir / PREVIOUS_CHECKPOINT_NAME)
+        with atomic_open(path, "wb") as handle:
             torch.save(_unshared(self.state()), handle)
-        self._write_logs()
+        self.write_logs()
 
     def read_checkpoint(self, log: Callable[[str], None] = print) -> dict[str, Any] | None:
-        """The run directory's checkpoint if it belongs to this run (same identity), else None."""
+        """The newest readable checkpoint of the run directory if it belongs to this run (same identity), else
+        None. An unreadable checkpoint is reported in one line and the previous one is tried."""
         if self.run_dir.exists():
             remove_interrupted_writes(self.run_dir)
-        path = self.run_dir / CHECKPOINT_NAME
-        if not path.exists():
-            return None
-        state = torch.load(path, weights_only=False, map_location=self.config.device)
-        if state["identity"] != self.identity:
-            log(f"{path}: made by a different configuration; starting this run from scratch")
-            return None
-        return state
+        for name, fallback in ((CHECKPOINT_NAME, f"trying {PREVIOUS_CHECKPOINT_NAME}"),
+                               (PREVIOUS_CHECKPOINT_NAME, "starting this run from scratch")):
+            path = self.run_dir / name
+            if not path.exists():
+                continue
+            try:
+                state = torch.load(path, weights_only=False, map_location=self.config.device)
+                if not isinstance(state, dict) or "identity" not in state:
+                    raise ValueError("not a checkpoint of this suite")
+            except Exception as exc:  # torch raises many types for a damaged file; each means "unreadable"
+                detail = (str(exc).splitlines() or [""])[0][:80]
+                log(f"{path}: unreadable checkpoint ({type(exc).__name__}: {detail}); {fallback}")
+                continue
+            if state["identity"] != self.identity:
+                log(f"{path}: made by a different configuration; starting this run from scratch")
+                return None
+            return state
+        return None
 
     def try_resume(self, log: Callable[[str], None] = print) -> bool:
         """Load the run directory's checkpoint if it belongs to this run; return whether it did."""
@@ -352,7 +374,8 @@ class MetaTrainer:
         log(f"{self.run_dir / CHECKPOINT_NAME}: resuming at iteration {self.iteration} of {self.total_iterations}")
         return True
 
-    def _write_logs(self) -> None:
+    def write_logs(self) -> None:
+        """Write the loss log and the learning curve from the rows so far (at every checkpoint)."""
         atomic_write_text(self.run_dir / LOSSES_NAME, csv_text(["iteration", "phase", "loss", "value"],
                                                            self.loss_rows))
         atomic_write_text(self.run_dir / CURVE_NAME, csv_text(["step", "set", "task_id", "episode", "return", "length"],

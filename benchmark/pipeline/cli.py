@@ -9,12 +9,13 @@ from __future__ import annotations
 import argparse
 import re
 import sys
+import typing
 from collections.abc import Sequence
 from pathlib import Path
 
 from benchmark import __version__
 from benchmark.common.console import format_table
-from benchmark.common.errors import CatalBenchError, ConfigError
+from benchmark.common.errors import CatalBenchError, ConfigError, UsageError
 from benchmark.common.executors import add_executor_arguments
 from benchmark.common.io import atomic_write_text
 from benchmark.pipeline.config import Params, ProfileConfig, check_method_configs, load_params
@@ -30,6 +31,23 @@ from benchmark.tasks.manifest import (
 )
 
 DEFAULT_PARAMS = "params.yaml"
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse with a usage mistake as one line (``error: <command>: <what>; see --help``), not a usage block.
+
+    Subcommand parsers inherit the class, so every command behaves the same."""
+
+    def error(self, message: str) -> typing.NoReturn:
+        raise UsageError(f"{self.prog}: {message}; see {self.prog} --help")
+
+
+def _family_name(value: str) -> str:
+    """``--family``'s type: a known family, checked while parsing, so every command refuses an unknown one
+    the same way (argparse lets a `ConfigError` through; it would swallow a ValueError into a usage block)."""
+    if value not in FAMILIES:
+        raise ConfigError("--family", "unknown family", got=value, allowed=sorted(FAMILIES))
+    return value
 
 
 def _profile(args: argparse.Namespace) -> tuple[Params, str, ProfileConfig]:
@@ -390,7 +408,7 @@ def _set_order(tasks: Sequence[Task]) -> list[str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog="python -m benchmark",
         description="catal-bench: replicate CATAL and compare task-representation methods for offline meta-RL.",
     )
@@ -410,7 +428,7 @@ def build_parser() -> argparse.ArgumentParser:
         "tasks", help="print a task set as a table",
         description="Print the tasks of one family and set, generated from the profile's splits "
                     "(or read from built manifests with --manifest-dir)."))
-    sub.add_argument("--family", required=True, help=f"one of: {', '.join(FAMILIES)}")
+    sub.add_argument("--family", type=_family_name, required=True, help=f"one of: {', '.join(FAMILIES)}")
     sub.add_argument("--set", default="all",
                      help=f"{TRAIN_SET}, {', '.join(TEST_SETS)}, probe-<name>, or all (default: %(default)s)")
     sub.add_argument("--manifest-dir", help="read tasks from <dir>/<family>.csv instead of generating them")
@@ -422,7 +440,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Generate every family's train / recombination / ID / OOD / probe tasks and write one "
                     "manifest per family to <out-dir>/<family>.csv (the pipeline's 'tasks' stage)."))
     sub.add_argument("--out-dir", help="output directory (default: results/<profile>/tasks)")
-    sub.add_argument("--family", action="append", help="only this family (repeatable; default: every family in params.yaml)")
+    sub.add_argument("--family", type=_family_name, action="append", help="only this family (repeatable; default: every family in params.yaml)")
     sub.set_defaults(run=cmd_build_tasks)
 
     sub = with_profile(commands.add_parser(
@@ -431,7 +449,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "(a sanity check of each environment and the random-policy reference return)."))
     sub.add_argument("--tasks-dir", help="manifest directory (default: results/<profile>/tasks)")
     sub.add_argument("--episodes", type=int, help="episodes per task (default: the profile's rollout setting)")
-    sub.add_argument("--family", action="append", help="only this family (repeatable; default: every family)")
+    sub.add_argument("--family", type=_family_name, action="append", help="only this family (repeatable; default: every family)")
     sub.add_argument("--out", help="output CSV (default: results/<profile>/random_rollouts.csv)")
     sub.set_defaults(run=cmd_rollout)
 
@@ -442,7 +460,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_argument("--tasks-dir", help="manifest directory (default: results/<profile>/tasks)")
     sub.add_argument("--store-dir", help="dataset root; one store per family below it "
                                          "(default: results/<profile>/datasets)")
-    sub.add_argument("--family", action="append", help="only this family (repeatable; default: every family)")
+    sub.add_argument("--family", type=_family_name, action="append", help="only this family (repeatable; default: every family)")
     add_executor_arguments(sub)
     sub.set_defaults(run=cmd_collect)
 
@@ -452,7 +470,7 @@ def build_parser() -> argparse.ArgumentParser:
         with_profile(sub)
         sub.add_argument("--method", required=True, choices=list(METHODS), metavar="METHOD",
                          help=f"one of: {', '.join(METHODS)}")
-        sub.add_argument("--family", required=True, help=f"one of: {', '.join(FAMILIES)}")
+        sub.add_argument("--family", type=_family_name, required=True, help=f"one of: {', '.join(FAMILIES)}")
         sub.add_argument("--seed", type=int, default=0,
                          help="seed index, 0..seeds-1; with metatrain.seed_batch > 1, `train` trains the seed's "
                               "whole stacked group (default: %(default)s)")
@@ -484,7 +502,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "skipped; killed runs resume from their checkpoints."))
     sub.add_argument("--method", action="append",
                      help="only this method of params.yaml's 'methods' (repeatable; default: every method)")
-    sub.add_argument("--family", required=True, help=f"one of: {', '.join(FAMILIES)}")
+    sub.add_argument("--family", type=_family_name, required=True, help=f"one of: {', '.join(FAMILIES)}")
     add_executor_arguments(sub)
     sub.set_defaults(run=cmd_run_cell)
 
@@ -514,9 +532,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
     try:
+        args = build_parser().parse_args(argv)
         return args.run(args)
     except CatalBenchError as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # read-only or full disk, a missing directory: the path and the reason, one line
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2

@@ -5,7 +5,7 @@ params.yaml has four top-level keys: ``profile`` (the one `dvc repro` and `make 
 iterate over a list chosen through another parameter, so the lists are not per profile) and ``profiles``
 (name -> sections). Each section is parsed into a frozen dataclass below; unknown keys, wrong
 types and out-of-range values raise a `ConfigError` that names the file and the dotted field.
-Defaults in the dataclasses are the protocol of DESIGN.md; params.yaml states every value anyway so that
+Defaults in the dataclasses are the protocol of docs/protocol.md; params.yaml states every value anyway so that
 a reader sees a profile in one place.
 """
 
@@ -15,11 +15,10 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import yaml
-
 from benchmark.common.devices import DEVICE_PATTERN
 from benchmark.common.errors import ConfigError
 from benchmark.common.typed_config import check_keys, parse_dataclass, parse_value
+from benchmark.common.yaml_files import load_yaml
 from benchmark.data.config import CollectConfig
 from benchmark.learning.config import MetaTrainConfig
 from benchmark.tasks.config import RolloutConfig, SplitConfig
@@ -35,13 +34,13 @@ class ProfileConfig:
     """Everything one profile fixes."""
 
     seed: int = 0
-    """Root seed; every random stream of the run is spawned from it (DESIGN.md, "Determinism")."""
+    """Root seed; every random stream of the run is spawned from it (docs/protocol.md, "Seeds")."""
     splits: SplitConfig = field(default_factory=SplitConfig)
     rollout: RolloutConfig = field(default_factory=RolloutConfig)
     collect: CollectConfig = field(default_factory=CollectConfig)
     metatrain: MetaTrainConfig = field(default_factory=MetaTrainConfig)
     seeds: int = 1
-    """Independent training seeds per method and family (DESIGN.md: 1 smoke, 3 mini, 5 paper)."""
+    """Independent training seeds per method and family (docs/protocol.md, "Seeds": 1 smoke, 3 mini, 5 paper)."""
     curve_sets: tuple[str, ...] = TEST_SETS
     """Test sets evaluated along the learning curve (the final evaluation covers every test and probe set)."""
     method_configs: dict[str, dict[str, object]] = field(default_factory=dict)
@@ -72,12 +71,7 @@ class Params:
 def load_params(path: str | Path = "params.yaml") -> Params:
     """Read and validate a params file."""
     source = str(path)
-    try:
-        raw = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError("params", "file not found", source=source) from None
-    except yaml.YAMLError as exc:
-        raise ConfigError("params", f"is not valid YAML: {exc}", source=source) from None
+    raw = load_yaml(path)
     if not isinstance(raw, dict):
         raise ConfigError("params", "must be a mapping with keys 'profile', 'families', 'methods' and 'profiles'",
                           source=source)

@@ -66,14 +66,18 @@ def run_one(spec: RunSpec) -> str:
                           run_directory(root / "runs", spec.family, spec.method, seed), profile.curve_sets)
             for seed in spec.seed_indices]
     where = ", ".join(str(run.run_dir) for run in runs)
-    if all(is_evaluated(run) for run in runs):
+    notes: list[str] = []  # why a run with a score is redone, and where training resumes: one line each
+    if all([is_evaluated(run, log=notes.append) for run in runs]):  # a list: every run reports its damage
         return f"{where}: up to date"
     trainer = runs[0] if len(runs) == 1 else StackedSeedsTrainer(runs)
-    trainer.try_resume(log=lambda _: None)
+    trainer.try_resume(log=notes.append)
+    finished = trainer.iteration == trainer.total_iterations
     trainer.train()
     for run in runs:
         evaluate_run(run, tasks, store)
-    return f"{where}: trained and evaluated" + (f" ({len(runs)} stacked seeds)" if len(runs) > 1 else "")
+    done = "re-evaluated from the final checkpoint" if finished else "trained and evaluated"
+    stacked = f" ({len(runs)} stacked seeds)" if len(runs) > 1 else ""
+    return "\n".join([*notes, f"{where}: {done}{stacked}"])
 
 
 def cell_specs(params: Params, profile_name: str, family: str, methods: Sequence[str]) -> list[RunSpec]:

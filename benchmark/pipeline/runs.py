@@ -30,7 +30,14 @@ from benchmark.common.devices import resolve_device
 from benchmark.common.errors import CatalBenchError
 from benchmark.common.io import atomic_write_bytes, atomic_write_text, csv_text
 from benchmark.common.provenance import library_versions
-from benchmark.common.run_files import CHECKPOINT_NAME, CODES_NAME, RETURNS_NAME, SCORE_NAME
+from benchmark.common.run_files import (
+    CHECKPOINT_NAME,
+    CODES_NAME,
+    RETURNS_NAME,
+    SCORE_NAME,
+    damaged_files,
+    file_checksums,
+)
 from benchmark.data.store import load_task_dataset, npz_bytes
 from benchmark.learning.brac import BRAC
 from benchmark.learning.config import MetaTrainConfig
@@ -151,25 +158,34 @@ def evaluate_run(trainer: MetaTrainer, tasks: Sequence[Task], store: str | os.Pa
         "factor_names": np.array(factor_names),
         "factors": np.array([[by_task[e.task_id].factors[n] for n in factor_names] for e in result.episodes]),
     }))
+    trainer.write_logs()  # restores a damaged log from the checkpoint's rows (identical bytes otherwise)
     score = score_record(result.episodes, trainer.curve_rows, trainer.config.score_last_k)
     atomic_write_text(trainer.run_dir / SCORE_NAME, json.dumps(
         {"rule": {"last": SCORE_RULE, "mean_last_k": ALTERNATIVE_SCORE_RULE}, "k": trainer.config.score_last_k,
-         "scores": score, "versions": library_versions(), "run_identity_sha256": identity_digest(trainer.identity)},
+         "scores": score, "versions": library_versions(), "run_identity_sha256": identity_digest(trainer.identity),
+         "files": file_checksums(trainer.run_dir)},
         indent=1, sort_keys=True) + "\n")
     return score
 
 
-def is_evaluated(trainer: MetaTrainer) -> bool:
-    """Whether ``trainer``'s run directory holds a finished evaluation of this very run (same identity), so
-    that rerunning a cell retrains and re-evaluates only the runs whose method, sizes or code changed."""
+def is_evaluated(trainer: MetaTrainer, log: Callable[[str], None] | None = None) -> bool:
+    """Whether ``trainer``'s run directory holds an intact, finished evaluation of this very run (same
+    identity, every file matching the checksums in `SCORE_NAME`), so that rerunning a cell retrains and
+    re-evaluates only the runs whose method, sizes or code changed, or whose files were damaged. ``log``
+    hears why a run with a score is not taken as done."""
     path = trainer.run_dir / SCORE_NAME
     if not path.exists():
         return False
     try:
         recorded = json.loads(path.read_text()).get("run_identity_sha256")
-    except (json.JSONDecodeError, AttributeError):
+    except (json.JSONDecodeError, AttributeError, UnicodeDecodeError):
+        recorded = None
+    if recorded != identity_digest(trainer.identity):
         return False
-    return recorded == identity_digest(trainer.identity)
+    problems = damaged_files(trainer.run_dir)
+    if problems and log is not None:
+        log(f"{trainer.run_dir}: damaged ({'; '.join(problems)})")
+    return not problems
 
 
 def _policy_dims(trainer: MetaTrainer) -> list[int]:

@@ -132,6 +132,9 @@ def read_manifest(path: str | os.PathLike[str]) -> list[Task]:
                 raise ConfigError(f"{where}: {name}", "must be a number", got=cell, source=source) from None
             values[name] = spec.factor(name).check_value(number, f"{source}: {where}: {name}")
         tasks.append(Task(task_id=task_id, family=family, set=set_name, factors=values))
+    if not any(task.set == TRAIN_SET for task in tasks):  # build-tasks always writes them; training needs them
+        raise ConfigError("set", f"the manifest has no '{TRAIN_SET}' rows (a family's manifest lists its "
+                          "training tasks)", source=source)
     return tasks
 
 

@@ -1,6 +1,6 @@
 """Shared fixtures of the pytest-benchmark suite.
 
-Speeds on this machine class drift by 10-20 % from run to run (measurements.md), so a benchmark that claims a
+Speeds on this machine class drift by 10-20 % from run to run (docs/performance.md), so a benchmark that claims a
 fraction of the machine's peak measures that peak in the same session: `matmul_peak`.
 """
 

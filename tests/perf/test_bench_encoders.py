@@ -2,7 +2,7 @@
 
 Run with ``.venv/bin/python -m pytest tests/perf/test_bench_encoders.py --benchmark-only`` (the project's
 addopts skip benchmarks otherwise). Sizes are the protocol's: HSIC on n = 256 (the cap) and 512, d = 8
-(CATAL's latent) and 16; a meta-batch of 16 tasks x 64 transitions (DESIGN.md's context size) with
+(CATAL's latent) and 16; a meta-batch of 16 tasks x 64 transitions (the protocol's context size, docs/protocol.md) with
 HalfCheetah's sizes (17-d obs, 6-d actions) and every method's registered defaults.
 """
 

@@ -1,7 +1,7 @@
 """pytest-benchmark cases for SAC: the batched update against the matmul peak, and the collector's env steps/s.
 
 Run with ``.venv/bin/python -m pytest tests/perf/test_bench_sac.py --benchmark-only`` (addopts skip
-benchmarks otherwise). Sizes are DESIGN.md's SAC: 2x256 networks, batch 256, HalfCheetah's 17-d observations
+benchmarks otherwise). Sizes are the protocol's SAC (docs/protocol.md): 2x256 networks, batch 256, HalfCheetah's 17-d observations
 and 6-d actions; K agents stacked in one `BatchedSAC`; one torch thread (one core).
 
 extra_info of each update case: ``updates_per_s`` (batched updates, each of K agents), ``flop_per_update``
