@@ -33,49 +33,64 @@ from __future__ import annotations
 import io
 import math
 import os
-import warnings
 import zlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal, TypeVar
+from typing import Literal
 
 import numpy as np
 import pandas as pd
 from scipy import special, stats
 
+from benchmark.analysis.claims import (
+    BEYOND,
+    ORACLE,
+    PAPER,
+    REFERENCE_POLICIES,
+    TASK_BLIND,
+    classify,
+    published_effect,
+)
 from benchmark.analysis.tables import (
+    PAPER_FAMILIES,
     SETTING_LABELS,
     family_short_name,
     method_label,
+    published_tables,
     sort_families,
     sort_frame,
     sort_methods,
     sort_settings,
     validate_run_scores,
 )
+from benchmark.analysis.verdicts import (
+    MAX_SEEDS,
+    DifferenceTest,
+    Judgement,
+    difference_test,
+    judge_claims,
+    minimum_detectable_effect,
+    seeds_needed,
+)
 from benchmark.common.errors import ConfigError
 from benchmark.common.io import atomic_write_text
-
-_T = TypeVar("_T")
-
-HELD = "held"
-NOT_HELD = "not held"
-INCONCLUSIVE = "inconclusive"
-INCONCLUSIVE_SMALL_N = "inconclusive (n<2)"
-VERDICTS = (HELD, NOT_HELD, INCONCLUSIVE, INCONCLUSIVE_SMALL_N)
+from benchmark.tasks.manifest import TEST_SETS
 
 FLOAT_FORMAT = "%.6g"
 """CSV float format: six significant digits, enough for any reported number and immune to last-bit noise."""
 NAN_TEXT = "nan"
 
-STATISTICS_FILES = ("stats.md", "stats_seeds.csv", "stats_comparisons.csv", "stats_normalisation.csv",
-                    "stats_iqm.csv", "stats_improvement.csv")
+STATISTICS_FILES = ("stats.md", "claims.csv", "stats_seeds.csv", "stats_comparisons.csv", "stats_margins.csv",
+                    "stats_normalisation.csv", "stats_aggregate.csv", "stats_iqm.csv", "stats_improvement.csv")
 """What `write_statistics` writes, in this order."""
 
 
 # --------------------------------------------------------------------------------------------------------------
 # Configuration
+
+
+NORMALISATION_KINDS = ("min-max", "z-score", "none", "reference-policies")
 
 
 @dataclass(frozen=True)
@@ -94,6 +109,10 @@ class Normalisation:
     - ``z-score``: ``offset`` and ``scale`` are the mean and population standard deviation (ddof 0) of all runs
       of the family.
     - ``none``: raw scores. Only meaningful when every family is already on one scale.
+    - ``reference-policies``: per (family, setting), 0 = the task-blind policy's mean and 1 = the oracle's
+      (`benchmark.analysis.claims.REFERENCE_POLICIES`): the fraction of what knowing the task is worth that a
+      method recovers. Chosen by the statistics stage whenever both reference policies ran; it stays put when
+      methods are added.
 
     A zero scale (every run of a family scored the same) is replaced by 1, so those runs normalise to
     ``score − offset`` (0 for observed bounds) instead of dividing by zero. Observed bounds and z-scores depend
@@ -106,14 +125,14 @@ class Normalisation:
         high: family name -> the score that maps to 1 (``min-max`` only).
     """
 
-    kind: Literal["min-max", "z-score", "none"] = "min-max"
+    kind: Literal["min-max", "z-score", "none", "reference-policies"] = "min-max"
     low: Mapping[str, float] | None = None
     high: Mapping[str, float] | None = None
 
     def __post_init__(self) -> None:
-        if self.kind not in ("min-max", "z-score", "none"):
+        if self.kind not in NORMALISATION_KINDS:
             raise ConfigError("normalisation.kind", "unknown normalisation", got=self.kind,
-                              allowed=("min-max", "z-score", "none"))
+                              allowed=NORMALISATION_KINDS)
         if self.kind != "min-max" and (self.low or self.high):
             raise ConfigError("normalisation", f"low/high apply to min-max only, not to '{self.kind}'")
 
@@ -121,6 +140,9 @@ class Normalisation:
         """One sentence for reports."""
         if self.kind == "none":
             return "raw scores (no normalisation)"
+        if self.kind == "reference-policies":
+            return (f"per family and setting: 0 = the {TASK_BLIND} policy's mean, 1 = the {ORACLE} policy's "
+                    "mean (the reference policies)")
         if self.kind == "z-score":
             return "per-family z-score: (score − mean) / std over all runs of the family (ddof 0)"
         low = "the given low score (else the family's lowest run)" if self.low else "the family's lowest run"
@@ -145,6 +167,11 @@ class StatisticsConfig:
             the tables (the claims one column of Table 1 and Table 2 makes); ``()`` corrects over every
             comparison at once (stricter).
         normalisation: how scores are put on one scale across families (`Normalisation`).
+        margin_fraction: the practical margin as a fraction of a range (`practical_margins`): a difference
+            smaller than it is never "contradicted". 5 % of what the task code is worth is well below every
+            effect the paper reports on its own scale but above the 1-return-unit jitter of halfcheetah.
+        random_policy: (family, setting) -> the random policy's mean score there, the fallback basis of the
+            margin when the reference policies did not run.
     """
 
     reference: str = "catal"
@@ -154,12 +181,17 @@ class StatisticsConfig:
     seed: int = 0
     holm_by: tuple[str, ...] = ("family", "setting")
     normalisation: Normalisation = field(default_factory=Normalisation)
+    margin_fraction: float = 0.05
+    random_policy: Mapping[tuple[str, str], float] | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.bootstrap_reps, bool) or not isinstance(self.bootstrap_reps, int) \
                 or self.bootstrap_reps < 1:
             raise ConfigError("statistics.bootstrap_reps", "must be a positive integer",
                               got=self.bootstrap_reps)
+        if not 0.0 < self.margin_fraction < 1.0:
+            raise ConfigError("statistics.margin_fraction", "must lie strictly between 0 and 1",
+                              got=self.margin_fraction)
         for name in ("confidence", "alpha"):
             value = getattr(self, name)
             if not 0.0 < value < 1.0:
@@ -287,26 +319,6 @@ def probability_of_improvement(x_by_family: Sequence[Sequence[float]],
     return float(_improvement_statistic(_as_rows([x_by_family, y_by_family]))[0])
 
 
-def holm_correction(p_values: Sequence[float]) -> np.ndarray:
-    """Holm's step-down adjusted p-values (family-wise error control, any dependence between tests).
-
-    With the ``m`` finite p-values sorted ascending, ``p_(1) <= ... <= p_(m)``:
-    ``p̃_(i) = min(1, max_{j <= i} (m − j + 1) p_(j))``; rejecting every ``p̃ < α`` controls the family-wise
-    error at ``α``. NaN entries (tests that could not run) are not hypotheses: they do not count in ``m`` and
-    stay NaN. The result is in the input's order.
-    """
-    p = np.asarray(p_values, dtype=float)
-    adjusted = np.full(p.shape, math.nan)
-    finite = np.flatnonzero(~np.isnan(p))
-    m = len(finite)
-    if m == 0:
-        return adjusted
-    order = finite[np.argsort(p[finite], kind="mergesort")]
-    scaled = (m - np.arange(m)) * p[order]
-    adjusted[order] = np.minimum(1.0, np.maximum.accumulate(scaled))
-    return adjusted
-
-
 def cohens_d(a: Sequence[float], b: Sequence[float]) -> float:
     """``d = (mean_a − mean_b) / s_p`` with ``s_p² = ((n_a − 1) s_a² + (n_b − 1) s_b²) / (n_a + n_b − 2)``.
 
@@ -330,35 +342,6 @@ def hedges_g(a: Sequence[float], b: Sequence[float]) -> float:
     return float(correction * d)
 
 
-def claim_verdict(difference: float, ci_low: float, ci_high: float, p_corrected: float, n_a: int, n_b: int,
-                  alpha: float = 0.05) -> str:
-    """The verdict on a claim "A > B" from our runs.
-
-    Rule (Δ = mean_A − mean_B, [lo, hi] its bootstrap CI, p̃ the Holm-corrected Welch p-value):
-
-    - ``inconclusive (n<2)`` if either side has fewer than two seeds: nothing can be tested;
-    - ``held`` if Δ > 0, p̃ < α and lo > 0: the advantage is significant after correcting for every other
-      claim of its family, and the interval excludes no advantage;
-    - ``not held`` if Δ <= 0 and hi <= 0: our estimate points the other way and the interval excludes any
-      advantage of A (the claim is contradicted, not merely unconfirmed);
-    - ``inconclusive`` otherwise: the sign agrees but the evidence is too weak, or the sign disagrees but the
-      interval still admits an advantage, or a statistic is NaN.
-
-    The two outcomes are deliberately asymmetric: the burden of proof is on the claim, so "held" needs the
-    multiplicity-corrected test and the interval, while "not held" needs only that the data rule out the
-    claimed direction; neither is declared on a point estimate alone.
-    """
-    if n_a < 2 or n_b < 2:
-        return INCONCLUSIVE_SMALL_N
-    if any(math.isnan(v) for v in (difference, ci_low, ci_high)):
-        return INCONCLUSIVE
-    if difference > 0 and not math.isnan(p_corrected) and p_corrected < alpha and ci_low > 0:
-        return HELD
-    if difference <= 0 and ci_high <= 0:
-        return NOT_HELD
-    return INCONCLUSIVE
-
-
 # --------------------------------------------------------------------------------------------------------------
 # The four outputs
 
@@ -380,101 +363,167 @@ def seed_summary(scores: pd.DataFrame, config: StatisticsConfig | None = None) -
     return sort_frame(pd.DataFrame(rows, columns=columns))
 
 
-def _quiet(function: Callable[..., _T], *args: object, **kwargs: object) -> _T:
-    # scipy warns on near-identical samples ("catastrophic cancellation") and returns NaN or inf, which the
-    # callers handle; the warning would only clutter the stage's log.
-    with warnings.catch_warnings(), np.errstate(all="ignore"):
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return function(*args, **kwargs)
-
-
 COMPARISON_COLUMNS = (
-    "family", "setting", "method", "other", "n_method", "n_other", "mean_method", "mean_other", "difference",
-    "ci_low", "ci_high", "welch_t", "welch_df", "welch_p", "welch_p_holm", "mwu_u", "mwu_p", "mwu_p_holm",
-    "cohens_d", "hedges_g", "prob_superiority", "verdict",
+    "family", "setting", "method", "other", "source", "group", "where", "n_method", "n_other", "test",
+    "mean_method", "mean_other", "difference", "ci_low", "ci_high", "p_holm_greater", "p_holm_less", "p_holm",
+    "margin", "margin_basis", "verdict", "cohens_d", "hedges_g", "prob_superiority", "paper_difference",
+    "seeds_needed", "min_detectable",
 )
+"""Columns of `compare_to_reference`. ``p_holm`` is the Holm-corrected one-sided p-value in the direction of the
+observed difference; ``seeds_needed`` the seeds per method that detect ``paper_difference`` (the paper's
+published effect, NaN where it prints none) at our seed spread; ``min_detectable`` the smallest true
+difference our seeds detect (both at `benchmark.analysis.verdicts.POWER`, Bonferroni level α/m)."""
+
+MARGIN_BASIS_REFERENCE = "oracle − task-blind"
+MARGIN_BASIS_RANDOM = "best method − random policy"
+MARGIN_BASIS_NONE = "none (no reference policies, no random-policy score)"
+"""`practical_margins`' ``basis``: the range of which the margin is ``margin_fraction``."""
+
+
+def _cell_means(frame: pd.DataFrame) -> pd.Series:
+    return frame.groupby(["family", "setting", "method"])["score"].mean()
+
+
+def practical_margins(scores: pd.DataFrame, config: StatisticsConfig) -> pd.DataFrame:
+    """Per (family, setting): the practical margin below which a difference is "equivalent", never
+    "contradicted" (``family, setting, margin, basis``).
+
+    Where both reference policies ran, the margin is ``margin_fraction x |mean(oracle) − mean(task-blind)|``: a
+    fraction of what knowing the task is worth there. Otherwise it is ``margin_fraction x |best method's mean −
+    the random policy's mean|``, a fraction of what learning gained over acting at random (the best mean moves
+    when methods are added, so this fallback is only as stable as the grid). With neither, the margin is NaN
+    and no claim there can be "equivalent" or "contradicted".
+    """
+    frame = validate_run_scores(scores)
+    means = _cell_means(frame)
+    random_policy = config.random_policy or {}
+    rows = []
+    for (family, setting), cell in means.groupby(level=["family", "setting"], sort=False):
+        by_method = cell.droplevel(["family", "setting"])
+        if TASK_BLIND in by_method and ORACLE in by_method:
+            margin = config.margin_fraction * abs(by_method[ORACLE] - by_method[TASK_BLIND])
+            basis = MARGIN_BASIS_REFERENCE
+        elif (family, setting) in random_policy:
+            learners = by_method.drop([m for m in REFERENCE_POLICIES if m in by_method])
+            margin = config.margin_fraction * abs(learners.max() - random_policy[(family, setting)])
+            basis = MARGIN_BASIS_RANDOM
+        else:
+            margin, basis = math.nan, MARGIN_BASIS_NONE
+        rows.append({"family": family, "setting": setting, "margin": float(margin), "basis": basis})
+    return sort_frame(pd.DataFrame(rows, columns=["family", "setting", "margin", "basis"]))
+
+
+def _power_columns(test: DifferenceTest, effect: float, level: float) -> dict[str, float]:
+    independent = test.kind == "welch"
+    return {"seeds_needed": seeds_needed(effect, test.spread, level, independent),
+            "min_detectable": minimum_detectable_effect(test.spread, test.n, level, independent)}
+
+
+def _judge_groups(frame: pd.DataFrame, tests: Sequence[DifferenceTest], keys: Sequence[str],
+                  margins: Sequence[float], alpha: float) -> list[Judgement]:
+    """`judge_claims` on every family of hypotheses (rows sharing ``keys``); judgements in ``frame``'s order."""
+    judgements: list[Judgement | None] = [None] * len(frame)
+    for index in frame.groupby(list(keys), sort=False).groups.values() if len(frame) else []:
+        positions = [frame.index.get_loc(i) for i in index]
+        decided = judge_claims([tests[i] for i in positions], [margins[i] for i in positions], alpha)
+        for i, judgement in zip(positions, decided, strict=True):
+            judgements[i] = judgement
+    return [j for j in judgements if j is not None]
+
+
+def _put_judgements(frame: pd.DataFrame, judgements: Sequence[Judgement]) -> None:
+    """Write the judgements' interval, p-values and verdict into ``frame`` (in place, same row order)."""
+    frame["ci_low"] = [j.ci_low for j in judgements]
+    frame["ci_high"] = [j.ci_high for j in judgements]
+    frame["p_holm"] = [j.p_holm for j in judgements]
+    if "p_holm_greater" in frame.columns:
+        frame["p_holm_greater"] = [j.p_holm_greater for j in judgements]
+        frame["p_holm_less"] = [j.p_holm_less for j in judgements]
+    frame["verdict"] = [j.verdict for j in judgements]
 
 
 def compare_to_reference(scores: pd.DataFrame, config: StatisticsConfig | None = None) -> pd.DataFrame:
-    """The reference method against every other method, per (family, setting) where both have runs.
+    """The reference method against every other learning method, per (family, setting) where both have runs,
+    decided by `benchmark.analysis.verdicts` (columns: `COMPARISON_COLUMNS`).
 
-    Columns (`COMPARISON_COLUMNS`): ``method`` is the reference, ``other`` the compared method;
-    ``difference = mean_method − mean_other`` with ``[ci_low, ci_high]`` from a two-sample bootstrap (each
-    method's seeds resampled on their own); Welch's t-test (``scipy.stats.ttest_ind(equal_var=False)``) and the
-    two-sided Mann-Whitney U (``scipy.stats.mannwhitneyu``, U of the reference, exact or asymptotic as scipy
-    chooses), each with Holm-corrected p-values over the hypothesis families of ``config.holm_by``; Cohen's d,
-    Hedges' g and the probability of superiority ``U / (n_method n_other)``, the chance that a random run of
-    the reference beats a random run of the other (ties ½; descriptive, so given even for one seed). The
-    verdict is `claim_verdict` on Welch's corrected p. With fewer than 2 seeds on a side the tests are not run
-    (NaN) and the verdict says so.
+    Each comparison is labelled by `benchmark.analysis.claims.classify` (paper or beyond, and its claim group);
+    the reference policies are bounds and are not compared. The test is paired by seed where both methods ran
+    the same seeds (`benchmark.analysis.verdicts.paired_by_seed` says why), Welch's otherwise. One family of
+    hypotheses for Holm is one claim group on every combination of ``config.holm_by`` (by default one table's
+    or figure's column: four claims). Cohen's d, Hedges' g and the probability of superiority are descriptive.
     """
     config = config or StatisticsConfig()
     frame = validate_run_scores(scores)
     if config.reference not in set(frame["method"]):
         raise ConfigError("statistics.reference", "the reference method has no runs", got=config.reference,
                           allowed=sort_methods(frame["method"]))
-    cells = {key: group.sort_values("seed")["score"].to_numpy()
-             for key, group in frame.groupby(["method", "family", "setting"], sort=True)}
-    rows = []
+    cells = {key: group.sort_values("seed") for key, group in frame.groupby(["method", "family", "setting"])}
+    margins = practical_margins(frame, config).set_index(["family", "setting"])
+    published = published_tables()
+    rows, tests = [], []
     for family in sort_families(frame["family"]):
         for setting in sort_settings(frame["setting"]):
             a = cells.get((config.reference, family, setting))
-            if a is None:
-                continue
             for other in sort_methods(frame["method"]):
                 b = cells.get((other, family, setting))
-                if other == config.reference or b is None:
+                source = classify(family, setting, other)
+                if a is None or b is None or source is None or other == config.reference:
                     continue
-                rows.append(_compare(a, b, family, setting, config.reference, other, config))
-    result = pd.DataFrame(rows, columns=list(COMPARISON_COLUMNS[:-1]))
-    for test in ("welch", "mwu"):
-        result[f"{test}_p_holm"] = math.nan
-        families = result.groupby(list(config.holm_by)).groups if config.holm_by else {(): result.index}
-        for index in families.values():
-            result.loc[index, f"{test}_p_holm"] = holm_correction(result.loc[index, f"{test}_p"].to_numpy())
-    result["verdict"] = [
-        claim_verdict(r.difference, r.ci_low, r.ci_high, r.welch_p_holm, r.n_method, r.n_other, config.alpha)
-        for r in result.itertuples(index=False)
-    ]
+                x, y = a["score"].to_numpy(), b["score"].to_numpy()
+                test = difference_test(x, y, a["seed"].tolist(), b["seed"].tolist())
+                margin = margins.loc[(family, setting)]
+                tests.append(test)
+                rows.append({
+                    "family": family, "setting": setting, "method": config.reference, "other": other,
+                    "source": source.source, "group": source.group, "where": source.where,
+                    "n_method": len(x), "n_other": len(y), "test": test.kind,
+                    "mean_method": float(x.mean()), "mean_other": float(y.mean()), "difference": test.difference,
+                    "margin": float(margin["margin"]), "margin_basis": margin["basis"],
+                    "cohens_d": cohens_d(x, y), "hedges_g": hedges_g(x, y),
+                    "prob_superiority": float(_superiority(x, y)),
+                    "paper_difference": published_effect(family, setting, other, published),
+                })
+    result = pd.DataFrame(rows, columns=[c for c in COMPARISON_COLUMNS if c in (rows[0] if rows else {})])
+    for column in COMPARISON_COLUMNS:
+        if column not in result.columns:
+            result[column] = math.nan
+    judgements = _judge_groups(result, tests, ["group", *config.holm_by], result["margin"].tolist(), config.alpha)
+    _put_judgements(result, judgements)
+    group_sizes = result.groupby(["group", *config.holm_by], sort=False)["verdict"].transform("size")
+    power = [_power_columns(test, effect, config.alpha / size)
+             for test, effect, size in zip(tests, result["paper_difference"], group_sizes, strict=True)]
+    result["seeds_needed"] = [p["seeds_needed"] for p in power]
+    result["min_detectable"] = [p["min_detectable"] for p in power]
     return sort_frame(result.loc[:, list(COMPARISON_COLUMNS)])
 
 
-def _compare(a: np.ndarray, b: np.ndarray, family: str, setting: str, method: str, other: str,
-             config: StatisticsConfig) -> dict[str, object]:
-    rng = _generator(config.seed, "difference", method, other, family, setting)
-    low, high = _interval(config, [[a], [b]], difference_statistic, rng)
-    testable = len(a) >= 2 and len(b) >= 2
-    if testable:
-        welch = _quiet(stats.ttest_ind, a, b, equal_var=False)
-        mwu = _quiet(stats.mannwhitneyu, a, b, alternative="two-sided")
-        welch_t, welch_df, welch_p = float(welch.statistic), float(welch.df), float(welch.pvalue)
-        mwu_u, mwu_p = float(mwu.statistic), float(mwu.pvalue)
-    else:
-        welch_t = welch_df = welch_p = mwu_p = math.nan
-        mwu_u = float(_superiority(a, b) * len(a) * len(b))
-    return {
-        "family": family, "setting": setting, "method": method, "other": other,
-        "n_method": len(a), "n_other": len(b), "mean_method": float(a.mean()), "mean_other": float(b.mean()),
-        "difference": float(a.mean() - b.mean()), "ci_low": low, "ci_high": high,
-        "welch_t": welch_t, "welch_df": welch_df, "welch_p": welch_p, "mwu_u": mwu_u, "mwu_p": mwu_p,
-        "welch_p_holm": math.nan, "mwu_p_holm": math.nan,
-        "cohens_d": cohens_d(a, b), "hedges_g": hedges_g(a, b),
-        "prob_superiority": float(_superiority(a, b)),
-    }
-
-
-NORMALISATION_COLUMNS = ("family", "kind", "offset", "scale")
+NORMALISATION_COLUMNS = ("family", "setting", "kind", "offset", "scale")
+ALL_SETTINGS = "all"
+"""`NORMALISATION_COLUMNS`' setting for a family-wide offset and scale."""
 
 
 def normalisation_references(scores: pd.DataFrame, normalisation: Normalisation) -> pd.DataFrame:
-    """Per family the ``offset`` and ``scale`` of `Normalisation` (``normalised = (score − offset) / scale``).
+    """Per family (``setting = all``) or per (family, setting) the ``offset`` and ``scale`` of `Normalisation`
+    (``normalised = (score − offset) / scale``).
 
     Raises:
-        ConfigError: a given ``high`` is below the family's ``low``. (An *observed* high below a given low, when
+        ConfigError: a given ``high`` is below the family's ``low``, or ``reference-policies`` is asked for and
+        some (family, setting) lacks a task-blind or an oracle run. (An *observed* high below a given low, when
         every run is worse than the random policy, is not an error: the scale is then ``low − high``.)
     """
     frame = validate_run_scores(scores)
     rows = []
+    if normalisation.kind == "reference-policies":
+        means = _cell_means(frame)
+        for (family, setting), cell in means.groupby(level=["family", "setting"], sort=False):
+            by_method = cell.droplevel(["family", "setting"])
+            if TASK_BLIND not in by_method or ORACLE not in by_method:
+                raise ConfigError("normalisation.kind", f"reference-policies needs {TASK_BLIND} and {ORACLE} runs",
+                                  got=f"{family}/{setting}")
+            scale = abs(by_method[ORACLE] - by_method[TASK_BLIND])
+            rows.append({"family": family, "setting": setting, "kind": normalisation.kind,
+                         "offset": float(by_method[TASK_BLIND]), "scale": float(scale) if scale > 0 else 1.0})
+        return sort_frame(pd.DataFrame(rows, columns=list(NORMALISATION_COLUMNS)))
     for family in sort_families(frame["family"]):
         values = frame.loc[frame["family"] == family, "score"].to_numpy()
         if normalisation.kind == "none":
@@ -491,83 +540,183 @@ def normalisation_references(scores: pd.DataFrame, normalisation: Normalisation)
             # then spans [best run, random], so every normalised score is <= 0 and the ordering is kept.
             high = float(given_high) if given_high is not None else float(values.max())
             scale = abs(high - offset)
-        rows.append({"family": family, "kind": normalisation.kind, "offset": offset,
+        rows.append({"family": family, "setting": ALL_SETTINGS, "kind": normalisation.kind, "offset": offset,
                      "scale": scale if scale > 0 else 1.0})
     return pd.DataFrame(rows, columns=list(NORMALISATION_COLUMNS))
 
 
 def normalise_scores(scores: pd.DataFrame, normalisation: Normalisation) -> pd.DataFrame:
-    """``scores`` plus ``normalised = (score − offset_f) / scale_f`` (`normalisation_references`)."""
+    """``scores`` plus ``normalised = (score − offset) / scale`` (`normalisation_references`)."""
     frame = validate_run_scores(scores)
-    references = normalisation_references(frame, normalisation).set_index("family")
-    offset = frame["family"].map(references["offset"])
-    scale = frame["family"].map(references["scale"])
-    return frame.assign(normalised=(frame["score"] - offset) / scale)
+    references = normalisation_references(frame, normalisation)
+    per_cell = references.set_index(["family", "setting"])
+    keys = [(f, s if (f, s) in per_cell.index else ALL_SETTINGS) for f, s in zip(frame["family"], frame["setting"])]
+    offset = np.array([per_cell.loc[k, "offset"] for k in keys], dtype=float)
+    scale = np.array([per_cell.loc[k, "scale"] for k in keys], dtype=float)
+    return frame.assign(normalised=(frame["score"].to_numpy() - offset) / scale)
 
 
-def _strata(frame: pd.DataFrame, method: str, setting: str, families: Sequence[str]) -> list[np.ndarray]:
+OVERALL = "overall"
+AGGREGATE_SETTINGS = (*TEST_SETS, OVERALL)
+"""The settings of the aggregates: each test setting, and all three pooled (``overall``)."""
+
+
+def aggregate_frame(scores: pd.DataFrame, config: StatisticsConfig) -> pd.DataFrame:
+    """Normalised scores of the runs the aggregates pool: the test settings on the paper's families (every
+    family when none of them ran), with a ``stratum`` column: the family, or ``family/setting`` for
+    ``overall``. Rows are repeated under ``setting = overall``; the dm_control family and probe sets are
+    beyond the paper's headline and stay out."""
+    frame = normalise_scores(scores, config.normalisation)
+    frame = frame[frame["setting"].isin(TEST_SETS)]
+    paper = frame[frame["family"].map(family_short_name).isin(PAPER_FAMILIES)]
+    frame = paper if len(paper) else frame
+    per_setting = frame.assign(stratum=frame["family"])
+    overall = frame.assign(stratum=frame["family"] + "/" + frame["setting"], setting=OVERALL)
+    return pd.concat([per_setting, overall], ignore_index=True)
+
+
+def _strata(frame: pd.DataFrame, method: str, setting: str, strata: Sequence[str]) -> list[np.ndarray]:
     rows = frame[(frame["method"] == method) & (frame["setting"] == setting)]
-    return [rows.loc[rows["family"] == f].sort_values("seed")["normalised"].to_numpy() for f in families]
+    return [rows.loc[rows["stratum"] == s].sort_values("seed")["normalised"].to_numpy() for s in strata]
+
+
+def _sort_aggregate(frame: pd.DataFrame) -> pd.DataFrame:
+    rank = {s: i for i, s in enumerate(AGGREGATE_SETTINGS)}
+    methods = {m: i for i, m in enumerate(sort_methods(frame["method"]))} if "method" in frame else {}
+    others = {m: i for i, m in enumerate(sort_methods(frame["other"]))} if "other" in frame else {}
+    keys = frame["setting"].map(rank) * 10_000
+    if methods:
+        keys = keys + frame["method"].map(methods) * 100
+    if others:
+        keys = keys + frame["other"].map(others)
+    return frame.iloc[np.argsort(keys.to_numpy(), kind="mergesort")].reset_index(drop=True)
 
 
 IQM_COLUMNS = ("method", "setting", "n_families", "n_runs", "min_runs_per_family", "iqm", "ci_low", "ci_high")
 
 
 def interquartile_means(scores: pd.DataFrame, config: StatisticsConfig | None = None) -> pd.DataFrame:
-    """Per (method, setting): the IQM of normalised scores over all of the method's runs x families
-    (`interquartile_mean`), with a stratified bootstrap CI (families are the strata). The CI is NaN if some
-    family has a single run. ``n_families`` says over which families; compare methods with equal counts."""
+    """Per (method, setting of `AGGREGATE_SETTINGS`): the IQM of normalised scores over all of the method's runs
+    x strata (`interquartile_mean`), with a stratified bootstrap CI (runs resampled within each family, or
+    family x setting for ``overall``). NaN CI if some stratum has a single run. ``n_families`` counts strata."""
     config = config or StatisticsConfig()
-    frame = normalise_scores(scores, config.normalisation)
+    frame = aggregate_frame(scores, config)
     rows = []
-    for setting in sort_settings(frame["setting"]):
+    for setting in AGGREGATE_SETTINGS:
         for method in sort_methods(frame["method"]):
             present = frame[(frame["method"] == method) & (frame["setting"] == setting)]
             if present.empty:
                 continue
-            families = sort_families(present["family"])
-            strata = _strata(frame, method, setting, families)
+            strata_names = sorted(set(present["stratum"]))
+            strata = _strata(frame, method, setting, strata_names)
             rng = _generator(config.seed, "iqm", method, setting)
             low, high = _interval(config, [strata], _iqm_statistic, rng)
-            rows.append({"method": method, "setting": setting, "n_families": len(families),
+            rows.append({"method": method, "setting": setting, "n_families": len(strata_names),
                          "n_runs": int(sum(len(s) for s in strata)),
                          "min_runs_per_family": int(min(len(s) for s in strata)),
                          "iqm": interquartile_mean(strata), "ci_low": low, "ci_high": high})
-    return sort_frame(pd.DataFrame(rows, columns=list(IQM_COLUMNS)))
+    return _sort_aggregate(pd.DataFrame(rows, columns=list(IQM_COLUMNS)))
 
 
 IMPROVEMENT_COLUMNS = ("setting", "method", "other", "n_families", "min_runs_per_family", "probability",
                        "ci_low", "ci_high")
 
 
+def _competitors(frame: pd.DataFrame, reference: str) -> list[str]:
+    return [m for m in sort_methods(frame["method"]) if m != reference and m not in REFERENCE_POLICIES]
+
+
 def probabilities_of_improvement(scores: pd.DataFrame, config: StatisticsConfig | None = None) -> pd.DataFrame:
-    """Per (setting, other method): P(reference > other) over the families both have runs on
-    (`probability_of_improvement`), with a stratified bootstrap CI that resamples each method's runs within
-    each family independently (as rliable does for a pair). The CI is NaN if some stratum has a single run.
-    The statistic is rank-based and computed within a family, so normalisation does not change it."""
+    """Per (setting of `AGGREGATE_SETTINGS`, other learning method): P(reference > other) over the strata both
+    have runs on (`probability_of_improvement`), with a stratified bootstrap CI that resamples each method's
+    runs within each stratum independently (as rliable does for a pair). NaN CI if a stratum has one run.
+    Rank-based within a stratum, so the normalisation does not change it."""
     config = config or StatisticsConfig()
-    frame = normalise_scores(scores, config.normalisation)
+    frame = aggregate_frame(scores, config)
     rows = []
-    for setting in sort_settings(frame["setting"]):
+    for setting in AGGREGATE_SETTINGS:
         in_setting = frame[frame["setting"] == setting]
-        reference_families = set(in_setting.loc[in_setting["method"] == config.reference, "family"])
-        if not reference_families:
-            continue
-        for other in sort_methods(in_setting["method"]):
-            if other == config.reference:
+        reference_strata = set(in_setting.loc[in_setting["method"] == config.reference, "stratum"])
+        for other in _competitors(in_setting, config.reference) if reference_strata else []:
+            strata = sorted(reference_strata & set(in_setting.loc[in_setting["method"] == other, "stratum"]))
+            if not strata:
                 continue
-            other_families = set(in_setting.loc[in_setting["method"] == other, "family"])
-            families = sort_families(reference_families & other_families)
-            if not families:
-                continue
-            x = _strata(frame, config.reference, setting, families)
-            y = _strata(frame, other, setting, families)
+            x = _strata(frame, config.reference, setting, strata)
+            y = _strata(frame, other, setting, strata)
             rng = _generator(config.seed, "improvement", config.reference, other, setting)
             low, high = _interval(config, [x, y], _improvement_statistic, rng)
             rows.append({"setting": setting, "method": config.reference, "other": other,
-                         "n_families": len(families), "min_runs_per_family": int(min(len(s) for s in x + y)),
+                         "n_families": len(strata), "min_runs_per_family": int(min(len(s) for s in x + y)),
                          "probability": probability_of_improvement(x, y), "ci_low": low, "ci_high": high})
-    return sort_frame(pd.DataFrame(rows, columns=list(IMPROVEMENT_COLUMNS)))
+    return _sort_aggregate(pd.DataFrame(rows, columns=list(IMPROVEMENT_COLUMNS)))
+
+
+AGGREGATE_COLUMNS = ("setting", "method", "other", "source", "n_families", "seeds", "test", "difference",
+                     "ci_low", "ci_high", "p_holm", "margin", "verdict")
+
+
+def aggregate_claims(scores: pd.DataFrame, config: StatisticsConfig | None = None) -> pd.DataFrame:
+    """The paper's headline as tests: per setting of `AGGREGATE_SETTINGS` and other learning method, "CATAL >
+    other in normalised score, averaged over families", decided by the same rule as the per-cell claims.
+
+    Seeds stay the unit: seed k's value is the mean over strata of the method's normalised score (paired by
+    seed). Holm runs over the other methods within one setting. The margin is ``margin_fraction`` of the
+    normalised scale (0 -> 1). ``source`` is paper when every pooled cell is a paper claim (CATAL against an
+    ablation pools recombination under ``overall``, which the paper does not claim, so that row is beyond).
+    """
+    config = config or StatisticsConfig()
+    frame = aggregate_frame(scores, config)
+    rows, tests = [], []
+    for setting in AGGREGATE_SETTINGS:
+        in_setting = frame[frame["setting"] == setting]
+        per_seed = in_setting.groupby(["method", "seed", "stratum"])["normalised"].mean()
+        for other in _competitors(in_setting, config.reference):
+            strata = sorted(set(in_setting.loc[in_setting["method"] == config.reference, "stratum"])
+                            & set(in_setting.loc[in_setting["method"] == other, "stratum"]))
+            if not strata:
+                continue
+            x = _seed_means(per_seed, config.reference, strata)
+            y = _seed_means(per_seed, other, strata)
+            tests.append(difference_test(x.to_numpy(), y.to_numpy(), x.index.tolist(), y.index.tolist()))
+            pooled = in_setting[in_setting["stratum"].isin(strata)][["family", "setting"]].drop_duplicates()
+            original = ["id", "ood", "recombination"] if setting == OVERALL else [setting]
+            sources = {getattr(classify(f, s, other), "source", BEYOND)
+                       for f in pooled["family"] for s in original}
+            rows.append({"setting": setting, "method": config.reference, "other": other,
+                         "source": PAPER if sources == {PAPER} else BEYOND, "n_families": len(strata),
+                         "seeds": min(len(x), len(y)), "test": tests[-1].kind,
+                         "difference": tests[-1].difference, "margin": config.margin_fraction})
+    result = pd.DataFrame(rows, columns=list(AGGREGATE_COLUMNS))
+    _put_judgements(result, _judge_groups(result, tests, ["setting"], [config.margin_fraction] * len(tests),
+                                          config.alpha))
+    return _sort_aggregate(result)
+
+
+def _seed_means(per_seed: pd.Series, method: str, strata: Sequence[str]) -> pd.Series:
+    """Seed -> the mean over ``strata`` of the method's normalised score (seeds that ran every stratum only)."""
+    rows = per_seed.loc[method].reset_index()
+    rows = rows[rows["stratum"].isin(strata)]
+    counts = rows.groupby("seed")["stratum"].nunique()
+    complete = counts.index[counts == len(strata)]
+    return rows[rows["seed"].isin(complete)].groupby("seed")["normalised"].mean().sort_index()
+
+
+CLAIMS_COLUMNS = ("claim", "source", "family", "setting", "method", "difference", "ci_low", "ci_high", "p_holm",
+                  "verdict", "seeds", "seeds_needed", "group", "where", "margin", "min_detectable",
+                  "paper_difference")
+"""``claims.csv``: one row per claim; the first twelve columns are the contract of issue 18, the rest say where
+the claim comes from and what the margin and power were. ``method`` is the method CATAL is compared with."""
+
+
+def claims_table(comparisons: pd.DataFrame, labels: Mapping[str, str] | None = None) -> pd.DataFrame:
+    """`compare_to_reference`'s rows as claims (`CLAIMS_COLUMNS`): paper claims first, then beyond the paper."""
+    frame = comparisons.assign(
+        claim=[f"{method_label(r.method, labels)} > {method_label(r.other, labels)} on "
+               f"{family_short_name(r.family)} {_setting(r.setting)}" for r in comparisons.itertuples(index=False)],
+        seeds=comparisons[["n_method", "n_other"]].min(axis=1) if len(comparisons) else [],
+    ).drop(columns=["method"]).rename(columns={"other": "method"})
+    ordered = pd.concat([frame[frame["source"] == PAPER], frame[frame["source"] != PAPER]], ignore_index=True)
+    return ordered.loc[:, list(CLAIMS_COLUMNS)]
 
 
 @dataclass(frozen=True)
@@ -585,10 +734,14 @@ class StatisticsResult:
     """`interquartile_means`."""
     improvement: pd.DataFrame
     """`probabilities_of_improvement`."""
+    aggregate: pd.DataFrame
+    """`aggregate_claims`."""
+    margins: pd.DataFrame
+    """`practical_margins`."""
 
 
 def compute_statistics(scores: pd.DataFrame, config: StatisticsConfig | None = None) -> StatisticsResult:
-    """All four outputs (and the normalisation used) for a run-scores frame."""
+    """Every output (and the normalisation and margins used) for a run-scores frame."""
     config = config or StatisticsConfig()
     frame = validate_run_scores(scores)
     return StatisticsResult(
@@ -598,6 +751,8 @@ def compute_statistics(scores: pd.DataFrame, config: StatisticsConfig | None = N
         normalisation=normalisation_references(frame, config.normalisation),
         iqm=interquartile_means(frame, config),
         improvement=probabilities_of_improvement(frame, config),
+        aggregate=aggregate_claims(frame, config),
+        margins=practical_margins(frame, config),
     )
 
 
@@ -640,42 +795,65 @@ def _markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> lis
     return lines
 
 
+RULE_TEXT = (
+    "Verdict on \"CATAL > X\" (benchmark/analysis/verdicts.py, docs/statistics.md): a t-test over seeds, "
+    "paired by seed when both methods ran the same seeds (seed k's network initialisation, batches and "
+    "evaluation resets are drawn from method-independent streams, on the same datasets and task sets), Welch's "
+    "otherwise. Within one family of claims (one claim group on one family and setting) the one-sided p-values "
+    "for Δ > 0 are Holm-corrected together, and so are those for Δ < 0; the interval's lower and upper bounds "
+    "are the one-sided t-bounds at the Holm level of each direction, so they agree with the tests. *held*: the "
+    "corrected test for Δ > 0 passes (lower bound > 0); *contradicted*: the corrected test for Δ < 0 passes "
+    "(upper bound < 0) and |Δ| ≥ the practical margin; *equivalent*: the interval lies inside ± the margin; "
+    "*inconclusive*: anything else, always with fewer than 2 seeds.")
+
+
+def _margin_sentence(config: StatisticsConfig) -> str:
+    return (f"Practical margin: {config.margin_fraction:g} x ({MARGIN_BASIS_REFERENCE}) where both reference "
+            f"policies ran, else {config.margin_fraction:g} x |{MARGIN_BASIS_RANDOM}| per family and setting; "
+            f"{config.margin_fraction:g} on the normalised scale for the aggregates.")
+
+
 def statistics_markdown(result: StatisticsResult, labels: Mapping[str, str] | None = None) -> str:
-    """``stats.md``: the settings used, then the four outputs as Markdown tables, with the rules under them."""
+    """``stats.md``: the rule, then every output as a Markdown table."""
     config = result.config
     level = f"{100 * config.confidence:g} %"
     reference = method_label(config.reference, labels)
-    holm_scope = ("every (" + ", ".join(config.holm_by) + ")") if config.holm_by else "all comparisons together"
     lines = [
         "# Statistics", "",
-        (f"Percentile bootstrap with {config.bootstrap_reps} repetitions, root seed {config.seed}; {level} "
-         f"intervals; Holm correction at α = {config.alpha:g} within {holm_scope}. Runs with fewer than two "
-         "seeds get no tests, no intervals and the verdict \"inconclusive (n<2)\"."), "",
+        RULE_TEXT + f" α = {config.alpha:g}.", "", _margin_sentence(config), "",
+        (f"Aggregates: IQM and P({reference} > X) with percentile stratified-bootstrap intervals "
+         f"({config.bootstrap_reps} repetitions, root seed {config.seed}, {level}); they are descriptive. "
+         "The per-seed bootstrap intervals of the first table are descriptive too (with 3 seeds they cover far "
+         "less than their nominal level); no verdict uses them."), "",
         "## Mean over seeds", "",
     ]
     lines += _markdown_table(
-        ["Family", "Setting", "Method", "n", "Mean", "Std", f"{level} CI"],
+        ["Family", "Setting", "Method", "n", "Mean", "Std", f"{level} bootstrap CI"],
         [[family_short_name(r.family), _setting(r.setting), method_label(r.method, labels), str(r.n),
           _num(r.mean), _num(r.std), _ci(r.ci_low, r.ci_high)] for r in result.seeds.itertuples(index=False)])
     lines += ["", f"## {reference} against each other method", ""]
     lines += _markdown_table(
-        ["Family", "Setting", "Other", "n", "Δ mean", f"{level} CI", "Welch p (Holm)", "MWU p (Holm)",
-         "Hedges' g", f"P({reference} > other)", "Verdict"],
-        [[family_short_name(r.family), _setting(r.setting), method_label(r.other, labels),
-          f"{r.n_method} vs {r.n_other}", _num(r.difference), _ci(r.ci_low, r.ci_high), f"{_p(r.welch_p)} ({_p(r.welch_p_holm)})",
-          f"{_p(r.mwu_p)} ({_p(r.mwu_p_holm)})", _num(r.hedges_g), _num(r.prob_superiority), r.verdict]
+        ["Source", "Family", "Setting", "Other", "n", "Test", "Δ mean", "Holm CI", "p (Holm)", "Margin",
+         "Hedges' g", "Seeds needed", "Min. detectable", "Verdict"],
+        [[r.group, family_short_name(r.family), _setting(r.setting), method_label(r.other, labels),
+          f"{r.n_method} vs {r.n_other}", r.test, _num(r.difference), _ci(r.ci_low, r.ci_high), _p(r.p_holm),
+          _num(r.margin), _num(r.hedges_g), _count(r.seeds_needed), _num(r.min_detectable), r.verdict]
          for r in result.comparisons.itertuples(index=False)])
-    lines += ["", "Verdict on \"" + reference + " > other\": held if Δ > 0, Holm-corrected Welch p < "
-              f"{config.alpha:g} and the CI lies above 0; not held if Δ <= 0 and the CI lies at or below 0; "
-              "inconclusive otherwise.", "",
-              "## Across families", "",
+    lines += ["", "## Across families", "",
               f"Normalisation: {config.normalisation.describe()}; normalised = (score − offset) / scale.", ""]
     lines += _markdown_table(
-        ["Family", "Offset", "Scale"],
-        [[family_short_name(r.family), _num(r.offset), _num(r.scale)]
+        ["Family", "Setting", "Offset", "Scale"],
+        [[family_short_name(r.family), _setting(r.setting), _num(r.offset), _num(r.scale)]
          for r in result.normalisation.itertuples(index=False)])
+    lines += ["", (f"Aggregate claims: per seed, the mean over families of the normalised score; {reference} "
+                   "against each method paired by seed, Holm over the methods of one setting."), ""]
+    lines += _markdown_table(
+        ["Setting", "Other", "Source", "Families", "Seeds", "Δ normalised", "Holm CI", "p (Holm)", "Verdict"],
+        [[_setting(r.setting), method_label(r.other, labels), r.source, str(r.n_families), str(r.seeds),
+          _num(r.difference, 3), _ci(r.ci_low, r.ci_high, 3), _p(r.p_holm), r.verdict]
+         for r in result.aggregate.itertuples(index=False)])
     lines += ["", ("Interquartile mean (rliable): trim_mean(normalised scores of all runs x families, 0.25), "
-                   "stratified bootstrap over runs within each family."), ""]
+                   "stratified bootstrap over runs within each family (family x setting for overall)."), ""]
     lines += _markdown_table(
         ["Setting", "Method", "Families", "Runs", "IQM", f"{level} CI"],
         [[_setting(r.setting), method_label(r.method, labels), str(r.n_families), str(r.n_runs), _num(r.iqm, 3),
@@ -689,13 +867,22 @@ def statistics_markdown(result: StatisticsResult, labels: Mapping[str, str] | No
     return "\n".join(lines) + "\n"
 
 
+def _count(value: float) -> str:
+    if math.isnan(value):
+        return "n/a"
+    return f"≥ {int(value)}" if value >= MAX_SEEDS else str(int(value))
+
+
 def statistics_files(result: StatisticsResult, labels: Mapping[str, str] | None = None) -> dict[str, str]:
     """File name -> text for every file of `STATISTICS_FILES`."""
     texts = {
         "stats.md": statistics_markdown(result, labels),
+        "claims.csv": frame_csv(claims_table(result.comparisons, labels)),
         "stats_seeds.csv": frame_csv(result.seeds),
         "stats_comparisons.csv": frame_csv(result.comparisons),
+        "stats_margins.csv": frame_csv(result.margins),
         "stats_normalisation.csv": frame_csv(result.normalisation),
+        "stats_aggregate.csv": frame_csv(result.aggregate),
         "stats_iqm.csv": frame_csv(result.iqm),
         "stats_improvement.csv": frame_csv(result.improvement),
     }

@@ -259,18 +259,31 @@ def _random_policy_scores(name: str, families, task_sets: Sequence[str] = TEST_S
 
 
 def cmd_statistics(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from benchmark.analysis.claims import FIG3_SETS, REFERENCE_POLICIES
     from benchmark.analysis.statistics import (
         Normalisation,
         StatisticsConfig,
         compute_statistics,
         write_statistics,
     )
+    from benchmark.analysis.tables import run_scores
 
     params, name, profile = _profile(args)
-    config = StatisticsConfig(seed=profile.seed,
-                              normalisation=Normalisation(low=_random_policy_scores(name, params.families)))
-    result = compute_statistics(_run_scores(name), config)
-    for path in write_statistics(result, Path(f"results/{name}/statistics")):
+    path = Path(f"results/{name}/scores.csv")
+    episodes = _episode_scores(name)
+    # The test settings, plus Fig. 3's probe sets: its claims are return comparisons like the tables'.
+    scores = run_scores(episodes[episodes["setting"].isin((*TEST_SETS, *FIG3_SETS))], source=str(path))
+    settings = sorted(set(scores["setting"]))
+    random_policy = {(family, setting): value for setting in settings
+                     for family, value in _random_policy_scores(name, params.families, [setting]).items()
+                     if not pd.isna(value)}
+    with_references = set(REFERENCE_POLICIES) <= set(scores["method"])
+    normalisation = (Normalisation(kind="reference-policies") if with_references
+                     else Normalisation(low=_random_policy_scores(name, params.families)))
+    config = StatisticsConfig(seed=profile.seed, normalisation=normalisation, random_policy=random_policy)
+    for path in write_statistics(compute_statistics(scores, config), Path(f"results/{name}/statistics")):
         print(path)
     return 0
 
