@@ -67,11 +67,18 @@ from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
 from scipy import stats
 
 from benchmark.analysis.disentanglement import RunCodes
-from benchmark.analysis.tables import family_short_name, method_label, run_scores, sort_families, sort_methods
+from benchmark.analysis.tables import (
+    SETTING_LABELS,
+    family_short_name,
+    method_label,
+    run_scores,
+    sort_families,
+    sort_methods,
+)
 from benchmark.common.errors import ConfigError
 from benchmark.common.io import atomic_write_bytes
 
-FIGURE_NAMES = ("fig2", "fig3", "fig4", "fig5", "fig6")
+FIGURE_NAMES = ("fig2", "fig3", "fig4", "fig5", "fig6", "aggregate")
 FORMATS = ("png", "pdf")
 COLUMN_WIDTH = 3.3
 """Inches: one column of the paper (AAAI)."""
@@ -681,54 +688,128 @@ def _panel_grid(fig: Figure, n: int, max_cols: int = 4) -> list[Axes]:
     return axes[:max(n, 1)]
 
 
+FIG5_PANEL_GROUPS = (("CATAL vs baselines", ("catal", "pearl", "focal", "corro", "csro")),
+                     ("CATAL vs ablations", ("catal", "catal-icr", "catal-c", "catal-i", "catal-r")))
+"""Fig. 5's rows: nine curves in one panel are unreadable, so the baselines and the ablations each get a row of
+panels, CATAL in both; a method in neither group (a plug-in) is drawn in the first row."""
+
+
 def build_figure5(curves: pd.DataFrame, setting: str = "recombination", methods: Sequence[str] | None = None,
                   families: Sequence[str] | None = None) -> Figure:
-    """Fig. 5: learning curves on ``setting``, a panel per family (those in ``curves`` unless given), a line per
-    method (all in ``curves`` unless given), mean over seeds with a 95 % t band (`CI_RULE`)."""
+    """Fig. 5: learning curves on ``setting``, a column per family (those in ``curves`` unless given), a row per
+    `FIG5_PANEL_GROUPS` group that has a method other than CATAL, a line per method (all in ``curves`` unless
+    given), mean over seeds with a 95 % t band (`CI_RULE`)."""
     summary = curve_summary(curves, setting)
     methods = list(methods) if methods is not None else sort_methods(summary["method"])
     families = list(families) if families is not None else sort_families(summary["family"])
+    grouped = {m for _, members in FIG5_PANEL_GROUPS[1:] for m in members if m != "catal"}
+    rows_of_methods = [(FIG5_PANEL_GROUPS[0][0], [m for m in methods if m not in grouped])]
+    rows_of_methods += [(title, [m for m in methods if m in members]) for title, members in FIG5_PANEL_GROUPS[1:]]
+    rows_of_methods = [(t, ms) for t, ms in rows_of_methods if any(m != "catal" for m in ms)] or \
+        [(FIG5_PANEL_GROUPS[0][0], methods)]
     colours = method_colours(methods)
-    n_rows = max(1, math.ceil(len(families) / 4))
+    n_cols = max(1, len(families))
     with figure_style():
-        fig = _new_figure(TEXT_WIDTH, 1.75 * n_rows + 0.45)
-        axes = _panel_grid(fig, len(families))
+        fig = _new_figure(TEXT_WIDTH, 1.75 * len(rows_of_methods) + 0.6)
+        grid = fig.subplots(len(rows_of_methods), n_cols, squeeze=False)
         if not families:
-            _no_data(axes[0])
+            _no_data(grid[0][0])
             return fig
-        drawn: set[str] = set()
-        for ax, family in zip(axes, families):
-            ax.set_title(family_short_name(family))
-            rows = summary[summary["family"] == family]
-            if rows.empty or not rows["method"].isin(methods).any():
-                _no_data(ax)
-                continue
-            for method in methods:
-                line = rows[rows["method"] == method].sort_values("step")
-                if line.empty:
+        for row, (title, row_methods) in enumerate(rows_of_methods):
+            drawn: set[str] = set()
+            for column, family in enumerate(families):
+                ax = grid[row][column]
+                ax.set_title(f"{family_short_name(family)}: {title}")
+                rows = summary[summary["family"] == family]
+                if rows.empty or not rows["method"].isin(row_methods).any():
+                    _no_data(ax)
                     continue
-                drawn.add(method)
-                steps = line["step"].to_numpy(dtype=float)
-                ax.plot(steps, line["mean"].to_numpy(), color=colours[method], linestyle=_linestyle(method),
-                        linewidth=1.0, marker="o" if len(line) == 1 else None, markersize=2.5)
-                band = line[line["n"] >= 2]
-                if not band.empty:
-                    ax.fill_between(band["step"].to_numpy(dtype=float), band["low"].to_numpy(),
-                                    band["high"].to_numpy(), color=colours[method], alpha=0.18, linewidth=0)
-            ax.set_xlabel("BRAC iteration")
-            ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 4))
-        axes[0].set_ylabel("return")
-        handles = [Line2D([], [], color=colours[m], linestyle=_linestyle(m), linewidth=1.2,
-                          label=method_label(m) + ("" if m in drawn else f" ({NO_RUNS})")) for m in methods]
-        if handles:
-            fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 9), frameon=False,
-                       handlelength=1.8, columnspacing=1.0)
+                for method in row_methods:
+                    line = rows[rows["method"] == method].sort_values("step")
+                    if line.empty:
+                        continue
+                    drawn.add(method)
+                    ax.plot(line["step"].to_numpy(dtype=float), line["mean"].to_numpy(), color=colours[method],
+                            linewidth=1.4 if method == "catal" else 1.0,
+                            marker="o" if len(line) == 1 else None, markersize=2.5)
+                    band = line[line["n"] >= 2]
+                    if not band.empty:
+                        ax.fill_between(band["step"].to_numpy(dtype=float), band["low"].to_numpy(),
+                                        band["high"].to_numpy(), color=colours[method], alpha=0.15, linewidth=0)
+                ax.set_xlabel("BRAC iteration")
+                ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 4))
+            grid[row][0].set_ylabel("return")
+            handles = [Line2D([], [], color=colours[m], linewidth=1.2,
+                              label=method_label(m) + ("" if m in drawn else f" ({NO_RUNS})")) for m in row_methods]
+            grid[row][-1].legend(handles=handles, loc="center left", bbox_to_anchor=(1.02, 0.5), frameon=False,
+                                 handlelength=1.5)
     return fig
 
 
 def figure5(curves: pd.DataFrame, out_dir: str | os.PathLike[str], **options: Any) -> list[Path]:
     """Write ``fig5.png`` / ``fig5.pdf`` (`build_figure5`'s options)."""
     return save_figure(build_figure5(curves, **options), out_dir, "fig5")
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Aggregate (rliable-style)
+
+AGGREGATE_SETTINGS_SHOWN = ("recombination", "id", "ood", "overall")
+
+
+def performance_profile(values: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
+    """rliable's run-score distribution: the fraction of runs whose normalised score exceeds each threshold."""
+    values = np.asarray(values, dtype=float)
+    return (values[None, :] > thresholds[:, None]).mean(axis=1) if len(values) else np.full(len(thresholds),
+                                                                                           np.nan)
+
+
+def build_aggregate_figure(iqm: pd.DataFrame, normalised: pd.DataFrame) -> Figure:
+    """Interval estimates (IQM with its stratified-bootstrap CI, a row per method) and performance profiles (a
+    curve per method), one column per setting of `AGGREGATE_SETTINGS_SHOWN`. Written here because rliable does
+    not import with pandas 3; ``iqm`` is ``stats_iqm.csv``, ``normalised`` ``stats_normalised_runs.csv``."""
+    settings = [s for s in AGGREGATE_SETTINGS_SHOWN if s in set(iqm["setting"])]
+    methods = sort_methods(iqm["method"])
+    colours = method_colours(methods)
+    with figure_style():
+        fig = _new_figure(TEXT_WIDTH, 1.2 + 0.16 * len(methods) + 1.7)
+        grid = fig.subplots(2, max(1, len(settings)), squeeze=False)
+        if not settings:
+            _no_data(grid[0][0])
+            return fig
+        values = normalised["normalised"].to_numpy(dtype=float)
+        thresholds = np.linspace(min(0.0, float(values.min())), max(1.0, float(values.max())), 101)
+        for column, setting in enumerate(settings):
+            top, bottom = grid[0][column], grid[1][column]
+            rows = iqm[iqm["setting"] == setting].set_index("method")
+            for position, method in enumerate(reversed(methods)):
+                if method not in rows.index:
+                    continue
+                r = rows.loc[method]
+                if np.isfinite(r["ci_low"]) and np.isfinite(r["ci_high"]):
+                    top.plot([r["ci_low"], r["ci_high"]], [position, position], color=colours[method], linewidth=3.0,
+                             alpha=0.6, solid_capstyle="butt")
+                top.plot([r["iqm"]], [position], marker="|", color="black", markersize=6)
+            top.set_yticks(range(len(methods)))
+            top.set_yticklabels([method_label(m) for m in reversed(methods)] if column == 0 else [])
+            top.set_title(SETTING_LABELS.get(setting, setting))
+            top.set_xlabel("IQM (normalised)")
+            runs = normalised[normalised["setting"] == setting]
+            for method in methods:
+                method_runs = runs.loc[runs["method"] == method, "normalised"].to_numpy(dtype=float)
+                if len(method_runs):
+                    bottom.plot(thresholds, performance_profile(method_runs, thresholds), color=colours[method],
+                                linewidth=1.4 if method == "catal" else 0.9, label=method_label(method))
+            bottom.set_xlabel("normalised score τ")
+            if column == 0:
+                bottom.set_ylabel("fraction of runs > τ")
+        grid[1][-1].legend(loc="center left", bbox_to_anchor=(1.02, 0.5), frameon=False, handlelength=1.5)
+    return fig
+
+
+def figure_aggregate(iqm: pd.DataFrame, normalised: pd.DataFrame, out_dir: str | os.PathLike[str]) -> list[Path]:
+    """Write ``aggregate.png`` / ``aggregate.pdf`` (`build_aggregate_figure`)."""
+    return save_figure(build_aggregate_figure(iqm, normalised), out_dir, "aggregate")
 
 
 # --------------------------------------------------------------------------------------------------------------

@@ -1,21 +1,25 @@
-"""REPORT.md: the paper's numbers beside ours, claim by claim, with the sizes and caveats of the profile.
+"""REPORT.md: the paper's claims, claim by claim and in aggregate, beside ours, with the sizes and caveats of the
+profile.
 
-A claim is "CATAL > X on <family> <setting>" for every baseline and ablation X the grid ran. The paper's side
-says whether the paper's own table has CATAL's mean above X's (Tables 1-2 for ID and OOD); for the
-recombination setting the paper shows curves only (Fig. 5) and states that CATAL outperforms every baseline,
-so its side reads "yes (Fig. 5, text)". Our side is the difference of mean scores over seeds, its bootstrap
-CI, the Holm-corrected Welch p-value and the verdict of `benchmark.analysis.statistics.claim_verdict`.
+The claims and their verdicts come from the statistics stage (``statistics/claims.csv``: exactly the paper's
+claims under ``source = paper``, `benchmark.analysis.claims` says which) and the figure claims from the
+disentanglement stage (``figure_claims.csv``); the rule is `benchmark.analysis.verdicts`'. Comparisons the
+paper does not make, and the reference policies, are in a separate "Beyond the paper" section that never
+speaks for the paper.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
-from benchmark.analysis.statistics import HELD, INCONCLUSIVE, INCONCLUSIVE_SMALL_N, NOT_HELD
+from benchmark.analysis.claims import BEYOND, PAPER, REFERENCE_POLICIES
+from benchmark.analysis.statistics import RULE_TEXT
 from benchmark.analysis.tables import (
     TABLE1,
     TABLE2,
@@ -24,7 +28,7 @@ from benchmark.analysis.tables import (
     published_tables,
     render_markdown,
 )
-
+from benchmark.analysis.verdicts import MAX_SEEDS, VERDICTS
 from benchmark.tasks.families import FAMILIES
 from benchmark.tasks.manifest import TRAIN_SET
 
@@ -52,40 +56,75 @@ def _p(value: float) -> str:
     return f"{value:.3g}" if value >= 1e-3 else "<0.001"
 
 
-def paper_claim(published: pd.DataFrame, family: str, setting: str, other: str) -> str:
-    """The paper's side of "CATAL > other": from its tables (ID/OOD) or its Fig. 5 text (recombination)."""
-    if family not in FAMILIES or FAMILIES[family].short_name not in set(published["family"]):
-        return "—"
-    if setting == "recombination":
-        return "yes (Fig. 5, text)"
-    short = family_short_name(family)
-    rows = published[(published["family"] == short) & (published["setting"] == setting)]
-    means = dict(zip(rows["method"], rows["mean"], strict=True))
-    if "catal" not in means or other not in means:
-        return "—"
-    return f"{'yes' if means['catal'] > means[other] else 'no'} ({means['catal']:.1f} vs {means[other]:.1f})"
-
-
-def claims_frame(comparisons: pd.DataFrame) -> pd.DataFrame:
-    """One row per claim from the statistics stage's comparisons (``stats_comparisons.csv``)."""
-    published = published_tables()
-    rows = []
-    for r in comparisons.itertuples(index=False):
-        rows.append({
-            "claim": f"CATAL > {method_label(r.other)} on {family_short_name(r.family)} {r.setting}",
-            "paper": paper_claim(published, r.family, r.setting, r.other),
-            "difference": r.difference, "ci_low": r.ci_low, "ci_high": r.ci_high, "p_holm": r.welch_p_holm,
-            "n": f"{r.n_method} vs {r.n_other}", "verdict": r.verdict,
-        })
-    return pd.DataFrame(rows)
-
-
 def _sign_agreements(claims: pd.DataFrame) -> str:
-    """"k of n claims": how often our mean difference points the way the paper's side says (yes: > 0)."""
-    stated = [(r.paper.startswith("yes"), r.difference) for r in claims.itertuples(index=False)
-              if r.paper.startswith(("yes", "no")) and not math.isnan(r.difference)]
-    agree = sum((difference > 0) == paper_yes for paper_yes, difference in stated)
-    return f"{agree} of {len(stated)} claims"
+    """"k of n claims": how often our mean difference has the paper's sign (every paper claim is "CATAL > X",
+    so: > 0) among the paper's claims, without any test."""
+    stated = claims[(claims["source"] == PAPER) & claims["difference"].notna()]
+    return f"{int((stated['difference'] > 0).sum())} of {len(stated)} claims"
+
+
+def _count(value: float) -> str:
+    if value is None or math.isnan(value):
+        return "n/a"
+    return f"≥ {int(value)}" if value >= MAX_SEEDS else str(int(value))
+
+
+def _verdict_counts(verdicts: pd.Series) -> str:
+    counts = verdicts.value_counts()
+    return ", ".join(f"**{int(counts.get(v, 0))} {v}**" for v in VERDICTS)
+
+
+def _claims_table(claims: pd.DataFrame, with_paper: bool) -> list[str]:
+    header = ("| claim | source | " + ("paper Δ | " if with_paper else "")
+              + "ours: Δ [Holm CI] | p (Holm) | margin | seeds | seeds needed | min. detectable | verdict |")
+    lines = [header, "|" + "---|" * (header.count("|") - 1)]
+    for r in claims.itertuples(index=False):
+        paper = f"{_fmt(r.paper_difference)} | " if with_paper else ""
+        lines.append(f"| {r.claim} | {r.group if r.source == PAPER else r.where} | {paper}{_fmt(r.difference)} "
+                     f"[{_fmt(r.ci_low)}, {_fmt(r.ci_high)}] | {_p(r.p_holm)} | {_fmt(r.margin)} | {r.seeds} | "
+                     f"{_count(r.seeds_needed)} | {_fmt(r.min_detectable)} | {r.verdict} |")
+    return lines
+
+
+def _aggregate_section(aggregate: pd.DataFrame, improvement: pd.DataFrame, iqm: pd.DataFrame,
+                       profile_name: str) -> list[str]:
+    """The headline: per setting and overall, CATAL against each method on the normalised scale."""
+    probability = improvement.set_index(["setting", "other"])
+    iqm_by = iqm.set_index(["setting", "method"])
+    lines = ["## Aggregate verdicts (the paper's headline)", "",
+             "\"CATAL consistently outperforms the baselines\" across settings, and its ablations: per setting "
+             "and over all three (overall), the mean over the paper's four families of the normalised score, "
+             "tested over seeds with the rule above (Holm over the methods of one setting). Beside it, rliable's "
+             "IQM and P(CATAL > X) with stratified-bootstrap 95 % intervals (descriptive).", "",
+             "| setting | X | source | Δ normalised [Holm CI] | p (Holm) | verdict | IQM CATAL | IQM X | "
+             "P(CATAL > X) [95 % CI] |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in aggregate.itertuples(index=False):
+        p_row = probability.loc[(r.setting, r.other)] if (r.setting, r.other) in probability.index else None
+        iqm_a = iqm_by.loc[(r.setting, r.method), "iqm"] if (r.setting, r.method) in iqm_by.index else math.nan
+        iqm_b = iqm_by.loc[(r.setting, r.other), "iqm"] if (r.setting, r.other) in iqm_by.index else math.nan
+        prob = ("n/a" if p_row is None else
+                f"{_fmt(p_row['probability'], 2)} [{_fmt(p_row['ci_low'], 2)}, {_fmt(p_row['ci_high'], 2)}]")
+        lines.append(f"| {r.setting} | {method_label(r.other)} | {r.source} | {_fmt(r.difference, 3)} "
+                     f"[{_fmt(r.ci_low, 3)}, {_fmt(r.ci_high, 3)}] | {_p(r.p_holm)} | {r.verdict} | "
+                     f"{_fmt(iqm_a, 3)} | {_fmt(iqm_b, 3)} | {prob} |")
+    lines += ["", f"![Aggregate interval estimates and performance profiles](../../paper_figures/{profile_name}/"
+              "aggregate.png)", "", "*Aggregate: IQM per method and setting with 95 % stratified-bootstrap "
+              "intervals, and performance profiles (fraction of runs above each normalised score).*", ""]
+    return lines
+
+
+def _bounds_section(seeds: pd.DataFrame) -> list[str]:
+    """The reference policies' means per family and setting, when they ran: bounds, not claims."""
+    rows = seeds[seeds["method"].isin(REFERENCE_POLICIES)]
+    if rows.empty:
+        return ["The reference policies (task-blind, oracle) did not run in this profile: the normalised score "
+                "is min-max from the random policy (0) to the best run (1), and the practical margin is 5 % of "
+                "|best method − random policy| per family and setting.", ""]
+    lines = ["Reference policies (bounds: 0 and 1 of the normalised score, and the margin's basis):", "",
+             "| family | setting | policy | mean over seeds | seeds |", "|---|---|---|---|---|"]
+    for r in rows.itertuples(index=False):
+        lines.append(f"| {family_short_name(r.family)} | {r.setting} | {r.method} | {_fmt(r.mean)} | {r.n} |")
+    return lines + [""]
 
 
 def _paper_table_markdown(spec) -> str:
@@ -102,11 +141,16 @@ SIGNAL_SPREAD = 2.0
 
 
 def offline_data_returns(results_root: Path, families: Sequence[str]) -> dict[str, float]:
-    """Per family, the mean return of the training tasks' kept trajectories (from the store's manifest)."""
+    """Per family, the mean return of the training tasks' kept trajectories (from the store's manifest).
+
+    A family whose store is not at hand (a checkout with the committed results only) is left out, and the
+    report prints n/a for it rather than failing: the rest of the report does not depend on it."""
     from benchmark.data.store import read_store_manifest
 
     returns = {}
     for family in families:
+        if not (results_root / "datasets" / family).exists():
+            continue
         train = [e["mean_return"] for e in read_store_manifest(results_root / "datasets" / family)["tasks"].values()
                  if e["set"] == TRAIN_SET]
         returns[family] = sum(train) / len(train)
@@ -162,7 +206,7 @@ def _signal_section(signal: pd.DataFrame) -> list[str]:
                      f"{_fmt(r.seed_std)} | {_fmt(r.spread_over_noise)} |")
     lines.append("")
     no_behaviour = [family_short_name(r.family) for r in signal.itertuples(index=False)
-                    if not r.data > r.random_train]
+                    if r.data <= r.random_train]
     no_learning = [family_short_name(r.family) for r in signal.itertuples(index=False)
                    if not r.methods_mean > r.random]
     no_spread = [family_short_name(r.family) for r in signal.itertuples(index=False)
@@ -177,12 +221,30 @@ def _signal_section(signal: pd.DataFrame) -> list[str]:
     return lines + [""]
 
 
-def report_markdown(profile_name: str, profile: ProfileConfig, families: Sequence[str], methods: Sequence[str],
-                    tables_markdown: Mapping[str, str], comparisons: pd.DataFrame, versions: Mapping[str, str],
+@dataclass(frozen=True)
+class StatisticsOutputs:
+    """What the report reads from the statistics stage (``results/<profile>/statistics/``)."""
+
+    claims: pd.DataFrame
+    """``claims.csv``."""
+    aggregate: pd.DataFrame
+    """``stats_aggregate.csv``."""
+    improvement: pd.DataFrame
+    """``stats_improvement.csv``."""
+    iqm: pd.DataFrame
+    """``stats_iqm.csv``."""
+    seeds: pd.DataFrame
+    """``stats_seeds.csv``."""
+
+
+def report_markdown(profile_name: str, profile: Any, families: Sequence[str], methods: Sequence[str],
+                    tables_markdown: Mapping[str, str], statistics: StatisticsOutputs, versions: Mapping[str, str],
                     score_rule: str, disentanglement: pd.DataFrame, figure_claims: pd.DataFrame,
                     signal: pd.DataFrame) -> str:
-    claims = claims_frame(comparisons)
-    counts = claims["verdict"].value_counts() if len(claims) else pd.Series(dtype=int)
+    """The report's text. ``profile`` is the profile's `benchmark.pipeline.config.ProfileConfig` (not imported:
+    the analysis layer does not depend on the pipeline)."""
+    claims = statistics.claims
+    paper, beyond = claims[claims["source"] == PAPER], claims[claims["source"] == BEYOND]
     splits, collect, meta = profile.splits, profile.collect, profile.metatrain
     lines = [
         f"# Replication report: profile `{profile_name}`",
@@ -193,13 +255,12 @@ def report_markdown(profile_name: str, profile: ProfileConfig, families: Sequenc
         "",
         "## Verdicts",
         "",
-        f"{len(claims)} claims of the form \"CATAL > X\": "
-        + ", ".join(f"**{int(counts.get(v, 0))} {v}**" for v in (HELD, NOT_HELD, INCONCLUSIVE, INCONCLUSIVE_SMALL_N)
-                    if counts.get(v, 0)) + ".",
+        (f"The paper's {len(paper)} claims on returns (Tables 1-2, Fig. 5, Fig. 3; each \"CATAL > X\"): "
+         f"{_verdict_counts(paper['verdict'])}. Beyond the paper, {len(beyond)} more comparisons (not claims of "
+         "the paper; below)."),
         "",
-        "Rule: *held* if our difference is positive, its 95 % bootstrap CI excludes 0 and the Holm-corrected "
-        "Welch p < 0.05; *not held* if the difference is ≤ 0 and the CI's upper end is ≤ 0; otherwise "
-        "*inconclusive* (always with fewer than 2 seeds).",
+        RULE_TEXT + " α = 0.05. Practical margin: 5 % of (oracle − task-blind) where the reference policies "
+        "ran, else 5 % of |best method − random policy| per family and setting (docs/statistics.md).",
         "",
         f"Direction alone, without any test: our mean difference has the paper's sign in "
         f"{_sign_agreements(claims)}.",
@@ -225,14 +286,28 @@ def report_markdown(profile_name: str, profile: ProfileConfig, families: Sequenc
     for spec in (TABLE1, TABLE2):
         lines += [f"## {spec.title}", "", "Ours:", "", tables_markdown[spec.name].rstrip(), "",
                   "The paper's:", "", _paper_table_markdown(spec).rstrip(), ""]
-    lines += ["## Claims", "", "| claim | paper | ours: difference [95 % CI] | p (Holm, Welch) | seeds | verdict |",
-              "|---|---|---|---|---|---|"]
-    for r in claims.itertuples(index=False):
-        lines.append(f"| {r.claim} | {r.paper} | {_fmt(r.difference)} [{_fmt(r.ci_low)}, {_fmt(r.ci_high)}] | "
-                     f"{_p(r.p_holm)} | {r.n} | {r.verdict} |")
-    lines += ["", "Per-family statistics, effect sizes, Mann-Whitney tests, IQM and probability of improvement "
-              "across families: [statistics/stats.md](statistics/stats.md).", ""]
+    aggregate = statistics.aggregate
+    lines += _aggregate_section(aggregate[aggregate["source"] == PAPER], statistics.improvement, statistics.iqm,
+                                profile_name)
+    lines += ["## The paper's claims", "",
+              "One row per claim the paper makes (statistics/claims.csv, source = paper). Paper Δ: CATAL's mean "
+              "minus X's in the paper's table (its return units; n/a for figures). Seeds needed: seeds per method "
+              "for 80 % power to detect the paper's Δ at our seed spread (one-sided, Bonferroni level α/m); min. "
+              "detectable: the smallest true Δ our seeds detect with 80 % power.", ""]
+    lines += _claims_table(paper, with_paper=True)
+    lines += ["", "Per-family statistics and effect sizes: [statistics/stats.md](statistics/stats.md).", ""]
     lines += _figures_section(profile_name, disentanglement, figure_claims)
+    lines += ["## Beyond the paper", "",
+              "Comparisons the paper does not make (the source column says why), the aggregate rows it does not "
+              "claim, and the reference policies. None of these is a claim of the paper.", ""]
+    lines += _bounds_section(statistics.seeds)
+    lines += _claims_table(beyond, with_paper=False)
+    extra = aggregate[aggregate["source"] != PAPER]
+    if len(extra):
+        lines += ["", "| setting | X | Δ normalised [Holm CI] | p (Holm) | verdict |", "|---|---|---|---|---|"]
+        lines += [f"| {r.setting} | {method_label(r.other)} | {_fmt(r.difference, 3)} [{_fmt(r.ci_low, 3)}, "
+                  f"{_fmt(r.ci_high, 3)}] | {_p(r.p_holm)} | {r.verdict} |" for r in extra.itertuples(index=False)]
+    lines += [""]
     return "\n".join(lines)
 
 
@@ -252,14 +327,24 @@ def _figures_section(profile_name: str, disentanglement: pd.DataFrame, figure_cl
     lines = ["## Figures", ""]
     for name, caption in FIGURES:
         lines += [f"![{caption}](../../paper_figures/{profile_name}/{name}.png)", "", f"*{caption}.*", ""]
-    lines += ["## The figures' claims, measured", "",
-              "Each qualitative claim of the paper as a number per seed (see `benchmark/analysis/figure_claims.py` for the "
-              "measures); verdict as above, without a multiplicity correction (one hypothesis each).", "",
-              "| figure | claim | measure | ours: difference [95 % CI] | p | seeds | verdict |",
-              "|---|---|---|---|---|---|---|"]
-    for r in figure_claims.itertuples(index=False):
-        lines.append(f"| {r.figure} | {r.claim} | {r.measure} | {_fmt(r.difference, 3)} "
-                     f"[{_fmt(r.ci_low, 3)}, {_fmt(r.ci_high, 3)}] | {_p(r.p)} | {r.n} | {r.verdict} |")
+    lines += ["## The figures' claims on task codes, measured", ""]
+    if "p_holm" not in figure_claims.columns:
+        # A figure_claims.csv from before the symmetric rule has no per-seed values to re-judge; say so rather
+        # than print its verdicts beside the new ones.
+        lines += ["figure_claims.csv predates the current verdict rule (the disentanglement stage has not rerun "
+                  "on this profile's runs since), so its verdicts are not shown. Rerun `python -m benchmark "
+                  "disentanglement` where the runs' codes are at hand.", ""]
+    else:
+        lines += ["Each claim of Figs. 2 and 6 as a number per seed (`benchmark/analysis/figure_claims.py` states the "
+                  "measures and the minimum probe sizes); the rule above, Holm within each figure, margin "
+                  f"{_fmt(float(figure_claims['margin'].max()) if len(figure_claims) else math.nan, 2)} on the "
+                  "measure's own scale.", "",
+                  "| figure | claim | measure | ours: difference [Holm CI] | p (Holm) | seeds | verdict | note |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for r in figure_claims.itertuples(index=False):
+            lines.append(f"| {r.figure} | {r.claim} | {r.measure} | {_fmt(r.difference, 3)} "
+                         f"[{_fmt(r.ci_low, 3)}, {_fmt(r.ci_high, 3)}] | {_p(r.p_holm)} | {r.seeds} | {r.verdict} | "
+                         f"{r.note if isinstance(r.note, str) else ''} |")
     lines += ["", "## Disentanglement of the task codes", "",
               "MIG, DCI (disentanglement, completeness, informativeness as test R²) and SAP of every method's "
               "task codes against the true factors, on the recombination, ID and OOD test tasks pooled "

@@ -82,7 +82,8 @@ FLOAT_FORMAT = "%.6g"
 NAN_TEXT = "nan"
 
 STATISTICS_FILES = ("stats.md", "claims.csv", "stats_seeds.csv", "stats_comparisons.csv", "stats_margins.csv",
-                    "stats_normalisation.csv", "stats_aggregate.csv", "stats_iqm.csv", "stats_improvement.csv")
+                    "stats_normalisation.csv", "stats_aggregate.csv", "stats_iqm.csv", "stats_improvement.csv",
+                    "stats_normalised_runs.csv")
 """What `write_statistics` writes, in this order."""
 
 
@@ -738,6 +739,9 @@ class StatisticsResult:
     """`aggregate_claims`."""
     margins: pd.DataFrame
     """`practical_margins`."""
+    normalised_runs: pd.DataFrame
+    """The runs the aggregates pool (`aggregate_frame`): ``setting, method, family, seed, normalised``, for the
+    aggregate figure's performance profiles."""
 
 
 def compute_statistics(scores: pd.DataFrame, config: StatisticsConfig | None = None) -> StatisticsResult:
@@ -753,6 +757,8 @@ def compute_statistics(scores: pd.DataFrame, config: StatisticsConfig | None = N
         improvement=probabilities_of_improvement(frame, config),
         aggregate=aggregate_claims(frame, config),
         margins=practical_margins(frame, config),
+        normalised_runs=_sort_aggregate(aggregate_frame(frame, config).loc[
+            :, ["setting", "method", "family", "seed", "normalised"]].reset_index(drop=True)),
     )
 
 
@@ -885,6 +891,7 @@ def statistics_files(result: StatisticsResult, labels: Mapping[str, str] | None 
         "stats_aggregate.csv": frame_csv(result.aggregate),
         "stats_iqm.csv": frame_csv(result.iqm),
         "stats_improvement.csv": frame_csv(result.improvement),
+        "stats_normalised_runs.csv": frame_csv(result.normalised_runs),
     }
     return {name: texts[name] for name in STATISTICS_FILES}
 

@@ -325,6 +325,10 @@ def cmd_figure(args: argparse.Namespace) -> int:
     elif args.name == "fig5":
         curves = pd.read_csv(f"results/{name}/curves.csv").rename(columns={"setting": "set"})
         paths = figures.figure5(curves, out)
+    elif args.name == "aggregate":
+        statistics = Path(f"results/{name}/statistics")
+        paths = figures.figure_aggregate(pd.read_csv(statistics / "stats_iqm.csv"),
+                                         pd.read_csv(statistics / "stats_normalised_runs.csv"), out)
     else:
         paths = figures.figure6(_run_codes(params, name, profile), out)
     for path in paths:
@@ -338,16 +342,16 @@ def cmd_disentanglement(args: argparse.Namespace) -> int:
         disentanglement_scores,
         write_disentanglement,
     )
-    from benchmark.analysis.figure_claims import claims_table, figure_claims
-    from benchmark.common.io import csv_text
+    from benchmark.analysis.figure_claims import figure_claims, judge_figure_claims
+    from benchmark.analysis.statistics import frame_csv
 
     params, name, profile = _profile(args)
     codes = _run_codes(params, name, profile)
     root = Path(f"results/{name}")
     write_disentanglement(disentanglement_scores(codes, DisentanglementConfig(seed=profile.seed)),
                           root / "disentanglement.csv")
-    claims = claims_table(figure_claims(codes, _episode_scores(name), params.families), profile.seed)
-    atomic_write_text(root / "figure_claims.csv", csv_text(list(claims.columns), claims.itertuples(index=False)))
+    claims = judge_figure_claims(figure_claims(codes, params.families))
+    atomic_write_text(root / "figure_claims.csv", frame_csv(claims))
     print(root / "disentanglement.csv")
     print(root / "figure_claims.csv")
     return 0
@@ -356,14 +360,24 @@ def cmd_disentanglement(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from benchmark.analysis.report import learning_signal_frame, offline_data_returns, report_markdown
+    from benchmark.analysis.report import (
+        StatisticsOutputs,
+        learning_signal_frame,
+        offline_data_returns,
+        report_markdown,
+    )
     from benchmark.analysis.tables import SCORE_RULE
     from benchmark.common.provenance import library_versions
 
     params, name, profile = _profile(args)
     root = Path(f"results/{name}")
     tables = {spec: (root / "tables" / f"{spec}.md").read_text(encoding="utf-8") for spec in ("table1", "table2")}
-    comparisons = pd.read_csv(root / "statistics" / "stats_comparisons.csv")
+    def read(file: str) -> pd.DataFrame:
+        return pd.read_csv(root / "statistics" / file, keep_default_na=False, na_values=["nan"])
+
+    statistics = StatisticsOutputs(claims=read("claims.csv"), aggregate=read("stats_aggregate.csv"),
+                                   improvement=read("stats_improvement.csv"), iqm=read("stats_iqm.csv"),
+                                   seeds=read("stats_seeds.csv"))
     disentanglement = pd.read_csv(root / "disentanglement.csv", keep_default_na=False, na_values=["nan"])
     figure_claims = pd.read_csv(root / "figure_claims.csv", keep_default_na=False, na_values=["nan"])
     versions = pd.read_csv(root / "scores.csv", nrows=1).filter(like="_version").iloc[0]
@@ -371,7 +385,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     signal = learning_signal_frame(_run_scores(name), _random_policy_scores(name, params.families, [TRAIN_SET]),
                                    offline_data_returns(root, params.families),
                                    _random_policy_scores(name, params.families), params.families)
-    text = report_markdown(name, profile, params.families, params.methods, tables, comparisons, versions,
+    text = report_markdown(name, profile, params.families, params.methods, tables, statistics, versions,
                            SCORE_RULE, disentanglement, figure_claims, signal)
     atomic_write_text(root / "REPORT.md", text)
     print(root / "REPORT.md")
@@ -515,7 +529,7 @@ def build_parser() -> argparse.ArgumentParser:
         "figure", help="draw one of the paper's figures into paper_figures/<profile>/ (PNG and PDF)",
         description="Draw Fig. 2 (task-code embeddings), 3 (returns vs number of varying factors), 4 (the "
                     "framework, from the code), 5 (recombination learning curves) or 6 (t-SNE by mass)."))
-    sub.add_argument("name", choices=("fig2", "fig3", "fig4", "fig5", "fig6"), help="which figure")
+    sub.add_argument("name", choices=("fig2", "fig3", "fig4", "fig5", "fig6", "aggregate"), help="which figure")
     sub.set_defaults(run=cmd_figure)
 
     sub = commands.add_parser("use-profile", help="select the profile that dvc repro runs",
