@@ -124,7 +124,11 @@ stages:
   statistics:
     cmd: python -m benchmark statistics --profile ${profile}
     deps:
+      - benchmark/analysis/claims.py
+      - benchmark/analysis/paper_data/published_tables.csv
       - benchmark/analysis/statistics.py
+      - benchmark/analysis/tables.py
+      - benchmark/analysis/verdicts.py
       - results/${profile}/scores.csv
       - results/${profile}/random_rollouts
     params:
@@ -136,8 +140,10 @@ stages:
   disentanglement:
     cmd: python -m benchmark disentanglement --profile ${profile}
     deps:
+      - benchmark/analysis/claims.py
       - benchmark/analysis/disentanglement.py
       - benchmark/analysis/figure_claims.py
+      - benchmark/analysis/verdicts.py
       - results/${profile}/runs
       - results/${profile}/scores.csv
     params:
@@ -190,6 +196,16 @@ stages:
           cache: false
       - paper_figures/${profile}/fig5.pdf:
           cache: false
+  aggregate-figure:
+    cmd: python -m benchmark figure aggregate --profile ${profile}
+    deps:
+      - benchmark/analysis/figures.py
+      - results/${profile}/statistics
+    outs:
+      - paper_figures/${profile}/aggregate.png:
+          cache: false
+      - paper_figures/${profile}/aggregate.pdf:
+          cache: false
   fig6:
     cmd: python -m benchmark figure fig6 --profile ${profile}
     deps:
@@ -204,7 +220,9 @@ stages:
   report:
     cmd: python -m benchmark report --profile ${profile}
     deps:
+      - benchmark/analysis/claims.py
       - benchmark/analysis/report.py
+      - benchmark/analysis/verdicts.py
       - benchmark/analysis/paper_data/published_tables.csv
       - results/${profile}/scores.csv
       - results/${profile}/random_rollouts

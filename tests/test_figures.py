@@ -197,8 +197,11 @@ def test_figure4_is_drawn_from_catal_own_names():
 def test_figure5_bands_and_single_seed():
     fig = F.build_figure5(_curves())
     panels = [ax for ax in fig.axes if ax.get_visible()]
-    assert [ax.get_title() for ax in panels] == ["halfcheetah", "ant"]
-    assert all(len([c for c in ax.collections if isinstance(c, PolyCollection)]) == 3 for ax in panels)
+    # Baselines and ablations in separate rows, CATAL in both.
+    assert [ax.get_title() for ax in panels] == ["halfcheetah: CATAL vs baselines", "ant: CATAL vs baselines",
+                                                 "halfcheetah: CATAL vs ablations", "ant: CATAL vs ablations"]
+    # A band per method with more than one seed (Offline PEARL has one): CORRO + CATAL, CATAL + CATAL-I.
+    assert all(len([c for c in ax.collections if isinstance(c, PolyCollection)]) == 2 for ax in panels)
     # One seed everywhere: lines without bands; a requested family without runs says so.
     fig = F.build_figure5(_curves(seeds=1), families=["halfcheetah-vel", "ant-dir", "walker-params"],
                           methods=["catal", "csro"])
@@ -263,3 +266,14 @@ def test_method_colours_are_fixed():
     one, two = F.method_colours(["catal", "corro"]), F.method_colours(["corro", "pearl", "catal", "mine"])
     assert one["catal"] == two["catal"] and one["corro"] == two["corro"] and one["catal"] != one["corro"]
     assert "mine" in two
+
+
+def test_aggregate_figure_is_byte_identical_and_profiles_fall():
+    iqm = pd.DataFrame({"method": ["catal", "corro"], "setting": ["id", "id"], "n_families": 4, "n_runs": 12,
+                        "min_runs_per_family": 3, "iqm": [0.8, 0.6], "ci_low": [0.7, 0.5], "ci_high": [0.9, 0.7]})
+    runs = pd.DataFrame({"setting": "id", "method": ["catal"] * 3 + ["corro"] * 3, "family": "hopper-params",
+                         "seed": [0, 1, 2] * 2, "normalised": [0.7, 0.8, 0.9, 0.5, 0.6, 0.7]})
+    first = F.figure_bytes(F.build_aggregate_figure(iqm, runs), "png")
+    assert first == F.figure_bytes(F.build_aggregate_figure(iqm, runs), "png")
+    profile = F.performance_profile(np.array([0.7, 0.8, 0.9]), np.array([0.0, 0.75, 0.95]))
+    assert profile.tolist() == pytest.approx([1.0, 2 / 3, 0.0])

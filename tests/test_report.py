@@ -31,9 +31,9 @@ def test_one_seed_has_no_noise_estimate():
     assert math.isnan(row.seed_std) and math.isnan(row.spread_over_noise) and math.isnan(row.random)
 
 
-def test_sign_agreement_counts_only_claims_the_paper_states():
+def test_sign_agreement_counts_only_the_papers_claims():
     from benchmark.analysis.report import _sign_agreements
 
-    claims = pd.DataFrame({"paper": ["yes (1 vs 0)", "yes (Fig. 5, text)", "no (0 vs 1)", "—", "yes (2 vs 1)"],
-                           "difference": [3.0, -1.0, -2.0, 5.0, math.nan]})
+    claims = pd.DataFrame({"source": ["paper", "paper", "paper", "beyond", "paper"],
+                           "difference": [3.0, -1.0, 2.0, 5.0, math.nan]})
     assert _sign_agreements(claims) == "2 of 3 claims"

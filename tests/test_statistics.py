@@ -9,7 +9,9 @@ import pandas as pd
 import pytest
 from scipy import stats as scipy_stats
 
+from benchmark.analysis import claims as C
 from benchmark.analysis import statistics as S
+from benchmark.analysis import verdicts as V
 from benchmark.common.errors import ConfigError
 
 FAST = S.StatisticsConfig(bootstrap_reps=2000, seed=11)
@@ -67,14 +69,14 @@ def test_bootstrap_mean_ci_is_near_the_normal_interval() -> None:
 
 def test_holm_on_a_hand_computed_example() -> None:
     # Sorted: 0.005*4 = 0.02, 0.01*3 = 0.03, 0.03*2 = 0.06, 0.04*1 = 0.04 -> running max 0.06.
-    assert S.holm_correction([0.01, 0.04, 0.03, 0.005]) == pytest.approx([0.03, 0.06, 0.06, 0.02])
+    assert V.holm_correction([0.01, 0.04, 0.03, 0.005]) == pytest.approx([0.03, 0.06, 0.06, 0.02])
     # NaN is not a hypothesis: m = 2.
-    adjusted = S.holm_correction([0.01, math.nan, 0.04])
+    adjusted = V.holm_correction([0.01, math.nan, 0.04])
     assert adjusted[0] == pytest.approx(0.02) and math.isnan(adjusted[1]) and adjusted[2] == pytest.approx(0.04)
-    assert S.holm_correction([0.5, 0.6]).tolist() == [1.0, 1.0]
-    assert S.holm_correction([]).tolist() == []
+    assert V.holm_correction([0.5, 0.6]).tolist() == [1.0, 1.0]
+    assert V.holm_correction([]).tolist() == []
     # Ties keep their order and get the same adjusted value.
-    assert S.holm_correction([0.02, 0.02]).tolist() == [0.04, 0.04]
+    assert V.holm_correction([0.02, 0.02]).tolist() == [0.04, 0.04]
 
 
 def test_effect_sizes_hand_checked() -> None:
@@ -125,89 +127,117 @@ def test_stratified_bootstrap_resamples_within_strata_only() -> None:
     assert np.all(counts[0] == 6)
 
 
-def test_claim_verdict_rule() -> None:
-    assert S.claim_verdict(5.0, 1.0, 9.0, 0.01, 5, 5) == S.HELD
-    assert S.claim_verdict(5.0, -1.0, 9.0, 0.01, 5, 5) == S.INCONCLUSIVE  # interval admits no advantage
-    assert S.claim_verdict(5.0, 1.0, 9.0, 0.2, 5, 5) == S.INCONCLUSIVE  # not significant after Holm
-    assert S.claim_verdict(-5.0, -9.0, -1.0, 0.01, 5, 5) == S.NOT_HELD
-    assert S.claim_verdict(0.0, 0.0, 0.0, math.nan, 5, 5) == S.NOT_HELD  # identical: A is not better
-    assert S.claim_verdict(-1.0, -4.0, 2.0, 0.6, 5, 5) == S.INCONCLUSIVE
-    assert S.claim_verdict(5.0, math.nan, math.nan, math.nan, 1, 5) == S.INCONCLUSIVE_SMALL_N
-    assert S.claim_verdict(5.0, 1.0, 9.0, 0.01, 5, 5, alpha=0.005) == S.INCONCLUSIVE
+def test_verdict_rule() -> None:
+    assert V.verdict_from(5.0, 1.0, 9.0, 2.0) == V.HELD
+    assert V.verdict_from(5.0, -1.0, 9.0, 2.0) == V.INCONCLUSIVE
+    assert V.verdict_from(-5.0, -9.0, -1.0, 2.0) == V.CONTRADICTED
+    assert V.verdict_from(-1.0, -1.5, -0.5, 2.0) == V.EQUIVALENT  # significant but below the margin
+    assert V.verdict_from(-1.5, -3.0, -0.5, 2.0) == V.INCONCLUSIVE  # below the margin, interval too wide
+    assert V.verdict_from(-5.0, -9.0, -1.0, math.nan) == V.INCONCLUSIVE  # no margin, never contradicted
+    assert V.verdict_from(0.1, -0.5, 0.5, 1.0) == V.EQUIVALENT
+    assert V.verdict_from(5.0, math.nan, math.nan, 1.0) == V.INCONCLUSIVE
 
 
-# ----------------------------------------------------------------------------------------------------------------
-# The outputs
+def test_holm_levels_decide_as_the_adjusted_p_values() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        p = rng.uniform(0, 0.08, size=int(rng.integers(1, 7)))
+        levels = V.holm_levels(p, 0.05)
+        assert ((p < levels) == (V.holm_correction(p) < 0.05)).all()
 
 
-def test_comparisons_match_scipy_and_are_holm_corrected_per_cell() -> None:
+def test_tests_match_scipy_and_intervals_match_the_tests() -> None:
+    a, b = np.array([3.0, 5.0, 4.5, 6.0]), np.array([1.0, 4.0, 2.0, 5.5])
+    paired = V.difference_test(a, b, [0, 1, 2, 3], [0, 1, 2, 3])
+    assert paired.kind == "paired"
+    assert paired.one_sided_p(True) == pytest.approx(scipy_stats.ttest_rel(a, b, alternative="greater").pvalue)
+    # Matched by seed, not by position.
+    assert V.difference_test(a, b[::-1], [0, 1, 2, 3], [3, 2, 1, 0]).one_sided_p(True) == \
+        pytest.approx(paired.one_sided_p(True))
+    welch = V.difference_test(a, b, [0, 1, 2, 3], [0, 1, 2, 4])
+    assert welch.kind == "welch"
+    assert welch.one_sided_p(False) == pytest.approx(
+        scipy_stats.ttest_ind(a, b, equal_var=False, alternative="less").pvalue)
+    for judgement in V.judge_claims([paired, welch], [0.1, 0.1], 0.05):
+        assert (judgement.ci_low > 0) == (judgement.p_holm_greater < 0.05)
+        assert (judgement.ci_high < 0) == (judgement.p_holm_less < 0.05)
+
+
+def test_power_against_the_textbook_value() -> None:
+    # Paired t, d = 1, one-sided α = 0.05, 80 % power: 8 pairs (Cohen's tables).
+    assert V.seeds_needed(1.0, 1.0, 0.05) == 8
+    assert V.seeds_needed(0.5, 1.0, 0.05) > V.seeds_needed(1.0, 1.0, 0.05)
+    detectable = V.minimum_detectable_effect(1.0, 8, 0.05)
+    assert 0.9 < detectable < 1.0  # 8 seeds reach 80 % a little below d = 1
+    assert math.isnan(V.seeds_needed(math.nan, 1.0, 0.05)) and math.isnan(V.minimum_detectable_effect(1.0, 1, 0.05))
+
+
+def test_comparisons_are_paired_and_holm_corrected_per_claim_group() -> None:
     scores = _synthetic()
     comparisons = S.compare_to_reference(scores, FAST)
     assert list(comparisons.columns) == list(S.COMPARISON_COLUMNS)
     assert len(comparisons) == 5 * 4 * 2 and set(comparisons["method"]) == {"catal"}
-
-    def cell(method: str, family: str, setting: str) -> np.ndarray:
-        return scores.query("method == @method and family == @family and setting == @setting")["score"].to_numpy()
-
+    assert set(comparisons["test"]) == {"paired"}
+    assert set(comparisons["group"]) == {"Table 1", "Table 2"}
+    for _, group in comparisons.groupby(["group", "family", "setting"]):
+        greater = [V.difference_test(*_pair(scores, r.family, r.setting, r.other)).one_sided_p(True)
+                   for r in group.itertuples(index=False)]
+        assert group["p_holm_greater"].to_numpy() == pytest.approx(V.holm_correction(greater))
+    # A 2-sd advantage with 5 seeds is held somewhere; every verdict follows from its own interval.
+    assert V.HELD in set(comparisons["verdict"])
     for row in comparisons.itertuples(index=False):
-        a, b = cell("catal", row.family, row.setting), cell(row.other, row.family, row.setting)
-        welch = scipy_stats.ttest_ind(a, b, equal_var=False)
-        mwu = scipy_stats.mannwhitneyu(a, b, alternative="two-sided")
-        assert (row.welch_t, row.welch_p, row.welch_df) == pytest.approx((welch.statistic, welch.pvalue, welch.df))
-        assert (row.mwu_u, row.mwu_p) == pytest.approx((mwu.statistic, mwu.pvalue))
-        assert row.prob_superiority == pytest.approx(mwu.statistic / 25)
-        assert row.difference == pytest.approx(a.mean() - b.mean())
-        assert row.ci_low < row.difference < row.ci_high
-    for _, group in comparisons.groupby(["family", "setting"]):
-        assert group["welch_p_holm"].to_numpy() == pytest.approx(S.holm_correction(group["welch_p"]))
-        assert group["mwu_p_holm"].to_numpy() == pytest.approx(S.holm_correction(group["mwu_p"]))
-    # Correcting over everything at once is stricter.
-    everything = S.compare_to_reference(scores, S.StatisticsConfig(bootstrap_reps=200, holm_by=()))
-    assert everything["welch_p_holm"].to_numpy() == pytest.approx(S.holm_correction(everything["welch_p"]))
-    assert (everything["welch_p_holm"].to_numpy() >= comparisons["welch_p_holm"].to_numpy()).all()
-    # A 2-sd advantage with 5 seeds is held somewhere, and the verdicts follow the stated rule.
-    assert S.HELD in set(comparisons["verdict"])
-    for row in comparisons.itertuples(index=False):
-        assert row.verdict == S.claim_verdict(row.difference, row.ci_low, row.ci_high, row.welch_p_holm, 5, 5)
+        assert row.verdict == V.verdict_from(row.difference, row.ci_low, row.ci_high, row.margin)
+
+
+def _pair(scores: pd.DataFrame, family: str, setting: str, other: str) -> tuple[np.ndarray, ...]:
+    def cell(method: str) -> pd.DataFrame:
+        rows = (scores["method"] == method) & (scores["family"] == family) & (scores["setting"] == setting)
+        return scores[rows].sort_values("seed")
+    a, b = cell("catal"), cell(other)
+    return a["score"].to_numpy(), b["score"].to_numpy(), a["seed"].tolist(), b["seed"].tolist()
 
 
 def test_one_seed_is_inconclusive_not_a_crash() -> None:
     scores = _synthetic(n_seeds=1)
     result = S.compute_statistics(scores, FAST)
     comparisons = result.comparisons
-    assert set(comparisons["verdict"]) == {S.INCONCLUSIVE_SMALL_N}
-    for column in ("welch_p", "welch_p_holm", "mwu_p", "mwu_p_holm", "ci_low", "ci_high", "cohens_d", "hedges_g"):
+    assert set(comparisons["verdict"]) == {V.INCONCLUSIVE}
+    for column in ("p_holm", "ci_low", "ci_high", "cohens_d", "hedges_g", "min_detectable"):
         assert comparisons[column].isna().all(), column
     assert comparisons["prob_superiority"].isin([0.0, 0.5, 1.0]).all()  # still descriptive
     assert result.seeds["std"].isna().all() and result.seeds["ci_low"].isna().all()
     assert result.iqm["iqm"].notna().all() and result.iqm["ci_low"].isna().all()
     assert result.improvement["probability"].notna().all() and result.improvement["ci_low"].isna().all()
-    assert "inconclusive (n<2)" in S.statistics_markdown(result)
 
 
 def test_mixed_seed_counts_only_skip_what_cannot_be_tested() -> None:
     cells = {("catal", "hopper-params", "id"): [5.0, 6.0, 7.0], ("pearl", "hopper-params", "id"): [1.0],
-             ("focal", "hopper-params", "id"): [1.0, 2.0, 3.0]}
+             ("focal", "hopper-params", "id"): [1.0, 2.5, 3.0]}
     comparisons = S.compare_to_reference(_frame(cells), FAST).set_index("other")
-    assert comparisons.loc["pearl", "verdict"] == S.INCONCLUSIVE_SMALL_N
+    assert comparisons.loc["pearl", "verdict"] == V.INCONCLUSIVE
     # focal's p is corrected as the only hypothesis of the cell (pearl's NaN is not counted).
-    assert comparisons.loc["focal", "welch_p_holm"] == pytest.approx(comparisons.loc["focal", "welch_p"])
+    test = V.difference_test([5.0, 6.0, 7.0], [1.0, 2.5, 3.0], [0, 1, 2], [0, 1, 2])
+    assert comparisons.loc["focal", "p_holm"] == pytest.approx(test.one_sided_p(True))
 
 
 def test_iqm_and_improvement_against_direct_computation() -> None:
     scores = _synthetic()
     result = S.compute_statistics(scores, FAST)
     normalised = S.normalise_scores(scores, FAST.normalisation)
+    assert set(result.iqm["setting"]) == {"id", "ood", S.OVERALL}
     for row in result.iqm.itertuples(index=False):
-        runs = normalised.query("method == @row.method and setting == @row.setting")["normalised"].to_numpy()
+        pooled = normalised["setting"] == row.setting if row.setting != S.OVERALL else normalised["setting"].notna()
+        runs = normalised.loc[pooled & (normalised["method"] == row.method), "normalised"].to_numpy()
         assert row.iqm == pytest.approx(scipy_stats.trim_mean(runs, 0.25))
-        assert (row.n_families, row.n_runs) == (4, 20)
+        strata = 4 if row.setting != S.OVERALL else 8  # families, or families x settings
+        assert (row.n_families, row.n_runs) == (strata, 5 * strata)
         assert row.ci_low <= row.iqm <= row.ci_high
-    for row in result.improvement.itertuples(index=False):
+    for row in result.improvement[result.improvement["setting"] != S.OVERALL].itertuples(index=False):
         terms = []
         for family in scores["family"].unique():
-            x = scores.query("method == 'catal' and family == @family and setting == @row.setting")["score"]
-            y = scores.query("method == @row.other and family == @family and setting == @row.setting")["score"]
+            cell = (scores["family"] == family) & (scores["setting"] == row.setting)
+            x = scores.loc[cell & (scores["method"] == "catal"), "score"]
+            y = scores.loc[cell & (scores["method"] == row.other), "score"]
             terms.append(scipy_stats.mannwhitneyu(x, y).statistic / (len(x) * len(y)))
         assert row.probability == pytest.approx(np.mean(terms))
         assert row.ci_low <= row.probability <= row.ci_high
@@ -286,9 +316,9 @@ def test_csv_format_is_fixed_and_reads_back() -> None:
     text = S.frame_csv(result.comparisons)
     assert "\r" not in text and text.endswith("\n")
     first_row = text.splitlines()[1].split(",")
-    assert first_row[:4] == ["halfcheetah-vel", "id", "catal", "pearl"] and "nan" in first_row
+    assert first_row[:5] == ["halfcheetah-vel", "id", "catal", "pearl", "paper"] and "nan" in first_row
     back = pd.read_csv(pd.io.common.StringIO(text))
-    assert back["welch_p"].isna().all() and back["verdict"].eq(S.INCONCLUSIVE_SMALL_N).all()
+    assert back["p_holm"].isna().all() and back["verdict"].eq(V.INCONCLUSIVE).all()
 
 
 def test_runs_all_worse_than_the_random_policy_still_normalise():
@@ -299,3 +329,92 @@ def test_runs_all_worse_than_the_random_policy_still_normalise():
                            "seed": [0, 0], "score": [2.0, 1.0]})
     frame = normalise_scores(scores, Normalisation(low={"hopper-params": 5.0}))
     assert dict(zip(frame["method"], frame["normalised"], strict=True)) == {"catal": -1.0, "focal": -4.0 / 3.0}
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# The claim set and the false-verdict rates
+
+
+def _paper_grid(rng: np.random.Generator, n_seeds: int = 3, shift: float = 0.0) -> pd.DataFrame:
+    """The paper's grid and more: all nine methods, a plug-in, the four families and dm_control, the three
+    settings and Fig. 3's probe sets; every method identical (plus ``shift`` for CATAL) up to a seed effect
+    shared by all methods (what pairing by seed removes) and independent run noise."""
+    families = ("halfcheetah-vel", "ant-dir", "hopper-params", "walker-params", "cheetah-run-params")
+    settings = ("recombination", "id", "ood", *C.FIG3_SETS)
+    methods = (*C.BASELINES, "catal", *C.ABLATIONS, "plug-in")
+    rows = []
+    for family in families:
+        for setting in settings:
+            if setting in C.FIG3_SETS and family != C.FIG3_FAMILY:
+                continue
+            seed_effect = rng.normal(0.0, 1.0, size=n_seeds)
+            for method in methods:
+                noise = rng.normal(0.0, 1.0, size=n_seeds)
+                for seed in range(n_seeds):
+                    rows.append({"method": method, "family": family, "setting": setting, "seed": seed,
+                                 "score": seed_effect[seed] + noise[seed] + (shift if method == "catal" else 0.0)})
+    return pd.DataFrame(rows)
+
+
+def _margins_near_zero(scores: pd.DataFrame) -> dict[tuple[str, str], float]:
+    # The random policy's score at the cell's best mean: a margin of ~0, so "contradicted" is tested as
+    # strictly as the one-sided test allows.
+    best = scores.groupby(["family", "setting"])["score"].max()
+    return {key: float(value) for key, value in best.items()}
+
+
+def test_claims_csv_holds_exactly_the_papers_claims() -> None:
+    scores = _paper_grid(np.random.default_rng(0))
+    result = S.compute_statistics(scores, S.StatisticsConfig(bootstrap_reps=100))
+    claims = S.claims_table(result.comparisons)
+    assert list(claims.columns) == list(S.CLAIMS_COLUMNS)
+    paper = claims[claims["source"] == C.PAPER]
+    keys = sorted(zip(paper["family"], paper["setting"], paper["method"]))
+    assert keys == sorted(C.paper_claim_keys(sorted(set(scores["family"]))))
+    assert len(keys) == 4 * (8 + 8 + 4) + 3
+    beyond = claims[claims["source"] == C.BEYOND]
+    assert set(beyond["family"]) >= {"cheetah-run-params"} and "plug-in" in set(beyond["method"])
+    assert set(claims["verdict"]) <= set(V.VERDICTS)
+
+
+def test_reference_policies_are_bounds_not_claims() -> None:
+    scores = _paper_grid(np.random.default_rng(1))
+    bounds = scores[scores["method"] == "catal"].assign(method=C.TASK_BLIND, score=lambda f: f["score"] - 10.0)
+    oracle = bounds.assign(method=C.ORACLE, score=lambda f: f["score"] + 30.0)
+    frame = pd.concat([scores, bounds, oracle], ignore_index=True)
+    config = S.StatisticsConfig(bootstrap_reps=100, normalisation=S.Normalisation(kind="reference-policies"))
+    result = S.compute_statistics(frame, config)
+    assert not set(result.comparisons["other"]) & set(C.REFERENCE_POLICIES)
+    assert set(result.margins["basis"]) == {S.MARGIN_BASIS_REFERENCE}
+    assert result.margins["margin"].to_numpy() == pytest.approx(0.05 * 30.0)
+    normalised = result.normalised_runs.groupby("method")["normalised"].mean()
+    assert normalised[C.TASK_BLIND] == pytest.approx(0.0) and normalised[C.ORACLE] == pytest.approx(1.0)
+
+
+def false_verdict_rates(n_simulations: int, alpha: float = 0.05, seed: int = 0) -> dict[str, float]:
+    """Identical methods through `compare_to_reference`: the fraction of families of paper claims (one claim
+    group on one family and setting) with at least one "held", and with at least one "contradicted"."""
+    rng = np.random.default_rng(seed)
+    held = contradicted = families = 0
+    for _ in range(n_simulations):
+        scores = _paper_grid(rng)
+        config = S.StatisticsConfig(bootstrap_reps=1, alpha=alpha, random_policy=_margins_near_zero(scores))
+        comparisons = S.compare_to_reference(scores, config)
+        paper = comparisons[comparisons["source"] == C.PAPER]
+        for _, group in paper.groupby(["group", "family", "setting"]):
+            families += 1
+            held += int((group["verdict"] == V.HELD).any())
+            contradicted += int((group["verdict"] == V.CONTRADICTED).any())
+    return {"held": held / families, "contradicted": contradicted / families, "families": families}
+
+
+def test_identical_methods_are_falsely_held_or_contradicted_at_most_alpha_per_family() -> None:
+    rates = false_verdict_rates(40)
+    assert rates["families"] == 40 * 23
+    # Holm's bound is α per family; the simulated rate carries Monte-Carlo error (2 binomial SEs, about 0.014).
+    tolerance = 2 * math.sqrt(0.05 * 0.95 / rates["families"])
+    assert rates["held"] <= 0.05 + tolerance and rates["contradicted"] <= 0.05 + tolerance
+    # Not vacuous: a real advantage is found by the same code.
+    scores = _paper_grid(np.random.default_rng(5), n_seeds=5, shift=4.0)
+    comparisons = S.compare_to_reference(scores, S.StatisticsConfig(bootstrap_reps=1))
+    assert (comparisons["verdict"] == V.HELD).mean() > 0.5

@@ -424,7 +424,7 @@ def _judge_groups(frame: pd.DataFrame, tests: Sequence[DifferenceTest], keys: Se
                   margins: Sequence[float], alpha: float) -> list[Judgement]:
     """`judge_claims` on every family of hypotheses (rows sharing ``keys``); judgements in ``frame``'s order."""
     judgements: list[Judgement | None] = [None] * len(frame)
-    for index in frame.groupby(list(keys), sort=False).groups.values() if len(frame) else []:
+    for index in frame.groupby(list(keys) if len(keys) > 1 else keys[0], sort=False).groups.values() if len(frame) else []:
         positions = [frame.index.get_loc(i) for i in index]
         decided = judge_claims([tests[i] for i in positions], [margins[i] for i in positions], alpha)
         for i, judgement in zip(positions, decided, strict=True):
