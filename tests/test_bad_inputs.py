@@ -200,8 +200,9 @@ def test_an_os_error_is_one_line_naming_the_path(tmp_path, monkeypatch, capsys):
 @pytest.fixture(scope="module")
 def collected_hopper(tmp_path_factory) -> Path:
     """A root with ``tasks/hopper-params.csv`` and its tiny collected store ``datasets/hopper-params``."""
-    from benchmark.tasks.manifest import write_manifest
     from tiny_data import tiny_hopper_family
+
+    from benchmark.tasks.manifest import write_manifest
 
     root = tmp_path_factory.mktemp("collected")
     tasks = tiny_hopper_family(root / "datasets" / "hopper-params")

@@ -277,18 +277,31 @@ def _random_policy_scores(name: str, families, task_sets: Sequence[str] = TEST_S
 
 
 def cmd_statistics(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from benchmark.analysis.claims import FIG3_SETS, REFERENCE_POLICIES
     from benchmark.analysis.statistics import (
         Normalisation,
         StatisticsConfig,
         compute_statistics,
         write_statistics,
     )
+    from benchmark.analysis.tables import run_scores
 
     params, name, profile = _profile(args)
-    config = StatisticsConfig(seed=profile.seed,
-                              normalisation=Normalisation(low=_random_policy_scores(name, params.families)))
-    result = compute_statistics(_run_scores(name), config)
-    for path in write_statistics(result, Path(f"results/{name}/statistics")):
+    path = Path(f"results/{name}/scores.csv")
+    episodes = _episode_scores(name)
+    # The test settings, plus Fig. 3's probe sets: its claims are return comparisons like the tables'.
+    scores = run_scores(episodes[episodes["setting"].isin((*TEST_SETS, *FIG3_SETS))], source=str(path))
+    settings = sorted(set(scores["setting"]))
+    random_policy = {(family, setting): value for setting in settings
+                     for family, value in _random_policy_scores(name, params.families, [setting]).items()
+                     if not pd.isna(value)}
+    with_references = set(REFERENCE_POLICIES) <= set(scores["method"])
+    normalisation = (Normalisation(kind="reference-policies") if with_references
+                     else Normalisation(low=_random_policy_scores(name, params.families)))
+    config = StatisticsConfig(seed=profile.seed, normalisation=normalisation, random_policy=random_policy)
+    for path in write_statistics(compute_statistics(scores, config), Path(f"results/{name}/statistics")):
         print(path)
     return 0
 
@@ -330,6 +343,10 @@ def cmd_figure(args: argparse.Namespace) -> int:
     elif args.name == "fig5":
         curves = pd.read_csv(f"results/{name}/curves.csv").rename(columns={"setting": "set"})
         paths = figures.figure5(curves, out)
+    elif args.name == "aggregate":
+        statistics = Path(f"results/{name}/statistics")
+        paths = figures.figure_aggregate(pd.read_csv(statistics / "stats_iqm.csv"),
+                                         pd.read_csv(statistics / "stats_normalised_runs.csv"), out)
     else:
         paths = figures.figure6(_run_codes(params, name, profile), out)
     for path in paths:
@@ -343,16 +360,16 @@ def cmd_disentanglement(args: argparse.Namespace) -> int:
         disentanglement_scores,
         write_disentanglement,
     )
-    from benchmark.analysis.figure_claims import claims_table, figure_claims
-    from benchmark.common.io import csv_text
+    from benchmark.analysis.figure_claims import figure_claims, judge_figure_claims
+    from benchmark.analysis.statistics import frame_csv
 
     params, name, profile = _profile(args)
     codes = _run_codes(params, name, profile)
     root = Path(f"results/{name}")
     write_disentanglement(disentanglement_scores(codes, DisentanglementConfig(seed=profile.seed)),
                           root / "disentanglement.csv")
-    claims = claims_table(figure_claims(codes, _episode_scores(name), params.families), profile.seed)
-    atomic_write_text(root / "figure_claims.csv", csv_text(list(claims.columns), claims.itertuples(index=False)))
+    claims = judge_figure_claims(figure_claims(codes, params.families))
+    atomic_write_text(root / "figure_claims.csv", frame_csv(claims))
     print(root / "disentanglement.csv")
     print(root / "figure_claims.csv")
     return 0
@@ -361,14 +378,24 @@ def cmd_disentanglement(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from benchmark.analysis.report import learning_signal_frame, offline_data_returns, report_markdown
+    from benchmark.analysis.report import (
+        StatisticsOutputs,
+        learning_signal_frame,
+        offline_data_returns,
+        report_markdown,
+    )
     from benchmark.analysis.tables import SCORE_RULE
     from benchmark.common.provenance import library_versions
 
     params, name, profile = _profile(args)
     root = Path(f"results/{name}")
     tables = {spec: (root / "tables" / f"{spec}.md").read_text(encoding="utf-8") for spec in ("table1", "table2")}
-    comparisons = pd.read_csv(root / "statistics" / "stats_comparisons.csv")
+    def read(file: str) -> pd.DataFrame:
+        return pd.read_csv(root / "statistics" / file, keep_default_na=False, na_values=["nan"])
+
+    statistics = StatisticsOutputs(claims=read("claims.csv"), aggregate=read("stats_aggregate.csv"),
+                                   improvement=read("stats_improvement.csv"), iqm=read("stats_iqm.csv"),
+                                   seeds=read("stats_seeds.csv"))
     disentanglement = pd.read_csv(root / "disentanglement.csv", keep_default_na=False, na_values=["nan"])
     figure_claims = pd.read_csv(root / "figure_claims.csv", keep_default_na=False, na_values=["nan"])
     versions = pd.read_csv(root / "scores.csv", nrows=1).filter(like="_version").iloc[0]
@@ -376,7 +403,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     signal = learning_signal_frame(_run_scores(name), _random_policy_scores(name, params.families, [TRAIN_SET]),
                                    offline_data_returns(root, params.families),
                                    _random_policy_scores(name, params.families), params.families)
-    text = report_markdown(name, profile, params.families, params.methods, tables, comparisons, versions,
+    text = report_markdown(name, profile, params.families, params.methods, tables, statistics, versions,
                            SCORE_RULE, disentanglement, figure_claims, signal)
     atomic_write_text(root / "REPORT.md", text)
     print(root / "REPORT.md")
@@ -520,7 +547,7 @@ def build_parser() -> argparse.ArgumentParser:
         "figure", help="draw one of the paper's figures into paper_figures/<profile>/ (PNG and PDF)",
         description="Draw Fig. 2 (task-code embeddings), 3 (returns vs number of varying factors), 4 (the "
                     "framework, from the code), 5 (recombination learning curves) or 6 (t-SNE by mass)."))
-    sub.add_argument("name", choices=("fig2", "fig3", "fig4", "fig5", "fig6"), help="which figure")
+    sub.add_argument("name", choices=("fig2", "fig3", "fig4", "fig5", "fig6", "aggregate"), help="which figure")
     sub.set_defaults(run=cmd_figure)
 
     sub = commands.add_parser("use-profile", help="select the profile that dvc repro runs",
