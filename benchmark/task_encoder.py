@@ -186,6 +186,10 @@ class TaskEncoder(nn.Module, abc.ABC):
 
     representation_phase: Phase = Phase.ENCODER
     """When the representation objective is trained (PEARL: `Phase.META_TRAINING`)."""
+    meta_batch_with_replacement: bool = True
+    """Whether the tasks of a meta-batch the method's losses see are drawn with replacement (repeats possible:
+    FOCAL's same-task pairs, CORRO's protocol) or are distinct (CSRO's ``mb_replace=False``; CATAL's pairs of
+    distinct tasks)."""
 
     def __init__(self, config: Any, obs_dim: int, action_dim: int) -> None:
         super().__init__()

@@ -17,6 +17,7 @@ The ablations of Table 2 are this class with switches off (`CATALConfig.independ
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import torch
 from torch import Tensor
@@ -85,6 +86,19 @@ class CATALConfig:
     """Initial c."""
     indicator_monotone: bool = True
     """Keep b, c >= 0 (part of the guard; `catal.intervention`)."""
+    indicator_delta: Literal["task", "transition"] = "task"
+    """Where delta (Eq. 5) is taken. ``task``: between the two rows' task-level latent means (the mean of
+    mu(x, y) over each row's transitions), the paper's "dimension-wise difference between two tasks";
+    ``transition``: between the two paired transitions' means (the suite's first reading, under which
+    per-transition noise swamps the task signal)."""
+    indicator_scale: Literal["within_task", "none"] = "within_task"
+    """How delta is normalised before Eq. 6. ``within_task``: divided per dimension by the batch's pooled
+    within-task std of mu (a detached batch statistic), so Î reacts to a difference measured in units of the
+    dimension's own per-transition noise whatever the latent's scale; ``none``: raw delta."""
+    indicator_gradient: bool = True
+    """Let delta carry the encoder's gradient. With it the encoder learns where raising Î pays (lower
+    consistency cost, the decoder seeing z1 itself); the Bernoulli prior prices every raised Î, and raising a
+    normalised delta needs a dimension that differs between tasks more than within one."""
     lambda_kl: float = 0.0
     """Weight of KL(q(z|x,y) || N(0, I)). Not in Eq. 10, so 0 (off) by default; available because nothing else
     fixes the latent scale and the consistency loss can be lowered by shrinking it (the theorem's
@@ -135,19 +149,34 @@ class LatentSplit:
         return torch.cat([zeros, local_indicator, ones], dim=-1)
 
 
-def pair_partners(values: Tensor, row_permutation: Tensor) -> Tensor:
-    """The partner of every transition ``[T, N, ...]``: row ``row_permutation[t]``, transition ``(n - 1) mod N``.
+def pair_partners(values: Tensor, partner_rows: Tensor) -> Tensor:
+    """The partner of every transition ``[T, N, ...]``: row ``partner_rows[t]``, transition ``(n - 1) mod N``.
 
-    The paper pairs "two transitions (x1, y1), (x2, y2) sampled from the dataset" from tasks that may differ.
-    A random permutation of the meta-batch's rows gives mostly cross-task pairs and, where a row maps to
-    itself or the task repeats, a same-task pair; shifting the transition index keeps such a pair from being
-    a transition paired with itself.
+    The paper pairs "two transitions (x1, y1), (x2, y2) sampled from the dataset"; shifting the transition
+    index keeps a row paired with itself (possible only with one row) from pairing a transition with itself.
     """
-    return values[row_permutation].roll(shifts=1, dims=1)
+    return values[partner_rows].roll(shifts=1, dims=1)
+
+
+def distinct_row_partners(n_rows: int, device: torch.device) -> Tensor:
+    """A random derangement of the meta-batch's rows: row ``order[k]`` is paired with ``order[k + 1]`` (cyclic),
+    so no row is paired with itself (with a single row it must be). With CATAL's meta-batches of distinct
+    tasks (`CATAL.meta_batch_with_replacement`) every pair is then a pair of distinct tasks, the pairs the
+    consistency constraint and the indicator are about (docs/protocol.md)."""
+    order = noise.randperm(n_rows, device=device)
+    return order.roll(-1)[order.argsort()]
+
+
+def within_task_scale(means: Tensor, floor: float = 1e-4) -> Tensor:
+    """Per dimension, the pooled within-row std of per-transition means ``[T, N, L] -> [L]``, detached: the
+    latent scale that normalises delta (`CATALConfig.indicator_scale`)."""
+    return means.detach().var(dim=1).mean(dim=0).sqrt().clamp_min(floor)
 
 
 class CATAL(TaskEncoder):
     """CATAL's encoder, decoder and soft intervention indicator behind the `TaskEncoder` interface."""
+
+    meta_batch_with_replacement = False
 
     def __init__(self, config: CATALConfig, obs_dim: int, action_dim: int) -> None:
         super().__init__(config, obs_dim, action_dim)
@@ -165,6 +194,19 @@ class CATAL(TaskEncoder):
         """Î enters the loss only through consistency or remapping (not in CATAL-ICR)."""
         return (self.config.consistency or self.config.remapping) and self.split.local_dim > 0
 
+    @property
+    def indicated_dims(self) -> slice:
+        """The dimensions Î gates: z_l."""
+        return self.split.local
+
+    @property
+    def filters_shared(self) -> bool:
+        """Whether representation filtering drops z_s: only when a term makes z_s shared between tasks.
+        Consistency with Î = 0 pulls z_s together across every pair, and remapping hands the decoder the
+        pair's mean of z_s, so z_s can carry no task-specific information the decoder uses. In CATAL-ICR
+        neither acts, z_s is three more unconstrained dimensions, and the policy sees all of z."""
+        return self.config.consistency or self.config.remapping
+
     def encode(self, context: TransitionBatch, sample: bool = False) -> TaskCode:
         """Per-transition q(z | x, y); z = mean of the per-transition means (DESIGN.md; the paper does not say
         how transitions are aggregated). z is deterministic, ``sample`` is ignored. ``z_std`` is the std of
@@ -174,18 +216,35 @@ class CATAL(TaskEncoder):
         return TaskCode(mean=mean, std=std, z=mean_aggregate(mean), z_std=z_std)
 
     def policy_input(self, z: Tensor) -> Tensor:
-        """Representation filtering: (z_l, z_g), z_s dropped."""
-        return z[..., self.split.shared_dim:]
+        """Representation filtering: (z_l, z_g), z_s dropped (all of z where nothing makes z_s shared)."""
+        return z[..., self.split.shared_dim:] if self.filters_shared else z
 
     @property
     def policy_input_dim(self) -> int:
-        return self.split.local_dim + self.split.global_dim
+        return self.latent_dim - (self.split.shared_dim if self.filters_shared else 0)
 
-    def soft_indicator(self, mean1: Tensor, mean2: Tensor) -> Tensor:
-        """Î on z_l for pairs with latent means ``mean1``, ``mean2`` (Eq. 5-6), delta detached (see
-        `catal.intervention`)."""
-        delta = (mean1 - mean2)[..., self.split.local].detach()
+    def soft_indicator(self, means: Tensor, partner_rows: Tensor) -> Tensor:
+        """Î on z_l (Eq. 5-6) for every row's pairs with row ``partner_rows[t]``, from per-transition means
+        ``[T, N, L]``: ``[T, 1, |z_l|]`` (one Î per pair of tasks) with ``indicator_delta="task"``,
+        ``[T, N, |z_l|]`` (per pair of transitions) with ``"transition"``."""
+        c = self.config
+        local = means[..., self.split.local]
+        if not c.indicator_gradient:
+            local = local.detach()
+        if c.indicator_delta == "task":
+            row_means = local.mean(dim=1, keepdim=True)
+            delta = row_means - row_means[partner_rows]
+        else:
+            delta = local - pair_partners(local, partner_rows)
+        if c.indicator_scale == "within_task":
+            delta = delta / within_task_scale(local)
         return self.indicator(delta)
+
+    def pair_indicator(self, context: TransitionBatch, partner_rows: Tensor) -> Tensor:
+        """Î ``[T, |z_l|]`` of every row of ``context`` paired with row ``partner_rows[t]`` (per-transition
+        values averaged under ``indicator_delta="transition"``): how the testbed scores the indicator."""
+        mean, _ = self.encoder(context.transitions())
+        return self.soft_indicator(mean, partner_rows).mean(dim=1)
 
     @property
     def loss_weights(self) -> dict[str, float]:
@@ -203,7 +262,7 @@ class CATAL(TaskEncoder):
 
     def representation_loss(self, batch: TransitionBatch) -> dict[str, Tensor]:
         """``indep`` (Eq. 3), ``cons`` (Eq. 7), ``recon`` (Eq. 9), ``indicator_prior`` (the guard), ``kl``
-        (optional); a switched-off term is absent."""
+        (the prior p(z)); a switched-off term is absent."""
         c = self.config
         mean, std = self.encoder(batch.transitions())
         z1 = reparameterised_sample(mean, std)  # Eq. 2-4 act on latent *samples*
@@ -211,10 +270,10 @@ class CATAL(TaskEncoder):
         if c.independence:
             losses["indep"] = independence_loss(z1.reshape(-1, self.latent_dim), c.hsic_max_samples)
 
-        permutation = noise.randperm(batch.n_tasks, device=z1.device)
-        z2, mean2 = pair_partners(z1, permutation), pair_partners(mean, permutation)
+        partners = distinct_row_partners(batch.n_tasks, z1.device)
+        z2 = pair_partners(z1, partners)
         if self.uses_indicator:
-            local_indicator = self.soft_indicator(mean, mean2)
+            local_indicator = self.soft_indicator(mean, partners)
             indicator = self.split.full_indicator(local_indicator)
             losses["indicator_prior"] = indicator_prior_loss(local_indicator, c.indicator_prior)
         else:
