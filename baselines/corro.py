@@ -67,6 +67,21 @@ class CORROConfig:
     """E1's Adam step size (and E2's, when the critic trains it). CORRO: encoder_lr 3e-4."""
 
 
+REFERENCE_BY_FAMILY: dict[str, dict[str, object]] = {
+    "halfcheetah-vel": {"latent_dim": 5, "hidden_sizes": (64, 64), "generator_hidden_sizes": (64,),
+                        "generator_latent_dim": 5},
+    "ant-dir": {"latent_dim": 5, "hidden_sizes": (64, 64), "generator_hidden_sizes": (128,),
+                "generator_latent_dim": 64},
+    "hopper-params": {"latent_dim": 40, "hidden_sizes": (128, 128), "generator_hidden_sizes": (128,),
+                      "generator_latent_dim": 64},
+    "walker-params": {"latent_dim": 32, "hidden_sizes": (128, 128), "generator_hidden_sizes": (128,),
+                      "generator_latent_dim": 64},
+}
+"""CORRO's settings per environment (``offline_rl_config/args_*.py``, ``relabel_model_config/*``;
+implementations.md section 2): task_embedding_size, 2 x aggregator_hidden_size, and the CVAE's width and
+latent size. A family without an entry (the dm_control cheetah) keeps `CORROConfig`'s defaults (cheetah's)."""
+
+
 def info_nce_loss(query: Tensor, key: Tensor, negatives: Tensor, temperature: float) -> Tensor:
     """InfoNCE with the positive at index 0, for ``query [Q, L]``, ``key [Q, L]``, ``negatives [Q, K, L]``:
 

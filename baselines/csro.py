@@ -38,6 +38,17 @@ class CSROConfig(FOCALConfig):
     """q_psi's Adam step size. CSRO: context_lr 3e-4 for both optimisers."""
 
 
+REFERENCE_BY_FAMILY: dict[str, dict[str, object]] = {
+    "halfcheetah-vel": {"club_loss_weight": 10.0, "latent_dim": 20},
+    "ant-dir": {"club_loss_weight": 50.0, "latent_dim": 20},
+    "hopper-params": {"club_loss_weight": 25.0, "latent_dim": 20},
+    "walker-params": {"club_loss_weight": 25.0, "latent_dim": 40},
+}
+"""CSRO's settings per environment (``MoreanP/CSRO`` configs; implementations.md section 3): club_loss_weight
+10 for cheetah-vel, 50 for its Ant task (ant-goal), 25 for hopper and walker; latent_size 20, walker 40. A
+family without an entry (the dm_control cheetah) keeps `CSROConfig`'s defaults."""
+
+
 def club_model_loss(z: Tensor, mean: Tensor, variance: Tensor) -> Tensor:
     """q_psi's loss (up to a constant, its Gaussian NLL): mean[(z - mu)^2 / (2 sigma^2) + log sigma], with z
     detached by the caller (CSRO ``club_model_loss``)."""
@@ -62,7 +73,12 @@ def club_upper_bound(z: Tensor, mean: Tensor, variance: Tensor) -> Tensor:
 
 
 class CSRO(FOCAL):
-    """FOCAL's encoder with the CLUB regulariser and its variational network."""
+    """FOCAL's encoder with the CLUB regulariser and its variational network.
+
+    Meta-batches of distinct tasks (CSRO's ``mb_replace=False``): with repeats FOCAL's attractive term would
+    switch on, which CSRO's reference leaves off."""
+
+    meta_batch_with_replacement = False
 
     def __init__(self, config: CSROConfig, obs_dim: int, action_dim: int) -> None:
         super().__init__(config, obs_dim, action_dim)

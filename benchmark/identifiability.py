@@ -44,6 +44,7 @@ Scores (`evaluate_encoder`, one `IdentifiabilityScores` per method and seed):
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import itertools
 import math
 import sys
@@ -211,9 +212,13 @@ class TestbedTraining:
 
     __test__ = False  # not a pytest class
 
-    steps: int = 1500
+    steps: int = 2000
     """Optimiser steps of each `Phase.ENCODER` objective (a `Phase.GENERATOR` objective runs its own count,
     capped at this)."""
+    hidden_sizes: tuple[int, ...] = (64, 64)
+    """Widths of every MLP of every method (each config field named ``*hidden_sizes``): the testbed's states
+    have 3 dimensions, and the methods' 3 x 200 defaults would triple the run time without changing what is
+    measured. The same for every method, so the comparison stays at equal capacity."""
     meta_batch_tasks: int = 16
     context_size: int = 64
     log_every: int = 100
@@ -222,14 +227,22 @@ class TestbedTraining:
     """Held-out contexts per task for the scores."""
 
 
+def config_for_testbed(name: str, training: TestbedTraining) -> Any:
+    """Method ``name``'s registered defaults with every ``*hidden_sizes`` field at ``training.hidden_sizes``."""
+    config = method(name).default_config()
+    sizes = {f.name: training.hidden_sizes for f in dataclasses.fields(config) if f.name.endswith("hidden_sizes")}
+    return dataclasses.replace(config, **sizes)
+
+
 def train_encoder(name: str, testbed: SyntheticTestbed, seed: int, training: TestbedTraining = TestbedTraining(),
                   config: Any = None,
                   on_log: Callable[[int, TaskEncoder], None] | None = None) -> TaskEncoder:
-    """Build method ``name`` (registered defaults, or ``config``) with torch seeded from ``seed`` and train its
+    """Build method ``name`` (`config_for_testbed`, or ``config``) with torch seeded from ``seed`` and train its
     generator and encoder objectives on the testbed's meta-batches; ``on_log(step, encoder)`` every
     ``training.log_every`` encoder steps. Raises ValueError for a method without an encoder-phase objective."""
     torch.manual_seed(seeding.int_seed(seed, "testbed", "init"))
-    encoder = build_encoder(name, testbed.obs_dim, testbed.action_dim, config)
+    encoder = build_encoder(name, testbed.obs_dim, testbed.action_dim,
+                            config_for_testbed(name, training) if config is None else config)
     encoder_objectives = list(encoder.objectives_in(Phase.ENCODER))
     if not any(o.name == "representation" for o in encoder_objectives):
         raise ValueError(f"method '{name}' trains its representation through the critic "

@@ -82,10 +82,16 @@ class MultiTaskData:
         within = (rng.random((len(task_rows), n)) * self.sizes[task_rows, None]).astype(np.int64)
         return self._gather(self.offsets[task_rows, None] + within, task_rows)
 
-    def sample_tasks(self, rng: np.random.Generator, n_tasks: int) -> np.ndarray:
-        """A meta-batch of task rows drawn uniformly *with* replacement (CORRO's and FOCAL's protocol;
-        repeats give FOCAL its same-task pairs)."""
-        return rng.integers(0, self.n_tasks, size=n_tasks)
+    def sample_tasks(self, rng: np.random.Generator, n_tasks: int, with_replacement: bool = True) -> np.ndarray:
+        """A meta-batch of task rows drawn uniformly, *with* replacement (CORRO's and FOCAL's protocol; repeats
+        give FOCAL its same-task pairs) or as distinct tasks (`TaskEncoder.meta_batch_with_replacement`:
+        CSRO, CATAL)."""
+        if with_replacement:
+            return rng.integers(0, self.n_tasks, size=n_tasks)
+        if n_tasks > self.n_tasks:
+            raise ValueError(f"a meta-batch of {n_tasks} distinct tasks needs at least that many tasks; "
+                             f"there are {self.n_tasks}")
+        return rng.choice(self.n_tasks, size=n_tasks, replace=False)
 
     def trajectory(self, task_row: int, which: int) -> TransitionBatch:
         """Trajectory ``which`` of task ``task_row`` as a one-row context ``[1, length, ...]``."""

@@ -13,6 +13,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from baselines import corro, csro
 from baselines.corro import CORRO, CORROConfig
 from baselines.csro import CSRO, CSROConfig
 from baselines.focal import FOCAL, FOCALConfig
@@ -39,10 +40,15 @@ class MethodSpec:
     """Config fields that differ from ``config_class``'s defaults under this name."""
     fixed: tuple[str, ...] = ()
     """Preset fields that define the entry (an ablation's switches); a params file may not change them."""
+    per_family: Mapping[str, Mapping[str, object]] = field(default_factory=dict)
+    """The method's reference settings by family name (CORRO's and CSRO's per-environment sizes and weights):
+    applied over the presets and under a params file's values (`parse_method_config` with ``family``)."""
     description: str = ""
 
-    def default_config(self) -> Any:
-        return self.config_class(**self.presets)
+    def default_config(self, family: str | None = None) -> Any:
+        """The registered config: presets, then the reference settings of ``family`` (if it has any)."""
+        reference = self.per_family.get(family, {}) if family is not None else {}
+        return self.config_class(**{**self.presets, **reference})
 
 
 METHODS: dict[str, MethodSpec] = {}
@@ -53,7 +59,11 @@ def register(spec: MethodSpec, replace: bool = False) -> MethodSpec:
     """Add ``spec`` to `METHODS`; re-registering a name needs ``replace=True``."""
     if spec.name in METHODS and not replace:
         raise ValueError(f"method '{spec.name}' is already registered")
-    unknown = set(spec.presets) - {f.name for f in dataclasses.fields(spec.config_class)}
+    fields = {f.name for f in dataclasses.fields(spec.config_class)}
+    unknown = set(spec.presets) - fields
+    unknown |= {f"{family}.{key}" for family, values in spec.per_family.items() for key in set(values) - fields}
+    if set(spec.fixed) & {key for values in spec.per_family.values() for key in values}:
+        raise ValueError(f"method '{spec.name}': per-family settings may not change its fixed fields")
     if unknown or not set(spec.fixed) <= set(spec.presets):
         raise ValueError(f"method '{spec.name}': presets {sorted(unknown)} are not fields of "
                          f"{spec.config_class.__name__}, or fixed fields are not presets")
@@ -68,9 +78,10 @@ def method(name: str) -> MethodSpec:
 
 
 def parse_method_config(name: str, data: Mapping[str, object] | None = None, where: str = "method",
-                        source: str | None = None) -> Any:
-    """The config of method ``name``: its presets, overridden by ``data`` (a params.yaml mapping), type-checked
-    by `benchmark.config.parse_dataclass`. Errors name the field and what is allowed."""
+                        source: str | None = None, family: str | None = None) -> Any:
+    """The config of method ``name``: its presets and the reference settings of ``family``
+    (`MethodSpec.per_family`), overridden by ``data`` (a params.yaml mapping), type-checked by
+    `benchmark.config.parse_dataclass`. Errors name the field and what is allowed."""
     spec = method(name)
     data = dict(data or {})
     try:
@@ -81,8 +92,10 @@ def parse_method_config(name: str, data: Mapping[str, object] | None = None, whe
         if key in data and getattr(parsed, key) != spec.presets[key]:
             raise ConfigError(f"{where}.{key}", f"is fixed to {spec.presets[key]!r} for '{name}' (that is what "
                               f"the name means); use another method name instead", got=data[key], source=source)
+    reference = spec.per_family.get(family, {}) if family is not None else {}
+    registered = {**spec.presets, **reference}
     try:
-        return dataclasses.replace(parsed, **{k: v for k, v in spec.presets.items() if k not in data})
+        return dataclasses.replace(parsed, **{k: v for k, v in registered.items() if k not in data})
     except ValueError as exc:
         raise ConfigError(where, str(exc), source=source) from None
 
@@ -113,9 +126,10 @@ _BUILTIN = (
     MethodSpec("pearl", "Offline PEARL", PEARLConfig, OfflinePEARL,
                description="product-of-Gaussians posterior, KL to the prior, trained through the critic"),
     MethodSpec("focal", "FOCAL", FOCALConfig, FOCAL, description="distance metric loss on task codes"),
-    MethodSpec("corro", "CORRO", CORROConfig, CORRO,
+    MethodSpec("corro", "CORRO", CORROConfig, CORRO, per_family=corro.REFERENCE_BY_FAMILY,
                description="InfoNCE with generated negatives, attention aggregator trained through the critic"),
-    MethodSpec("csro", "CSRO", CSROConfig, CSRO, description="FOCAL's loss + CLUB bound on I(z; s, a)"),
+    MethodSpec("csro", "CSRO", CSROConfig, CSRO, per_family=csro.REFERENCE_BY_FAMILY,
+               description="FOCAL's loss + CLUB bound on I(z; s, a)"),
 )
 for _spec in _BUILTIN:
     register(_spec)

@@ -236,7 +236,8 @@ class MetaTrainer:
 
     # ---------------------------------------------------------------------------------- inputs and losses
     def _context_batch(self, rng: np.random.Generator) -> Inputs:
-        rows = self.train_data.sample_tasks(rng, self.config.meta_batch_tasks)
+        rows = self.train_data.sample_tasks(rng, self.config.meta_batch_tasks,
+                                            self.encoder.meta_batch_with_replacement)
         return (self.train_data.sample(rng, rows, self.config.context_size).transitions,)
 
     def _behaviour_batch(self, rng: np.random.Generator) -> Inputs:
@@ -246,7 +247,7 @@ class MetaTrainer:
     def _meta_batch(self, rng: np.random.Generator) -> Inputs:
         """A context and an RL batch of the same meta-batch of tasks."""
         c = self.config
-        rows = self.train_data.sample_tasks(rng, c.meta_batch_tasks)
+        rows = self.train_data.sample_tasks(rng, c.meta_batch_tasks, self.encoder.meta_batch_with_replacement)
         context = self.train_data.sample(rng, rows, c.context_size).transitions
         return context, self.train_data.sample(rng, rows, c.batch_per_task)
 

@@ -66,13 +66,18 @@ class CATALConfig:
     """Weight of L_indep. Paper: "non-negative hyperparameters", values NOT FOUND. HSIC with the median-bandwidth
     RBF kernel is small: ~0.08 for two identical dimensions at n = 256, ~5e-4 for independent ones, so 10
     makes full dependence cost ~1, the order of the other terms at initialisation."""
-    lambda_cons: float = 1.0
-    """Weight of L_cons. Values NOT FOUND; 1."""
+    lambda_cons: float = 10.0
+    """Weight of L_cons. Values NOT FOUND. 10, measured on the synthetic identifiability testbed
+    (`benchmark.identifiability`, docs/protocol.md): at 1 the consistency term is too weak against
+    reconstruction to keep unchanged factors out of a dimension (DCI-D 0.72, MIG 0.21 at 1000 steps against
+    0.73 / 0.34 at 10)."""
     lambda_recon: float = 1.0
     """Weight of L_recon. Values NOT FOUND; 1 (the NLL is averaged over output dimensions, so O(1))."""
-    lambda_indicator_prior: float = 0.1
-    """Weight of the guard L_prior (ours). Chosen so that a pair difference of ~1 latent unit on a dimension is
-    enough evidence to raise Î there (logit Î ~ logit rho + gain / weight; `catal.intervention`)."""
+    lambda_indicator_prior: float = 0.3
+    """Weight of the guard L_prior (ours), measured on the synthetic testbed (docs/protocol.md). The mechanism
+    is bistable in it: at 1 (with lambda_cons = 10) Î stays at rho, consistency erases z_l and, with the
+    prior p(z), every dimension collapses; at 0.1 Î sits high (~0.85) on unchanged factors too; 0.3 gave the
+    best indicator AUROC and DCI-D we measured."""
     indicator_prior: float = 0.1
     """rho: prior probability that a factor is intervened on between the two transitions of a pair; Î sits
     near it where there is no evidence of a change (ours)."""
@@ -99,10 +104,12 @@ class CATALConfig:
     """Let delta carry the encoder's gradient. With it the encoder learns where raising Î pays (lower
     consistency cost, the decoder seeing z1 itself); the Bernoulli prior prices every raised Î, and raising a
     normalised delta needs a dimension that differs between tasks more than within one."""
-    lambda_kl: float = 0.0
-    """Weight of KL(q(z|x,y) || N(0, I)). Not in Eq. 10, so 0 (off) by default; available because nothing else
-    fixes the latent scale and the consistency loss can be lowered by shrinking it (the theorem's
-    q(z|x,y) ~ q(y|x,z) p(z) does assume a prior p(z))."""
+    lambda_kl: float = 0.2
+    """Weight of KL(q(z|x,y) || N(0, I)), the prior p(z) the theorem assumes (q(z|x,y) ~ q(y|x,z) p(z)); not in
+    Eq. 10. Without it nothing fixes the latent's scale or prices information, and z_g auto-encodes each
+    transition's (s', r) (within-task spread above the between-task spread). On the synthetic testbed 0.05
+    leaves that, 0.5 halves the latent's task spread, 0.2 makes z_l carry the factors (between / within
+    about 4 on every z_l dimension) and leaves z_g and z_s unused (docs/protocol.md)."""
     hsic_max_samples: int = 256
     """Latent samples per HSIC evaluation (random subset of the batch's T x N). DESIGN.md / measurements.md 4c."""
     learning_rate: float = 3e-4

@@ -184,3 +184,24 @@ def test_pearl_trains_through_the_critic_with_its_kl_in_meta_training() -> None:
     batch = _batch()
     mean_code, sampled = model.encode(batch), model.encode(batch, sample=True)
     assert torch.equal(mean_code.z, model.encode(batch).z) and not torch.equal(mean_code.z, sampled.z)
+
+
+@pytest.mark.parametrize("name, family, expected", [
+    ("corro", "hopper-params", {"latent_dim": 40, "hidden_sizes": (128, 128), "generator_latent_dim": 64}),
+    ("corro", "halfcheetah-vel", {"latent_dim": 5, "hidden_sizes": (64, 64), "generator_latent_dim": 5}),
+    ("csro", "halfcheetah-vel", {"club_loss_weight": 10.0, "latent_dim": 20}),
+    ("csro", "ant-dir", {"club_loss_weight": 50.0}),
+    ("csro", "walker-params", {"club_loss_weight": 25.0, "latent_dim": 40}),
+])
+def test_reference_settings_per_family(name: str, family: str, expected: dict) -> None:
+    from benchmark.methods import parse_method_config
+    config = parse_method_config(name, None, family=family)
+    assert {key: getattr(config, key) for key in expected} == expected
+    assert parse_method_config(name, {"latent_dim": 7}, family=family).latent_dim == 7, "params win"
+    assert parse_method_config(name, None, family="cheetah-run-params") == parse_method_config(name, None)
+
+
+def test_csro_and_catal_draw_distinct_tasks_focal_repeats() -> None:
+    from catal.method import CATAL
+    assert not CSRO.meta_batch_with_replacement and not CATAL.meta_batch_with_replacement
+    assert focal_module.FOCAL.meta_batch_with_replacement

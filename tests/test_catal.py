@@ -13,7 +13,7 @@ from benchmark.task_encoder import TransitionBatch
 from catal.hsic import hsic_matrix, independence_loss, median_bandwidth
 from catal.intervention import SoftInterventionIndicator, bernoulli_kl, indicator_prior_loss
 from catal.losses import consistency_loss, remap
-from catal.method import CATAL, CATALConfig, LatentSplit, pair_partners
+from catal.method import CATAL, CATALConfig, LatentSplit, distinct_row_partners, pair_partners
 
 OBS_DIM, ACTION_DIM = 3, 2
 
@@ -185,15 +185,52 @@ def _build(name: str, **overrides: object) -> CATAL:
     return build_encoder(name, OBS_DIM, ACTION_DIM, config)  # type: ignore[return-value]
 
 
-def test_policy_sees_local_and_global_parts_only() -> None:
-    model = _build("catal")
+@pytest.mark.parametrize("name", ["catal", "catal-i", "catal-c", "catal-r"])
+def test_policy_drops_z_s_where_a_term_makes_it_shared(name: str) -> None:
+    model = _build(name)
     z = torch.arange(8.0).expand(2, 8)
     assert model.policy_input_dim == 6
     assert torch.equal(model.policy_input(z), z[:, 2:])
 
 
+def test_catal_icr_policy_sees_all_of_z() -> None:
+    """Without consistency and remapping nothing makes z_s shared: it is three more free dimensions."""
+    model = _build("catal-icr")
+    z = torch.arange(8.0).expand(2, 8)
+    assert model.policy_input_dim == 8 and torch.equal(model.policy_input(z), z)
+
+
 def test_full_catal_has_every_term() -> None:
-    assert set(_build("catal").representation_loss(_batch())) == {"indep", "cons", "recon", "indicator_prior"}
+    assert set(_build("catal").representation_loss(_batch())) == {"indep", "cons", "recon", "indicator_prior",
+                                                                  "kl"}
+
+
+def test_rows_are_paired_with_other_rows_only() -> None:
+    torch.manual_seed(0)
+    for n_rows in (2, 3, 16):
+        partners = distinct_row_partners(n_rows, torch.device("cpu"))
+        assert sorted(partners.tolist()) == list(range(n_rows)), "a permutation"
+        assert (partners != torch.arange(n_rows)).all(), "without fixed points"
+
+
+def test_indicator_delta_is_between_task_means_in_units_of_within_task_noise() -> None:
+    model = _build("catal")
+    means = torch.zeros(2, 50, model.latent_dim)
+    means[..., model.split.local] = 0.01 * torch.randn(2, 50, model.split.local_dim)
+    means[1, :, model.split.shared_dim] += 0.2  # 20 within-task stds apart on the first z_l dimension
+    indicator = model.soft_indicator(means, torch.tensor([1, 0]))
+    assert indicator.shape == (2, 1, model.split.local_dim)
+    assert (indicator[:, 0, 0] > 0.99).all() and (indicator[:, 0, 1:] < 0.3).all()
+    assert model.pair_indicator(_batch(), torch.tensor([1, 2, 3, 0])).shape == (4, model.split.local_dim)
+
+
+def test_delta_carries_the_encoder_gradient_unless_switched_off() -> None:
+    for gradient in (True, False):
+        model = _build("catal", indicator_gradient=gradient)
+        mean, _ = model.encoder(_batch().transitions())
+        model.soft_indicator(mean, torch.tensor([1, 2, 3, 0])).sum().backward()
+        reached = any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.encoder.parameters())
+        assert reached == gradient
 
 
 @pytest.mark.parametrize("name, absent", [("catal-i", {"indep"}), ("catal-c", {"cons"}), ("catal-r", set()),
@@ -230,9 +267,9 @@ def test_without_remapping_the_decoder_sees_z1(monkeypatch: pytest.MonkeyPatch) 
         assert torch.equal(seen[-1], mean) == (name == "catal-r")
 
 
-def test_kl_term_is_opt_in() -> None:
-    assert "kl" not in _build("catal").representation_loss(_batch())
-    losses = _build("catal", lambda_kl=0.5).representation_loss(_batch())
+def test_the_prior_term_is_present_at_the_default_and_absent_at_weight_zero() -> None:
+    assert "kl" not in _build("catal", lambda_kl=0.0).representation_loss(_batch())
+    losses = _build("catal").representation_loss(_batch())
     assert "kl" in losses and losses["kl"] > 0
 
 

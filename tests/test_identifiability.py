@@ -1,0 +1,108 @@
+"""The synthetic identifiability testbed: its generative model, and CATAL's mechanism trained end to end on it."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from benchmark.identifiability import (
+    SyntheticTestbed,
+    SyntheticTestbedConfig,
+    TestbedTraining,
+    evaluate_encoder,
+    factor_assignment,
+    latent_spreads,
+    config_for_testbed,
+    train_encoder,
+)
+
+SMALL = TestbedTraining(steps=1000, hidden_sizes=(64, 64), log_every=0)
+"""Small enough for about 20 s per training on one core; the curves in docs/protocol.md use 2000 steps."""
+
+
+@pytest.fixture(scope="module")
+def testbed() -> SyntheticTestbed:
+    return SyntheticTestbed()
+
+
+def test_each_factor_moves_only_its_own_output(testbed: SyntheticTestbed) -> None:
+    obs, actions = torch.randn(50, testbed.obs_dim), torch.rand(50, testbed.action_dim) * 2 - 1
+    base = torch.zeros(50, testbed.config.n_factors)
+    next_obs, rewards = testbed.outcome(obs, actions, base)
+    outputs = torch.cat([next_obs, rewards], dim=-1)
+    for k in range(testbed.config.n_factors):
+        moved = base.clone()
+        moved[:, k] = 1.0
+        changed = (torch.cat(testbed.outcome(obs, actions, moved), dim=-1) - outputs).abs()
+        assert (changed[:, k] > 0.2).all(), "g is strictly monotone, hence invertible, in its own factor"
+        assert torch.allclose(changed[:, [j for j in range(changed.shape[1]) if j != k]], torch.zeros(1))
+
+
+def test_tasks_are_sparse_interventions_of_a_base_task() -> None:
+    testbed = SyntheticTestbed(SyntheticTestbedConfig(max_changed_factors=2))
+    changed = (testbed.factors != 0).sum(dim=1)
+    assert testbed.n_tasks == 1 + 4 * 2 + 6 * 4 and int(changed.max()) == 2
+    assert SyntheticTestbed(SyntheticTestbedConfig(max_changed_factors=None)).n_tasks == 81
+
+
+def test_meta_batches_hold_distinct_tasks_when_the_method_asks(testbed: SyntheticTestbed) -> None:
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        batch = testbed.sample(rng, 16, 8, with_replacement=False)
+        assert batch.task_index.unique().numel() == 16
+        assert torch.equal(batch.rewards, batch.rewards)  # a TransitionBatch, validated on construction
+
+
+def test_factor_assignment_recovers_a_permuted_scaled_code() -> None:
+    factors = np.random.default_rng(1).normal(size=(200, 3))
+    codes = np.stack([-2 * factors[:, 2], 0.5 * factors[:, 0], factors[:, 1] + 3], axis=1)
+    assert factor_assignment(codes, factors).tolist() == [1, 2, 0]
+
+
+def test_spreads_separate_task_and_transition_variation() -> None:
+    task_part = torch.arange(5.0)[:, None, None].expand(5, 100, 1)
+    noise = torch.randn(5, 100, 1, generator=torch.Generator().manual_seed(0))
+    between, within = latent_spreads(torch.cat([task_part, 0.1 * noise], dim=-1))
+    assert between[0] > 1.5 and within[0] == 0 and within[1] == pytest.approx(0.1, rel=0.2)
+
+
+def test_pearl_is_refused_because_the_testbed_has_no_critic(testbed: SyntheticTestbed) -> None:
+    with pytest.raises(ValueError, match="critic"):
+        train_encoder("pearl", testbed, seed=0, training=SMALL)
+
+
+@pytest.fixture(scope="module")
+def catal_scores(testbed: SyntheticTestbed):
+    return evaluate_encoder(train_encoder("catal", testbed, seed=0, training=SMALL), testbed)
+
+
+def test_catal_indicator_tracks_changed_factors(catal_scores) -> None:
+    assert catal_scores.indicator_auroc > 0.6
+    assert catal_scores.indicator_changed > catal_scores.indicator_unchanged
+
+
+def test_catal_z_l_carries_the_task_not_the_transition(catal_scores) -> None:
+    used = catal_scores.used_indicated_dims()
+    assert len(used) >= 3, f"z_l collapsed: between-task spreads {catal_scores.between}"
+    assert catal_scores.min_spread_ratio() > 2.5
+
+
+def test_the_first_reading_collapses_z_l(testbed: SyntheticTestbed) -> None:
+    """delta per pair of transitions, unnormalised and detached (main before issue 16): Î sits at its prior
+    and does not tell changed from unchanged factors, as the issue measured on HalfCheetah."""
+    config = dataclasses.replace(config_for_testbed("catal", SMALL), indicator_delta="transition",
+                                 indicator_scale="none", indicator_gradient=False)
+    scores = evaluate_encoder(train_encoder("catal", testbed, seed=0, training=SMALL, config=config), testbed)
+    assert abs(scores.indicator_changed - scores.indicator_unchanged) < 0.05
+    assert scores.indicator_auroc < 0.6
+
+
+def test_catal_icr_has_no_indicator_to_score(testbed: SyntheticTestbed) -> None:
+    training = dataclasses.replace(SMALL, steps=50)
+    scores = evaluate_encoder(train_encoder("catal-icr", testbed, seed=0, training=training), testbed)
+    assert math.isnan(scores.indicator_auroc) and scores.indicated_dims == ()
+    assert math.isfinite(scores.mig) and math.isfinite(scores.dci_d)
