@@ -1,7 +1,8 @@
 """The soft intervention indicator (paper Eq. 5-6) and the guard against its degenerate optimum.
 
 Î_i = sigmoid((a + b |delta_i| + c delta_i^2) / C), delta_i = mu_i(x1, y1) - mu_i(x2, y2), with a, b, c
-learnable and C a normalising constant (DESIGN.md: C = 1).
+learnable and C a normalising constant (C = 1 on a delta already normalised by the latent's within-task
+scale; see the readings below).
 
 The degenerate optimum (DESIGN.md). The consistency loss sum (1 - Î) (z1 - z2)^2 and the remapped
 reconstruction are both smallest when Î = 1 everywhere: that turns consistency off and remapping into the
@@ -24,9 +25,19 @@ identity, i.e. switches CATAL off. The paper states no remedy. Our guard has two
 Why not the other option DESIGN.md mentions (b, c >= 0 with a fixed offset a): with a fixed a, b -> infinity
 still drives Î -> 1 for every delta != 0, and per-transition deltas are never exactly 0, so the collapse remains.
 
-delta is computed from detached means (`SoftInterventionIndicator.forward` receives them detached from
-`catal.method`): the encoder could otherwise escape the consistency constraint by inflating its latent
-differences until Î = 1, a second route to the same collapse. The paper does not say; this is our choice.
+Readings of Eq. 5-6 (docs/protocol.md, "CATAL's readings"), chosen by measurement on the synthetic testbed
+(`benchmark.identifiability`), configured in `catal.method.CATALConfig`:
+
+- delta is taken between the two *tasks'* latent means (the mean of mu(x, y) over each row's transitions),
+  the paper's "dimension-wise difference between two tasks", not between two single transitions, whose
+  per-transition noise swamps the task signal;
+- delta is normalised per dimension by the batch's within-task std of mu (our reading of "C, a
+  normalization constant"), so Î reacts at the scale of the dimension's own noise: at initialisation raw
+  deltas (0.01-0.1) sat far below Î's scale (~1) and Î never moved;
+- delta carries the encoder's gradient. Detached (the first reading here, meant to stop the encoder inflating
+  its differences to escape consistency), the encoder had no signal that could raise Î, consistency erased
+  z_l and all task information moved into z_g. With the gradient, raising Î costs the prior above and needs
+  a dimension that differs between tasks by more than its within-task noise.
 """
 
 from __future__ import annotations

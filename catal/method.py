@@ -8,7 +8,13 @@ maps each transition (s, a, r, s') to a Gaussian over z = (z_s, z_l, z_g) and is
 where L_indep is HSIC between latent dimensions (`catal.hsic`), L_cons the Î-gated consistency of a pair of
 transitions (`catal.losses`), L_recon the NLL of (s', r) decoded from (s, a, z~) with the remapped code z~
 (`catal.decoder`), and L_prior our guard against the indicator's degenerate optimum (`catal.intervention`;
-not in the paper). The policy sees (z_l, z_g) only ("representation filtering").
+not in the paper), plus lambda_kl KL(q(z|x,y) || N(0, I)), the prior p(z) the theorem assumes. The policy
+sees (z_l, z_g) only ("representation filtering"), except in CATAL-ICR, where nothing makes z_s shared.
+
+Readings where the paper is not explicit (docs/protocol.md, "CATAL's readings"; measured on the synthetic
+testbed `benchmark.identifiability`): Î from the difference of task-level latent means, normalised by the
+within-task latent scale, with gradient (`catal.intervention`); pairs of distinct tasks (meta-batches of
+distinct tasks, rows paired by a random derangement, `distinct_row_partners`); the prior p(z) at 0.2.
 
 The ablations of Table 2 are this class with switches off (`CATALConfig.independence`, ``consistency``,
 ``remapping``), registered as ``catal-i``, ``catal-c``, ``catal-r`` and ``catal-icr`` in `benchmark.methods`.
