@@ -8,7 +8,13 @@ maps each transition (s, a, r, s') to a Gaussian over z = (z_s, z_l, z_g) and is
 where L_indep is HSIC between latent dimensions (`catal.hsic`), L_cons the Î-gated consistency of a pair of
 transitions (`catal.losses`), L_recon the NLL of (s', r) decoded from (s, a, z~) with the remapped code z~
 (`catal.decoder`), and L_prior our guard against the indicator's degenerate optimum (`catal.intervention`;
-not in the paper). The policy sees (z_l, z_g) only ("representation filtering").
+not in the paper), plus lambda_kl KL(q(z|x,y) || N(0, I)), the prior p(z) the theorem assumes. The policy
+sees (z_l, z_g) only ("representation filtering"), except in CATAL-ICR, where nothing makes z_s shared.
+
+Readings where the paper is not explicit (docs/protocol.md, "CATAL's readings"; measured on the synthetic
+testbed `benchmark.pipeline.identifiability`): Î from the difference of task-level latent means, normalised by the
+within-task latent scale, with gradient (`catal.intervention`); pairs of distinct tasks (meta-batches of
+distinct tasks, rows paired by a random derangement, `distinct_row_partners`); the prior p(z) at 0.2.
 
 The ablations of Table 2 are this class with switches off (`CATALConfig.independence`, ``consistency``,
 ``remapping``), registered as ``catal-i``, ``catal-c``, ``catal-r`` and ``catal-icr`` in `benchmark.learning.registry`.
@@ -17,6 +23,7 @@ The ablations of Table 2 are this class with switches off (`CATALConfig.independ
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import torch
 from torch import Tensor
@@ -65,13 +72,18 @@ class CATALConfig:
     """Weight of L_indep. Paper: "non-negative hyperparameters", values NOT FOUND. HSIC with the median-bandwidth
     RBF kernel is small: ~0.08 for two identical dimensions at n = 256, ~5e-4 for independent ones, so 10
     makes full dependence cost ~1, the order of the other terms at initialisation."""
-    lambda_cons: float = 1.0
-    """Weight of L_cons. Values NOT FOUND; 1."""
+    lambda_cons: float = 10.0
+    """Weight of L_cons. Values NOT FOUND. 10, measured on the synthetic identifiability testbed
+    (`benchmark.pipeline.identifiability`, docs/protocol.md): at 1 the consistency term is too weak against
+    reconstruction to keep unchanged factors out of a dimension (DCI-D 0.72, MIG 0.21 at 1000 steps against
+    0.73 / 0.34 at 10)."""
     lambda_recon: float = 1.0
     """Weight of L_recon. Values NOT FOUND; 1 (the NLL is averaged over output dimensions, so O(1))."""
-    lambda_indicator_prior: float = 0.1
-    """Weight of the guard L_prior (ours). Chosen so that a pair difference of ~1 latent unit on a dimension is
-    enough evidence to raise Î there (logit Î ~ logit rho + gain / weight; `catal.intervention`)."""
+    lambda_indicator_prior: float = 0.3
+    """Weight of the guard L_prior (ours), measured on the synthetic testbed (docs/protocol.md). The mechanism
+    is bistable in it: at 1 (with lambda_cons = 10) Î stays at rho, consistency erases z_l and, with the
+    prior p(z), every dimension collapses; at 0.1 Î sits high (~0.85) on unchanged factors too; 0.3 gave the
+    best indicator AUROC and DCI-D we measured."""
     indicator_prior: float = 0.1
     """rho: prior probability that a factor is intervened on between the two transitions of a pair; Î sits
     near it where there is no evidence of a change (ours)."""
@@ -85,10 +97,25 @@ class CATALConfig:
     """Initial c."""
     indicator_monotone: bool = True
     """Keep b, c >= 0 (part of the guard; `catal.intervention`)."""
-    lambda_kl: float = 0.0
-    """Weight of KL(q(z|x,y) || N(0, I)). Not in Eq. 10, so 0 (off) by default; available because nothing else
-    fixes the latent scale and the consistency loss can be lowered by shrinking it (the theorem's
-    q(z|x,y) ~ q(y|x,z) p(z) does assume a prior p(z))."""
+    indicator_delta: Literal["task", "transition"] = "task"
+    """Where delta (Eq. 5) is taken. ``task``: between the two rows' task-level latent means (the mean of
+    mu(x, y) over each row's transitions), the paper's "dimension-wise difference between two tasks";
+    ``transition``: between the two paired transitions' means (the suite's first reading, under which
+    per-transition noise swamps the task signal)."""
+    indicator_scale: Literal["within_task", "none"] = "within_task"
+    """How delta is normalised before Eq. 6. ``within_task``: divided per dimension by the batch's pooled
+    within-task std of mu (a detached batch statistic), so Î reacts to a difference measured in units of the
+    dimension's own per-transition noise whatever the latent's scale; ``none``: raw delta."""
+    indicator_gradient: bool = True
+    """Let delta carry the encoder's gradient. With it the encoder learns where raising Î pays (lower
+    consistency cost, the decoder seeing z1 itself); the Bernoulli prior prices every raised Î, and raising a
+    normalised delta needs a dimension that differs between tasks more than within one."""
+    lambda_kl: float = 0.2
+    """Weight of KL(q(z|x,y) || N(0, I)), the prior p(z) the theorem assumes (q(z|x,y) ~ q(y|x,z) p(z)); not in
+    Eq. 10. Without it nothing fixes the latent's scale or prices information, and z_g auto-encodes each
+    transition's (s', r) (within-task spread above the between-task spread). On the synthetic testbed 0.05
+    leaves that, 0.5 halves the latent's task spread, 0.2 makes z_l carry the factors (between / within
+    about 4 on every z_l dimension) and leaves z_g and z_s unused (docs/protocol.md)."""
     hsic_max_samples: int = 256
     """Latent samples per HSIC evaluation (random subset of the batch's T x N). DESIGN.md / measurements.md 4c."""
     learning_rate: float = 3e-4
@@ -135,19 +162,34 @@ class LatentSplit:
         return torch.cat([zeros, local_indicator, ones], dim=-1)
 
 
-def pair_partners(values: Tensor, row_permutation: Tensor) -> Tensor:
-    """The partner of every transition ``[T, N, ...]``: row ``row_permutation[t]``, transition ``(n - 1) mod N``.
+def pair_partners(values: Tensor, partner_rows: Tensor) -> Tensor:
+    """The partner of every transition ``[T, N, ...]``: row ``partner_rows[t]``, transition ``(n - 1) mod N``.
 
-    The paper pairs "two transitions (x1, y1), (x2, y2) sampled from the dataset" from tasks that may differ.
-    A random permutation of the meta-batch's rows gives mostly cross-task pairs and, where a row maps to
-    itself or the task repeats, a same-task pair; shifting the transition index keeps such a pair from being
-    a transition paired with itself.
+    The paper pairs "two transitions (x1, y1), (x2, y2) sampled from the dataset"; shifting the transition
+    index keeps a row paired with itself (possible only with one row) from pairing a transition with itself.
     """
-    return values[row_permutation].roll(shifts=1, dims=1)
+    return values[partner_rows].roll(shifts=1, dims=1)
+
+
+def distinct_row_partners(n_rows: int, device: torch.device) -> Tensor:
+    """A random derangement of the meta-batch's rows: row ``order[k]`` is paired with ``order[k + 1]`` (cyclic),
+    so no row is paired with itself (with a single row it must be). With CATAL's meta-batches of distinct
+    tasks (`CATAL.meta_batch_with_replacement`) every pair is then a pair of distinct tasks, the pairs the
+    consistency constraint and the indicator are about (docs/protocol.md)."""
+    order = noise.randperm(n_rows, device=device)
+    return order.roll(-1)[order.argsort()]
+
+
+def within_task_scale(means: Tensor, floor: float = 1e-4) -> Tensor:
+    """Per dimension, the pooled within-row std of per-transition means ``[T, N, L] -> [L]``, detached: the
+    latent scale that normalises delta (`CATALConfig.indicator_scale`)."""
+    return means.detach().var(dim=1).mean(dim=0).sqrt().clamp_min(floor)
 
 
 class CATAL(TaskEncoder):
     """CATAL's encoder, decoder and soft intervention indicator behind the `TaskEncoder` interface."""
+
+    meta_batch_with_replacement = False
 
     def __init__(self, config: CATALConfig, obs_dim: int, action_dim: int) -> None:
         super().__init__(config, obs_dim, action_dim)
@@ -165,6 +207,19 @@ class CATAL(TaskEncoder):
         """Î enters the loss only through consistency or remapping (not in CATAL-ICR)."""
         return (self.config.consistency or self.config.remapping) and self.split.local_dim > 0
 
+    @property
+    def indicated_dims(self) -> slice:
+        """The dimensions Î gates: z_l."""
+        return self.split.local
+
+    @property
+    def filters_shared(self) -> bool:
+        """Whether representation filtering drops z_s: only when a term makes z_s shared between tasks.
+        Consistency with Î = 0 pulls z_s together across every pair, and remapping hands the decoder the
+        pair's mean of z_s, so z_s can carry no task-specific information the decoder uses. In CATAL-ICR
+        neither acts, z_s is three more unconstrained dimensions, and the policy sees all of z."""
+        return self.config.consistency or self.config.remapping
+
     def encode(self, context: TransitionBatch, sample: bool = False) -> TaskCode:
         """Per-transition q(z | x, y); z = mean of the per-transition means (DESIGN.md; the paper does not say
         how transitions are aggregated). z is deterministic, ``sample`` is ignored. ``z_std`` is the std of
@@ -174,18 +229,35 @@ class CATAL(TaskEncoder):
         return TaskCode(mean=mean, std=std, z=mean_aggregate(mean), z_std=z_std)
 
     def policy_input(self, z: Tensor) -> Tensor:
-        """Representation filtering: (z_l, z_g), z_s dropped."""
-        return z[..., self.split.shared_dim:]
+        """Representation filtering: (z_l, z_g), z_s dropped (all of z where nothing makes z_s shared)."""
+        return z[..., self.split.shared_dim:] if self.filters_shared else z
 
     @property
     def policy_input_dim(self) -> int:
-        return self.split.local_dim + self.split.global_dim
+        return self.latent_dim - (self.split.shared_dim if self.filters_shared else 0)
 
-    def soft_indicator(self, mean1: Tensor, mean2: Tensor) -> Tensor:
-        """Î on z_l for pairs with latent means ``mean1``, ``mean2`` (Eq. 5-6), delta detached (see
-        `catal.intervention`)."""
-        delta = (mean1 - mean2)[..., self.split.local].detach()
+    def soft_indicator(self, means: Tensor, partner_rows: Tensor) -> Tensor:
+        """Î on z_l (Eq. 5-6) for every row's pairs with row ``partner_rows[t]``, from per-transition means
+        ``[T, N, L]``: ``[T, 1, |z_l|]`` (one Î per pair of tasks) with ``indicator_delta="task"``,
+        ``[T, N, |z_l|]`` (per pair of transitions) with ``"transition"``."""
+        c = self.config
+        local = means[..., self.split.local]
+        if not c.indicator_gradient:
+            local = local.detach()
+        if c.indicator_delta == "task":
+            row_means = local.mean(dim=1, keepdim=True)
+            delta = row_means - row_means[partner_rows]
+        else:
+            delta = local - pair_partners(local, partner_rows)
+        if c.indicator_scale == "within_task":
+            delta = delta / within_task_scale(local)
         return self.indicator(delta)
+
+    def pair_indicator(self, context: TransitionBatch, partner_rows: Tensor) -> Tensor:
+        """Î ``[T, |z_l|]`` of every row of ``context`` paired with row ``partner_rows[t]`` (per-transition
+        values averaged under ``indicator_delta="transition"``): how the testbed scores the indicator."""
+        mean, _ = self.encoder(context.transitions())
+        return self.soft_indicator(mean, partner_rows).mean(dim=1)
 
     @property
     def loss_weights(self) -> dict[str, float]:
@@ -203,7 +275,7 @@ class CATAL(TaskEncoder):
 
     def representation_loss(self, batch: TransitionBatch) -> dict[str, Tensor]:
         """``indep`` (Eq. 3), ``cons`` (Eq. 7), ``recon`` (Eq. 9), ``indicator_prior`` (the guard), ``kl``
-        (optional); a switched-off term is absent."""
+        (the prior p(z)); a switched-off term is absent."""
         c = self.config
         mean, std = self.encoder(batch.transitions())
         z1 = reparameterised_sample(mean, std)  # Eq. 2-4 act on latent *samples*
@@ -211,10 +283,10 @@ class CATAL(TaskEncoder):
         if c.independence:
             losses["indep"] = independence_loss(z1.reshape(-1, self.latent_dim), c.hsic_max_samples)
 
-        permutation = noise.randperm(batch.n_tasks, device=z1.device)
-        z2, mean2 = pair_partners(z1, permutation), pair_partners(mean, permutation)
+        partners = distinct_row_partners(batch.n_tasks, z1.device)
+        z2 = pair_partners(z1, partners)
         if self.uses_indicator:
-            local_indicator = self.soft_indicator(mean, mean2)
+            local_indicator = self.soft_indicator(mean, partners)
             indicator = self.split.full_indicator(local_indicator)
             losses["indicator_prior"] = indicator_prior_loss(local_indicator, c.indicator_prior)
         else:

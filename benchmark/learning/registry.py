@@ -50,6 +50,10 @@ class MethodSpec:
     """Config fields that differ from ``config_class``'s defaults under this name."""
     fixed: tuple[str, ...] = ()
     """Preset fields that define the entry (an ablation's switches); a params file may not change them."""
+    per_family: Mapping[str, Mapping[str, object]] | str = field(default_factory=dict)
+    """The method's reference settings by family name (CORRO's and CSRO's per-environment sizes and weights),
+    or their import path: applied over the presets and under a params file's values (`parse_method_config`
+    with ``family``). A family without an entry keeps the config's defaults."""
     description: str = ""
 
     @property
@@ -62,12 +66,23 @@ class MethodSpec:
         """The encoder's constructor (imported on first use when registered by path)."""
         return _resolve(self.build)
 
-    def default_config(self) -> Any:
-        return self.config_class(**self.presets)
+    def reference_settings(self, family: str | None) -> Mapping[str, object]:
+        """The reference settings of ``family`` (empty for none, or when ``family`` is None)."""
+        return _resolve(self.per_family).get(family, {}) if family is not None else {}
+
+    def default_config(self, family: str | None = None) -> Any:
+        """The registered config: presets, then the reference settings of ``family`` (if it has any)."""
+        return self.config_class(**{**self.presets, **self.reference_settings(family)})
 
     def check(self) -> None:
-        """Presets must be fields of the config, and fixed fields presets (imports a path-registered method)."""
-        unknown = set(self.presets) - {f.name for f in dataclasses.fields(self.config_class)}
+        """Presets and per-family settings must be fields of the config, fixed fields presets, and no family
+        may change a fixed field (imports a path-registered method)."""
+        fields = {f.name for f in dataclasses.fields(self.config_class)}
+        per_family = _resolve(self.per_family)
+        unknown = set(self.presets) - fields
+        unknown |= {f"{family}.{key}" for family, values in per_family.items() for key in set(values) - fields}
+        if set(self.fixed) & {key for values in per_family.values() for key in values}:
+            raise ValueError(f"method '{self.name}': per-family settings may not change its fixed fields")
         if unknown or not set(self.fixed) <= set(self.presets):
             raise ValueError(f"method '{self.name}': presets {sorted(unknown)} are not fields of "
                              f"{self.config_class.__name__}, or fixed fields are not presets")
@@ -94,9 +109,11 @@ def method(name: str) -> MethodSpec:
 
 
 def parse_method_config(name: str, data: Mapping[str, object] | None = None, where: str = "method",
-                        source: str | None = None) -> Any:
-    """The config of method ``name``: its presets, overridden by ``data`` (a params.yaml mapping), type-checked
-    by `benchmark.pipeline.config.parse_dataclass`. Errors name the field and what is allowed."""
+                        source: str | None = None, family: str | None = None) -> Any:
+    """The config of method ``name``: its presets and the reference settings of ``family``
+    (`MethodSpec.per_family`), overridden by ``data`` (a params.yaml mapping), type-checked by
+    `benchmark.common.typed_config.parse_dataclass`, then range-checked (`check_ranges`). Errors name the
+    field and what is allowed."""
     spec = method(name)
     spec.check()
     data = dict(data or {})
@@ -108,8 +125,9 @@ def parse_method_config(name: str, data: Mapping[str, object] | None = None, whe
         if key in data and getattr(parsed, key) != spec.presets[key]:
             raise ConfigError(f"{where}.{key}", f"is fixed to {spec.presets[key]!r} for '{name}' (that is what "
                               f"the name means); use another method name instead", got=data[key], source=source)
+    registered = {**spec.presets, **spec.reference_settings(family)}
     try:
-        config = dataclasses.replace(parsed, **{k: v for k, v in spec.presets.items() if k not in data})
+        config = dataclasses.replace(parsed, **{k: v for k, v in registered.items() if k not in data})
     except ValueError as exc:
         raise ConfigError(where, str(exc), source=source) from None
     check_ranges(config, where, source)
@@ -145,8 +163,10 @@ _BUILTIN = (
     MethodSpec("focal", "FOCAL", "baselines.focal:FOCALConfig", "baselines.focal:FOCAL",
                description="distance metric loss on task codes"),
     MethodSpec("corro", "CORRO", "baselines.corro:CORROConfig", "baselines.corro:CORRO",
+               per_family="baselines.corro:REFERENCE_BY_FAMILY",
                description="InfoNCE with generated negatives, attention aggregator trained through the critic"),
     MethodSpec("csro", "CSRO", "baselines.csro:CSROConfig", "baselines.csro:CSRO",
+               per_family="baselines.csro:REFERENCE_BY_FAMILY",
                description="FOCAL's loss + CLUB bound on I(z; s, a)"),
 )
 for _spec in _BUILTIN:

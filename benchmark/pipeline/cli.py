@@ -171,7 +171,8 @@ def _trainers(args: argparse.Namespace, with_group: bool = False):
     if not 0 <= args.seed < profile.seeds:
         raise ConfigError("--seed", f"profile '{name}' has seeds 0..{profile.seeds - 1}", got=args.seed)
     method_config = parse_method_config(args.method, profile.method_configs.get(args.method),
-                                        where=f"profiles.{name}.method_configs.{args.method}", source=params.source)
+                                        where=f"profiles.{name}.method_configs.{args.method}", source=params.source,
+                                        family=family)
     tasks = read_manifest(_manifest_path(args.tasks_dir or f"results/{name}/tasks", family))
     store = Path(args.store_dir or f"results/{name}/datasets") / family
     group = next(g for g in seed_groups(profile.seeds, profile.metatrain.seed_batch) if args.seed in g)

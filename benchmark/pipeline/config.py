@@ -125,8 +125,9 @@ def check_method_configs(params: Params) -> None:
 
     for profile_name, profile in params.profiles.items():
         for name, overrides in profile.method_configs.items():
-            parse_method_config(name, overrides, where=f"profiles.{profile_name}.method_configs.{name}",
-                                source=params.source)
+            for family in params.families:  # reference settings differ per family (`MethodSpec.per_family`)
+                parse_method_config(name, overrides, where=f"profiles.{profile_name}.method_configs.{name}",
+                                    source=params.source, family=family)
 
 
 def _validate_profile(profile: ProfileConfig, where: str, source: str) -> ProfileConfig:

@@ -61,7 +61,7 @@ def run_one(spec: RunSpec) -> str:
     store = root / "datasets" / spec.family
     method_config = parse_method_config(spec.method, profile.method_configs.get(spec.method),
                                         where=f"profiles.{spec.profile}.method_configs.{spec.method}",
-                                        source=params.source)
+                                        source=params.source, family=spec.family)
     runs = [build_trainer(spec.method, method_config, tasks, store, profile.metatrain, profile.seed, seed,
                           run_directory(root / "runs", spec.family, spec.method, seed), profile.curve_sets)
             for seed in spec.seed_indices]
