@@ -1,0 +1,78 @@
+"""Every family as a gymnasium id: it builds through `gymnasium.make`, passes gymnasium's env checker, and is
+the very environment the pipeline steps (equal trajectories)."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from benchmark.common.errors import ConfigError
+from benchmark.tasks import gym_registration
+from benchmark.tasks.config import SplitConfig
+from benchmark.tasks.envs import make_env
+from benchmark.tasks.families import FAMILIES
+from benchmark.tasks.manifest import make_task
+from benchmark.tasks.splits import build_family_tasks
+
+FAMILY_NAMES = sorted(FAMILIES)
+
+
+def _an_ood_task(family: str):
+    tasks = build_family_tasks(FAMILIES[family], SplitConfig(n_train=4, n_recombination=1, n_id=1, n_ood=1,
+                                                             probes={}), seed=0)
+    return next(t for t in tasks if t.set == "ood")
+
+
+def _rollout(env, steps: int = 25) -> list[np.ndarray]:
+    obs, _ = env.reset(seed=3)
+    env.action_space.seed(5)
+    trace = [obs]
+    for _ in range(steps):
+        obs, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+        trace += [obs, np.array([reward, terminated, truncated], dtype=np.float64)]
+        if terminated or truncated:
+            break
+    return trace
+
+
+@pytest.mark.parametrize("family", FAMILY_NAMES)
+def test_the_registered_env_is_the_pipelines(family):
+    task = _an_ood_task(family)
+    env = gymnasium.make(gym_registration.env_id(FAMILIES[family]), **task.factors)
+    ours = make_env(task)
+    for a, b in zip(_rollout(env), _rollout(ours), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert env.spec.id == gym_registration.env_id(FAMILIES[family])
+
+
+@pytest.mark.parametrize("family", FAMILY_NAMES)
+def test_every_registered_env_passes_the_env_checker(family):
+    env = gymnasium.make(gym_registration.env_id(FAMILIES[family]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the checker warns about wrappers; it raises on a real defect
+        check_env(env, skip_render_check=True)
+
+
+def test_the_module_form_of_the_id_imports_the_registration():
+    factors = {"velocity": 1.2, "mass": 0.8, "friction": 1.1}
+    env = gymnasium.make("benchmark.tasks.gym_registration:catal_bench/HalfCheetahVel-v0", **factors)
+    ours = make_env(make_task("halfcheetah-vel", "custom", 0, factors))
+    for a, b in zip(_rollout(env), _rollout(ours), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_a_missing_factor_takes_the_family_default():
+    env = gymnasium.make(gym_registration.env_id(FAMILIES["hopper-params"]), mass=1.5)
+    defaults = {f.name: f.default for f in FAMILIES["hopper-params"].factors}
+    ours = make_env(make_task("hopper-params", "custom", 0, {**defaults, "mass": 1.5}))
+    for a, b in zip(_rollout(env), _rollout(ours), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_an_unknown_factor_is_refused_by_name():
+    with pytest.raises(ConfigError, match="unknown factor 'weight'"):
+        gymnasium.make(gym_registration.env_id(FAMILIES["ant-dir"]), weight=2.0)
