@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from benchmark.common.errors import ConfigError
-from benchmark.common.executors import LocalExecutor, RayExecutor, WorkerLostError, ray_available
+from benchmark.common.executors import LocalExecutor, RayExecutor, SlurmExecutor, WorkerLostError, ray_available
 
 # Nothing here imports torch at module level: spawned workers import this module to find the unit functions,
 # and the cheap ones should start in a fraction of a second.
@@ -320,3 +320,44 @@ def test_a_two_node_ray_cluster_on_loopback_retries_killed_workers_and_writes_th
         on_ray = run_tiny_grid(executor, tiny_family, "ray", kill=True)
     assert Path("runs/ray/catal/killed-seed0").exists()  # its worker was killed mid-run, and the retry resumed
     assert on_ray == undisturbed_grid  # == the local pool's files (test above)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Slurm, through submitit's local mode: the same array jobs, run as processes on this machine
+
+
+@pytest.fixture(autouse=True)
+def _jobs_import_the_tests(monkeypatch):
+    """submitit's jobs unpickle the unit function by name, as a cluster job would import the suite's."""
+    here = str(Path(__file__).resolve().parent)
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [here, os.environ.get("PYTHONPATH")])))
+
+
+def _slurm(tmp_path: Path, **kwargs) -> SlurmExecutor:
+    return SlurmExecutor(tmp_path / "submitit", cluster="local", poll_seconds=0.2, **kwargs)
+
+
+def test_a_slurm_array_returns_every_result_and_a_real_error_unchanged(tmp_path):
+    calls = tmp_path / "calls"
+    calls.mkdir()
+    assert _slurm(tmp_path).map(square, [(str(calls), i, "ok") for i in range(4)]) == [0, 1, 4, 9]
+    with pytest.raises(ConfigError, match="profiles.tiny.workers: must be positive") as failure:
+        _slurm(tmp_path).map(square, [(str(calls), 7, "config-error")])
+    assert "Traceback" in str(failure.value.__cause__)
+    assert calls_of(calls, 7) == 1, "a real failure is never resubmitted"
+
+
+def test_a_slurm_job_that_dies_is_resubmitted_and_one_that_always_dies_fails_the_map(tmp_path):
+    calls = tmp_path / "calls"
+    calls.mkdir()
+    assert _slurm(tmp_path).map(square, [(str(calls), 0, "ok"), (str(calls), 3, "kill-once")]) == [0, 9]
+    assert calls_of(calls, 3) == 2
+    with pytest.raises(WorkerLostError, match="its Slurm job died 2 times"):
+        _slurm(tmp_path, max_retries=1).map(square, [(str(calls), 5, "kill-always")])
+
+
+@pytest.mark.slow
+def test_the_tiny_grid_as_a_slurm_array_writes_the_files_of_an_undisturbed_run(tiny_family, undisturbed_grid,
+                                                                                tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert run_tiny_grid(_slurm(tmp_path), tiny_family, "slurm", kill=True) == undisturbed_grid

@@ -1,11 +1,13 @@
 """Executors: run independent, idempotent units of work (a grid cell's runs, the collector's batches).
 
-Two implementations of one small interface (`Executor.map`, `Executor.imap_unordered`):
+Three implementations of one small interface (`Executor.map`, `Executor.imap_unordered`):
 
 - `LocalExecutor` (the default): a pool of spawned processes on this machine, one torch thread each.
 - `RayExecutor`: each unit is a Ray task with declared resources (CPUs, a fraction of a GPU) on an existing
   Ray cluster (``ray start`` on each machine; ``address="auto"`` or ``"HOST:PORT"``). Ray is an optional extra
   (``pip install 'catal-bench[ray]'``); this module imports it only when a `RayExecutor` first connects.
+- `SlurmExecutor`: the units as one Slurm array job, submitted through submitit from a login node; each array
+  task runs one unit. submitit's local mode runs the same jobs as processes on this machine (the tests use it).
 
 Units communicate through files, not return values: a work function writes its outputs (a run directory, a
 task's dataset) below the working directory and returns something small (a path, manifest entries). So
@@ -34,10 +36,12 @@ import abc
 import argparse
 import concurrent.futures
 import importlib.util
+import math
 import multiprocessing
 import os
 import pickle
 import sys
+import time
 import traceback
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures.process import BrokenProcessPool
@@ -48,8 +52,9 @@ from benchmark.common.errors import CatalBenchError, ConfigError
 U = TypeVar("U")
 R = TypeVar("R")
 
-EXECUTORS = ("local", "ray")
+EXECUTORS = ("local", "ray", "slurm")
 RAY_INSTALL_HINT = "pip install 'catal-bench[ray]' (or: pip install -r requirements-ray.lock)"
+SLURM_INSTALL_HINT = "pip install submitit (requirements.lock pins it)"
 
 
 class WorkerLostError(CatalBenchError):
@@ -359,6 +364,109 @@ class RayExecutor(Executor):
         self._remote = None
 
 
+def _slurm_unit(function: Callable[[U], R], unit: U, working_dir: str, threads: int) -> tuple[str, Any]:
+    """The body of every array task: like `_ray_unit`, but a real failure is *returned* as ``("failed",
+    UnitFailed)``, so that submitit's own error (a job that raised) means only one thing: the job died."""
+    if not os.path.isdir(working_dir):
+        return "failed", UnitFailed.capture(CatalBenchError(
+            f"Slurm node {os.uname().nodename}: the submitting directory {working_dir} does not exist here; the "
+            "Slurm executor needs a filesystem shared by every node, mounted at the same path"))
+    os.chdir(working_dir)
+    _limit_threads(threads)
+    try:
+        return "ok", _call_unit(function, unit)
+    except UnitFailed as failed:
+        return "failed", failed
+
+
+class SlurmExecutor(Executor):
+    """The units as one Slurm array job (submitit), one unit per array task, polled from the submitting node.
+
+    Args:
+        log_dir: where submitit keeps each job's pickled inputs, outputs and logs (on the shared filesystem).
+        cluster: ``"slurm"``, or ``"local"`` to run the same jobs as processes on this machine.
+        partition: the Slurm partition (``--partition``); None for the cluster's default.
+        time_minutes: each array task's time limit.
+        cpus_per_task: CPUs per array task; also the unit's thread count.
+        gpus_per_task: GPUs per array task (Slurm allocates whole GPUs: a fraction is rounded up).
+        array_parallelism: at most this many array tasks run at once.
+        max_retries: how often a unit whose job died (preempted, out of memory, node failure) is resubmitted.
+        poll_seconds: how often the driver looks at the jobs' states.
+    """
+
+    def __init__(self, log_dir: str | os.PathLike[str] = ".submitit", *, cluster: str = "slurm",
+                 partition: str | None = None, time_minutes: int = 240, cpus_per_task: int = 1,
+                 gpus_per_task: float = 0.0, array_parallelism: int = 256, max_retries: int = 2,
+                 poll_seconds: float = 5.0, working_dir: str | os.PathLike[str] | None = None) -> None:
+        if cluster not in ("slurm", "local"):
+            raise ConfigError("--slurm-cluster", "unknown cluster type", got=cluster, allowed=["slurm", "local"])
+        if time_minutes < 1:
+            raise ConfigError("--slurm-time", "must be at least 1 minute", got=time_minutes)
+        if cpus_per_task < 1 or gpus_per_task < 0 or array_parallelism < 1 or max_retries < 0:
+            raise ConfigError("--cpus-per-task", "CPUs, parallelism >= 1 and GPUs, retries >= 0 per array task",
+                              got=(cpus_per_task, gpus_per_task, array_parallelism, max_retries))
+        self.log_dir, self.cluster, self.partition = os.path.abspath(log_dir), cluster, partition
+        self.time_minutes, self.cpus_per_task = time_minutes, int(cpus_per_task)
+        self.gpus_per_task = math.ceil(gpus_per_task)
+        self.array_parallelism, self.max_retries, self.poll_seconds = array_parallelism, max_retries, poll_seconds
+        self.working_dir = os.path.abspath(working_dir or os.getcwd())
+
+    def _submitit(self):
+        if importlib.util.find_spec("submitit") is None:
+            raise ConfigError("--executor", f"the Slurm executor needs submitit: {SLURM_INSTALL_HINT}", got="slurm")
+        import submitit
+
+        executor = submitit.AutoExecutor(folder=self.log_dir, cluster=self.cluster)
+        parameters: dict[str, Any] = {"timeout_min": self.time_minutes, "cpus_per_task": self.cpus_per_task,
+                                      "slurm_array_parallelism": self.array_parallelism}
+        if self.gpus_per_task:
+            parameters["gpus_per_node"] = self.gpus_per_task
+        if self.partition:
+            parameters["slurm_partition"] = self.partition
+        executor.update_parameters(**parameters)
+        return submitit, executor
+
+    def imap_unordered(self, function: Callable[[U], R], units: Sequence[U]) -> Iterator[tuple[int, R]]:
+        units = list(units)
+        if not units:
+            return
+        submitit, executor = self._submitit()
+        threads = self.cpus_per_task
+        losses = dict.fromkeys(range(len(units)), 0)
+
+        def submit(indices: list[int]) -> dict[Any, int]:
+            jobs = executor.map_array(_slurm_unit, [function] * len(indices), [units[i] for i in indices],
+                                      [self.working_dir] * len(indices), [threads] * len(indices))
+            return dict(zip(jobs, indices, strict=True))
+
+        running = submit(list(range(len(units))))
+        try:
+            while running:
+                finished = [job for job in running if job.done()]
+                if not finished:
+                    time.sleep(self.poll_seconds)
+                    continue
+                for job in finished:
+                    index = running.pop(job)
+                    try:
+                        status, value = job.result()
+                    except Exception as exc:  # noqa: BLE001  (the job died: preempted, killed, out of memory)
+                        losses[index] += 1
+                        if losses[index] > self.max_retries:
+                            raise WorkerLostError(
+                                f"{_describe(index, units[index])}: its Slurm job died {losses[index]} times "
+                                f"({type(exc).__name__}; logs in {self.log_dir}); finished units are kept, and a "
+                                "rerun resumes the rest") from exc
+                        running.update(submit([index]))
+                        continue
+                    if status == "failed":
+                        raise value.rebuild()  # its __cause__ is the job's traceback
+                    yield index, value
+        finally:
+            for job in running:  # stopped early or failed: the other units are resumable, so stop them now
+                job.cancel(check=False)
+
+
 # --------------------------------------------------------------------------------------------------------------
 
 
@@ -366,8 +474,9 @@ def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
     """``--executor``, ``--address``, ``--workers``, ``--cpus-per-task``, ``--gpus-per-task``."""
     group = parser.add_argument_group("executor")
     group.add_argument("--executor", choices=EXECUTORS, default="local",
-                       help="where the units run: 'local' (a pool of processes on this machine) or 'ray' "
-                            "(tasks on a Ray cluster; needs the [ray] extra) (default: %(default)s)")
+                       help="where the units run: 'local' (a pool of processes on this machine), 'ray' "
+                            "(tasks on a Ray cluster; needs the [ray] extra) or 'slurm' (one Slurm array job, "
+                            "submitted through submitit) (default: %(default)s)")
     group.add_argument("--address", default="auto",
                        help="Ray cluster address: 'auto' (the cluster this machine belongs to, or RAY_ADDRESS) "
                             "or HOST:PORT of the head (default: %(default)s)")
@@ -375,10 +484,20 @@ def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
                        help="local executor: parallel processes (default: the profile's; 0 = one per core); "
                             "with Ray, the cluster's resources decide")
     group.add_argument("--cpus-per-task", type=float, default=1.0,
-                       help="Ray: CPUs reserved per unit, also its thread count (default: %(default)s)")
+                       help="Ray, Slurm: CPUs reserved per unit, also its thread count (default: %(default)s)")
     group.add_argument("--gpus-per-task", type=float,
                        help="Ray: GPUs reserved per unit, a fraction shares one (default: 0.25 when the "
-                            "profile's device is cuda, else 0)")
+                            "profile's device is cuda, else 0); Slurm: whole GPUs per array task")
+    group.add_argument("--slurm-partition", help="Slurm: the partition (default: the cluster's)")
+    group.add_argument("--slurm-time", type=int, default=240,
+                       help="Slurm: each array task's time limit in minutes (default: %(default)s)")
+    group.add_argument("--slurm-parallelism", type=int, default=256,
+                       help="Slurm: at most this many array tasks at once (default: %(default)s)")
+    group.add_argument("--slurm-log-dir", default=".submitit",
+                       help="Slurm: submitit's job folder, on the shared filesystem (default: %(default)s)")
+    group.add_argument("--slurm-cluster", choices=("slurm", "local"), default="slurm",
+                       help="Slurm: 'local' runs the array's tasks as processes here, to try a grid out "
+                            "(default: %(default)s)")
 
 
 def executor_from_args(args: argparse.Namespace, default_workers: int, *,
@@ -391,8 +510,13 @@ def executor_from_args(args: argparse.Namespace, default_workers: int, *,
             raise ConfigError("--executor", f"the Ray executor needs Ray: {RAY_INSTALL_HINT}", got="ray")
         gpus = args.gpus_per_task if args.gpus_per_task is not None else gpus_per_task
         return RayExecutor(args.address, num_cpus_per_task=args.cpus_per_task, num_gpus_per_task=gpus)
+    if args.executor == "slurm":
+        gpus = args.gpus_per_task if args.gpus_per_task is not None else gpus_per_task
+        return SlurmExecutor(args.slurm_log_dir, cluster=args.slurm_cluster, partition=args.slurm_partition,
+                             time_minutes=args.slurm_time, cpus_per_task=max(1, int(args.cpus_per_task)),
+                             gpus_per_task=gpus, array_parallelism=args.slurm_parallelism)
     raise ConfigError("--executor", "unknown executor", got=args.executor, allowed=EXECUTORS)
 
 
-__all__ = ["EXECUTORS", "Executor", "LocalExecutor", "RayExecutor", "UnitFailed", "WorkerLostError",
+__all__ = ["EXECUTORS", "Executor", "LocalExecutor", "RayExecutor", "SlurmExecutor", "UnitFailed", "WorkerLostError",
                           "add_executor_arguments", "executor_from_args", "ray_available"]
