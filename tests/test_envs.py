@@ -108,16 +108,27 @@ def test_halfcheetah_reward_formula():
 
 @pytest.mark.parametrize("theta", [0.0, math.pi / 2, 1.25 * math.pi])
 def test_ant_direction_reward_formula(theta):
+    """The velocity along (cos θ, sin θ) and nothing else: no survive bonus, no control or contact cost."""
     actions = random_actions("ant-dir", 20)
     env = make_env(task_with("ant-dir", direction=theta))
-    velocities, rewards, infos = forward_velocities(env, actions, body="torso")
-    n = len(rewards)
+    velocities, rewards, _ = forward_velocities(env, actions, body="torso")
     along = velocities[:, 0] * math.cos(theta) + velocities[:, 1] * math.sin(theta)
-    ctrl = 0.5 * (actions[:n] ** 2).sum(axis=1)
-    contact = np.array([-i["reward_contact"] for i in infos])
-    np.testing.assert_allclose(rewards, 1.0 + along - ctrl - contact, rtol=1e-9, atol=1e-9)
-    if theta == 0.0:  # with θ = 0 the family reward is exactly Ant-v5's own
-        np.testing.assert_allclose(rewards, [i["env_reward"] for i in infos], rtol=1e-12)
+    np.testing.assert_allclose(rewards, along, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("theta", [0.0, math.pi, 4.5])
+def test_ant_standing_still_scores_about_zero(theta):
+    """Issue 17: with Ant-v5's survive bonus a zero-action policy scored about 200, the paper's best method."""
+    env = make_env(task_with("ant-dir", direction=theta))
+    env.reset(seed=3)
+    total, steps, done = 0.0, 0, False
+    while not done:
+        _, reward, terminated, truncated, _ = env.step(np.zeros(env.action_space.shape))
+        total, steps, done = total + reward, steps + 1, terminated or truncated
+    assert steps == HORIZON, "Ant-Dir has no early termination"
+    # The settling drop from the random initial pose moves the torso a few cm: |return| is a few units,
+    # against about 200 before and a random policy's tens.
+    assert abs(total) < 10.0
 
 
 @pytest.mark.parametrize("family", ["hopper-params", "walker-params"])

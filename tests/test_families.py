@@ -25,8 +25,14 @@ def test_ranges_are_coherent(name):
             # OOD ranges never overlap the training range (open ends where they touch).
             for probe in (interval.low, interval.high, (interval.low + interval.high) / 2):
                 assert not (probe in interval and probe in factor.train)
-        mid = (factor.train.low + factor.train.high) / 2
-        assert factor.levels(3) == pytest.approx((factor.train.low, mid, factor.train.high))
+        if factor.log_scale:  # the middle level in log space: the geometric mean
+            mid = math.sqrt(factor.train.low * factor.train.high)
+        else:
+            mid = (factor.train.low + factor.train.high) / 2
+        levels = factor.levels(3)
+        assert levels == pytest.approx((factor.train.low, mid, factor.train.high))
+        assert all(level in factor.train for level in levels)
+        assert [factor.normalised(v) for v in levels] == pytest.approx([-1.0, 0.0, 1.0], abs=1e-12)
 
 @pytest.mark.parametrize("name", FAMILY_NAMES)
 def test_physics_factors_name_real_model_fields(name):
@@ -54,7 +60,14 @@ def test_design_ranges():
     for name in ("hopper-params", "walker-params"):
         assert get_family(name).factor_names == ("mass", "damping", "friction", "inertia")
     mass = cheetah.factor("mass")
-    assert 0.69 in mass.ood[0] and 0.7 not in mass.ood[0] and 1.5 in mass.ood[1] and 1.3 not in mass.ood[1]
+    # rand_param_envs' log-uniform multipliers: train 1.5^[-2, 2], OOD 1.5^[-3, -2) U 1.5^(2, 3].
+    assert (mass.train.low, mass.train.high) == pytest.approx((1 / 2.25, 2.25))
+    assert mass.ood[0].low == pytest.approx(1.5 ** -3) and mass.ood[1].high == pytest.approx(1.5 ** 3)
+    assert 0.44 in mass.ood[0] and 0.45 not in mass.ood[0] and 2.3 in mass.ood[1] and 2.2 not in mass.ood[1]
+    damping = get_family("hopper-params").factor("damping")
+    assert (damping.train.low, damping.train.high) == pytest.approx((1.3 ** -2, 1.3 ** 2))
+    assert damping.ood[1].high == pytest.approx(1.3 ** 3)
+    assert mass.levels(3)[1] == 1.0 and mass.normalised(1.5 ** 3) == pytest.approx(1.5)
 
 
 def test_unknown_family_and_factor_errors_list_allowed_values():

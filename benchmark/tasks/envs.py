@@ -32,15 +32,15 @@ def target_velocity_reward(factors: Mapping[str, float], action: np.ndarray, inf
 
 def target_direction_reward(factors: Mapping[str, float], action: np.ndarray, info: Mapping[str, Any],
                             env_reward: float) -> float:
-    """Ant-Dir: Ant-v5's reward with its forward term replaced by the velocity along (cos θ, sin θ).
+    """Ant-Dir: the torso's velocity along (cos θ, sin θ), nothing else (CORRO's ant_dir, DESIGN.md).
 
-    ``healthy + v · (cos θ, sin θ) - 0.5 ||a||^2 - contact cost``: with θ = 0 this is exactly Ant-v5's reward.
-    Keeping the alive bonus and the costs is the usual Ant-Dir form; without the alive bonus an agent facing a
-    negative direction reward learns to fall over, which v5's healthy termination would reward.
+    No survive bonus and no control or contact cost: with Ant-v5's +1 per step a policy that stands still
+    scored about 200 per 200-step episode, as much as the paper's best method (issue 17), so the return did
+    not measure walking in the task's direction at all. The family also switches off early termination
+    (``terminate_when_unhealthy=False``), which the survive bonus was there to balance.
     """
     theta = factors["direction"]
-    along = math.cos(theta) * float(info["x_velocity"]) + math.sin(theta) * float(info["y_velocity"])
-    return float(info["reward_survive"]) + along + float(info["reward_ctrl"]) + float(info["reward_contact"])
+    return math.cos(theta) * float(info["x_velocity"]) + math.sin(theta) * float(info["y_velocity"])
 
 
 def environment_reward(factors: Mapping[str, float], action: np.ndarray, info: Mapping[str, Any],

@@ -5,8 +5,10 @@ figures) reads it, so adding a family is one entry here plus, for a new kind of 
 `benchmark.tasks.envs.REWARDS`; adding a physics factor is one `FactorSpec` naming the MuJoCo model field it scales.
 
 Values follow DESIGN.md: physics factors are multipliers of the default model values (the paper's "m * 1.2"),
-trained on [0.7, 1.3] and tested out of distribution on [0.5, 0.7) U (1.3, 1.5]; reward factors are absolute
-(target velocity in m/s, direction in radians).
+log-uniform as in the reference rand_param_envs: trained on 1.5^u with u in [-2, 2] (x0.44 to x2.25; damping
+1.3^u) and tested out of distribution on u in [-3, -2) U (2, 3]; their levels, draws and normalisation live in
+log space. Reward factors are absolute and linear (target velocity in m/s, direction in radians). The earlier
+x0.7-1.3 ranges were too narrow for anything to show that the tasks need task inference (issue 17).
 """
 
 from __future__ import annotations
@@ -58,6 +60,8 @@ class FactorSpec:
         model_field: for physics factors, the ``mujoco.MjModel`` array the multiplier scales.
         model_column: if set, only this column of ``model_field`` is scaled (friction: the slide column).
         unit: printed beside values in tables.
+        log_scale: the factor lives in log space (physics multipliers): its recombination levels, its uniform
+            draws and its normalisation are taken on ``log(value)``, so x0.5 and x2 are equally far from x1.
     """
 
     name: str
@@ -68,13 +72,35 @@ class FactorSpec:
     model_field: str | None = None
     model_column: int | None = None
     unit: str = ""
+    log_scale: bool = False
+
+    def to_axis(self, value: float) -> float:
+        """The value on the factor's own axis: ``log(value)`` for a log-scale factor, else the value."""
+        return math.log(value) if self.log_scale else float(value)
+
+    def from_axis(self, position: float) -> float:
+        """The inverse of `to_axis`."""
+        return math.exp(position) if self.log_scale else float(position)
 
     def levels(self, n_levels: int) -> tuple[float, ...]:
-        """Recombination levels: ``n_levels`` evenly spaced points from one end of the train range to the other.
+        """Recombination levels: ``n_levels`` evenly spaced points (on the factor's axis, so in log space for a
+        multiplier) from one end of the train range to the other.
 
-        With the default of 3 these are the ends and the middle (DESIGN.md).
+        With the default of 3 these are the ends and the middle (DESIGN.md). The ends are the range's own
+        bounds exactly, so that they pass the range's membership test despite rounding.
         """
-        return tuple(float(v) for v in np.linspace(self.train.low, self.train.high, n_levels))
+        axis = np.linspace(self.to_axis(self.train.low), self.to_axis(self.train.high), n_levels)
+        inner = [self.from_axis(float(v)) for v in axis[1:-1]]
+        return (self.train.low, *inner, self.train.high) if n_levels > 1 else (self.from_axis(float(axis[0])),)
+
+    def normalised(self, value: float) -> float:
+        """``value`` mapped affinely (on the factor's axis) so that the training range becomes [-1, 1].
+
+        The oracle reference policy's code (`benchmark.learning.references`) and the shared collector's task
+        input: every factor on the same scale, OOD values outside [-1, 1].
+        """
+        low, high = self.to_axis(self.train.low), self.to_axis(self.train.high)
+        return 2.0 * (self.to_axis(value) - low) / (high - low) - 1.0
 
     def in_train_range(self, value: float) -> bool:
         return value in self.train
@@ -135,22 +161,33 @@ class FamilySpec:
         return {f.name: f.default for f in self.factors}
 
 
-def _multiplier(name: str, model_field: str, model_column: int | None = None) -> FactorSpec:
-    """A physics factor with DESIGN.md's multiplier ranges."""
+TRAIN_EXPONENT = 2.0
+"""Physics multipliers are ``base^u``: u in [-TRAIN_EXPONENT, TRAIN_EXPONENT] for training ..."""
+OOD_EXPONENT = 3.0
+"""... and u in [-OOD_EXPONENT, -TRAIN_EXPONENT) U (TRAIN_EXPONENT, OOD_EXPONENT] out of distribution
+(rand_param_envs draws u ~ U[-3, 3] for all of it)."""
+
+
+def _multiplier(name: str, model_field: str, model_column: int | None = None, base: float = 1.5) -> FactorSpec:
+    """A physics factor with DESIGN.md's log-uniform multiplier ranges, ``base^u`` (rand_param_envs' bases:
+    1.5 for mass, friction and inertia, 1.3 for damping)."""
+    low, high = base ** -TRAIN_EXPONENT, base ** TRAIN_EXPONENT
     return FactorSpec(
         name=name,
         kind="physics",
         default=1.0,
-        train=Interval(0.7, 1.3),
-        ood=(Interval(0.5, 0.7, closed_high=False), Interval(1.3, 1.5, closed_low=False)),
+        train=Interval(low, high),
+        ood=(Interval(base ** -OOD_EXPONENT, low, closed_high=False),
+             Interval(high, base ** OOD_EXPONENT, closed_low=False)),
         model_field=model_field,
         model_column=model_column,
         unit="x",
+        log_scale=True,
     )
 
 
 MASS = _multiplier("mass", "body_mass")
-DAMPING = _multiplier("damping", "dof_damping")
+DAMPING = _multiplier("damping", "dof_damping", base=1.3)
 # Only the slide column: torsional and rolling friction are tiny and scaling them changes little (measurements.md).
 FRICTION = _multiplier("friction", "geom_friction", model_column=0)
 INERTIA = _multiplier("inertia", "body_inertia")
@@ -189,8 +226,9 @@ FAMILIES: dict[str, FamilySpec] = {
             env_id="Ant-v5",
             reward="target_direction",
             factors=(TARGET_DIRECTION, MASS, FRICTION),
-            # 27-d observations: the 78 contact-force entries are noise for this task (DESIGN.md).
-            env_kwargs={"include_cfrc_ext_in_observation": False},
+            # 27-d observations: the 78 contact-force entries are noise for this task (DESIGN.md). No early
+            # termination: the reward is the directional velocity alone (benchmark.tasks.envs).
+            env_kwargs={"include_cfrc_ext_in_observation": False, "terminate_when_unhealthy": False},
             description="walk in a target direction",
         ),
         FamilySpec(

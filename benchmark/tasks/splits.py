@@ -4,7 +4,8 @@ Everything is deterministic from the profile's root seed; each set of each famil
 stream (`benchmark.common.seeding`), so changing one set's size never moves the tasks of another.
 
 Design (DESIGN.md, "Settings"):
-- Levels: each factor has ``n_levels`` evenly spaced values on its training range (3: ends and middle).
+- Levels: each factor has ``n_levels`` evenly spaced values on its training range (3: ends and middle), in
+  log space for physics multipliers; every uniform draw below is log-uniform for them too.
 - Training set: first a covering design on the level grid in which every level of every factor appears
   (``n_levels`` rows; each factor's column is an independent random permutation of its levels, so no two
   factors are confounded); then more grid combinations, as many as the recombination set leaves unused; then,
@@ -27,7 +28,7 @@ import numpy as np
 from benchmark.common import seeding
 from benchmark.common.errors import SplitError
 from benchmark.tasks.config import ProbeConfig, SplitConfig
-from benchmark.tasks.families import FamilySpec, Interval
+from benchmark.tasks.families import FactorSpec, FamilySpec, Interval
 from benchmark.tasks.manifest import PROBE_PREFIX, TRAIN_SET, Task, make_task
 
 _MAX_REJECTIONS = 10_000
@@ -92,7 +93,7 @@ def _training_set(family: FamilySpec, splits: SplitConfig, seed: int) -> list[Ta
     extra = [remaining[i] for i in sorted(rng.choice(len(remaining), n_on_grid - len(covering), replace=False))]
     combos: list[tuple[float, ...]] = covering + extra
     while len(combos) < splits.n_train:
-        candidate = tuple(_uniform(rng, f.train, splits.decimals) for f in family.factors)
+        candidate = tuple(_uniform(rng, f, f.train, splits.decimals) for f in family.factors)
         if candidate not in combos:
             combos.append(candidate)
     return [_task(family, TRAIN_SET, i, combo) for i, combo in enumerate(combos)]
@@ -115,7 +116,7 @@ def _id_set(family: FamilySpec, splits: SplitConfig, seed: int, train: Sequence[
     seen_values = [{t.factors[f.name] for t in train} | set(f.levels(splits.n_levels)) for f in family.factors]
     tasks = []
     for i in range(splits.n_id):
-        combo = tuple(_draw(rng, lambda: _uniform(rng, f.train, splits.decimals), lambda v, s=seen: v not in s,
+        combo = tuple(_draw(rng, lambda: _uniform(rng, f, f.train, splits.decimals), lambda v, s=seen: v not in s,
                             f"{family.name} ID factor '{f.name}'")
                       for f, seen in zip(family.factors, seen_values, strict=True))
         tasks.append(_task(family, "id", i, combo))
@@ -132,11 +133,11 @@ def _ood_set(family: FamilySpec, splits: SplitConfig, seed: int) -> list[Task]:
         combo = []
         for j, f in enumerate(family.factors):
             if j in outside:
-                combo.append(_draw(rng, lambda f=f: _uniform_union(rng, f.ood, splits.decimals),
+                combo.append(_draw(rng, lambda f=f: _uniform_union(rng, f, f.ood, splits.decimals),
                                    lambda v, f=f: f.in_ood_range(v) and not f.in_train_range(v),
                                    f"{family.name} OOD factor '{f.name}'"))
             else:
-                combo.append(_uniform(rng, f.train, splits.decimals))
+                combo.append(_uniform(rng, f, f.train, splits.decimals))
         tasks.append(_task(family, "ood", i, tuple(combo)))
     return tasks
 
@@ -150,22 +151,28 @@ def _probe_set(family: FamilySpec, name: str, probe: ProbeConfig, splits: SplitC
                 for values in itertools.product(*(probe.values[n] for n in names))]
     else:
         rng = seeding.rng(seed, "tasks", family.name, set_name)
-        rows = [dict(defaults, **{n: _uniform(rng, family.factor(n).train, splits.decimals) for n in probe.vary})
+        varied = [family.factor(n) for n in probe.vary]
+        rows = [dict(defaults, **{f.name: _uniform(rng, f, f.train, splits.decimals) for f in varied})
                 for _ in range(probe.n_tasks)]
     return [make_task(family.name, set_name, i, row, where=f"splits.probes.{name}") for i, row in enumerate(rows)]
 
 
-def _uniform(rng: np.random.Generator, interval: Interval, decimals: int) -> float:
-    """A uniform draw from ``interval``, rounded, and redrawn until the rounded value lies in the interval."""
-    return _draw(rng, lambda: round(float(rng.uniform(interval.low, interval.high)), decimals),
+def _uniform(rng: np.random.Generator, factor: FactorSpec, interval: Interval, decimals: int) -> float:
+    """A uniform draw from ``interval`` on the factor's axis (log-uniform for a multiplier), rounded, and
+    redrawn until the rounded value lies in the interval."""
+    low, high = factor.to_axis(interval.low), factor.to_axis(interval.high)
+    return _draw(rng, lambda: round(factor.from_axis(float(rng.uniform(low, high))), decimals),
                  lambda v: v in interval, f"interval {interval}")
 
 
-def _uniform_union(rng: np.random.Generator, intervals: Sequence[Interval], decimals: int) -> float:
-    """A uniform draw from a union of intervals (each picked with probability proportional to its length)."""
-    lengths = np.array([iv.length for iv in intervals], dtype=float)
+def _uniform_union(rng: np.random.Generator, factor: FactorSpec, intervals: Sequence[Interval],
+                   decimals: int) -> float:
+    """A uniform draw (on the factor's axis) from a union of intervals, each picked with probability
+    proportional to its length on that axis."""
+    lengths = np.array([factor.to_axis(iv.high) - factor.to_axis(iv.low) for iv in intervals], dtype=float)
     pick = intervals[int(rng.choice(len(intervals), p=lengths / lengths.sum()))]
-    return round(float(rng.uniform(pick.low, pick.high)), decimals)
+    low, high = factor.to_axis(pick.low), factor.to_axis(pick.high)
+    return round(factor.from_axis(float(rng.uniform(low, high))), decimals)
 
 
 def _draw(rng: np.random.Generator, sample, accept, what: str) -> float:
