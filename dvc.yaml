@@ -33,6 +33,23 @@ stages:
       outs:
         - results/${profile}/random_rollouts/${item}.csv
 
+  # Standing still: the second trivial reference of the signal check (benchmark/analysis/signal.py).
+  zero-rollouts:
+    foreach: ${families}
+    do:
+      cmd: python -m benchmark rollout --profile ${profile} --family ${item} --policy zero
+        --out results/${profile}/zero_rollouts/${item}.csv
+      deps:
+        - benchmark/tasks/dm_control_env.py
+        - benchmark/tasks/envs.py
+        - benchmark/tasks/rollout.py
+        - results/${profile}/tasks/${item}.csv
+      params:
+        - profiles.${profile}.seed
+        - profiles.${profile}.rollout
+      outs:
+        - results/${profile}/zero_rollouts/${item}.csv
+
   collect:
     foreach: ${families}
     do:
@@ -74,6 +91,7 @@ stages:
         - benchmark/learning/networks.py
         - benchmark/learning/noise.py
         - benchmark/learning/optim.py
+        - benchmark/learning/references.py
         - benchmark/learning/registry.py
         - benchmark/learning/stacked_seeds.py
         - benchmark/learning/task_encoder.py
@@ -82,6 +100,7 @@ stages:
         - benchmark/pipeline/runs.py
         - benchmark/tasks/dm_control_env.py
         - benchmark/tasks/envs.py
+        - benchmark/tasks/families.py
         - catal
         - results/${profile}/tasks/${item}.csv
         - results/${profile}/datasets/${item}

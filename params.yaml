@@ -5,8 +5,10 @@ profile: smoke
 # The task families the pipeline runs (in every profile). cheetah-run-params (dm_control) is an extra beyond
 # the paper's four; it appears as an extra column of the tables.
 families: [halfcheetah-vel, ant-dir, hopper-params, walker-params, cheetah-run-params]
-# The methods of the grid (registry names, benchmark/learning/registry.py): Table 1's five and Table 2's ablations.
-methods: [pearl, focal, corro, csro, catal, catal-i, catal-c, catal-r, catal-icr]
+# The methods of the grid (registry names, benchmark/learning/registry.py): Table 1's five and Table 2's ablations,
+# then the two reference policies (bounds, not claims: DESIGN.md "Reference policies"): task-blind (a constant
+# task code) and oracle (the true factors, normalised to the training ranges).
+methods: [pearl, focal, corro, csro, catal, catal-i, catal-c, catal-r, catal-icr, task-blind, oracle]
 
 # Probe sets for the figures (the same in every profile; only their sizes change).
 # mass-scale: Fig. 6 (mass 0.5x / 1.0x / 1.5x, other factors at their defaults, every family).
@@ -68,6 +70,8 @@ profiles:
       focal: {hidden_sizes: [64, 64]}
       csro: {hidden_sizes: [64, 64], club_hidden_sizes: [64, 64]}
       corro: {generator_steps: 20}
+      task-blind: {}
+      oracle: {}
 
   mini:
     seed: 0
@@ -124,6 +128,8 @@ profiles:
       catal-c: {}
       catal-r: {}
       catal-icr: {}
+      task-blind: {}
+      oracle: {}
 
   paper:
     seed: 0
@@ -180,3 +186,5 @@ profiles:
       catal-c: {}
       catal-r: {}
       catal-icr: {}
+      task-blind: {}
+      oracle: {}

@@ -144,7 +144,11 @@ def test_every_builtin_method_is_registered() -> None:
     assert set(BUILTIN) <= set(METHODS)
 
 
-@pytest.mark.parametrize("name", list(METHODS))
+LEARNED = [name for name, spec in METHODS.items() if not spec.reference]
+"""The methods that learn a code (the reference policies are given theirs: tests/test_references.py)."""
+
+
+@pytest.mark.parametrize("name", LEARNED)
 def test_method_contract(name: str) -> None:
     check_contract(name)
 

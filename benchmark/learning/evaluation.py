@@ -1,10 +1,13 @@
 """Meta-testing: deterministic episodes on unseen tasks, each conditioned on a context from the task's own data.
 
 DESIGN.md ("Meta-testing", "Context"): per test task, ``episodes`` deterministic episodes, each with its own
-context, a whole trajectory drawn from that test task's offline dataset (the COMRL paradigm). The context of
-episode e of a task, and the environment's reset seed, depend only on (seed, task, e): every evaluation of a
-run (the learning curve's points and the final one) sees the same contexts and start states, so differences
-along the curve are the policy's, not the draw's.
+context from that test task's offline dataset (the COMRL paradigm): whole trajectories of the task in a random
+order, joined until the context holds at least ``min_context_length`` transitions (the training context size,
+the same rule for every method). One trajectory is usually enough; on hopper and walker many stored
+trajectories are warm-up falls of 10-30 transitions, which alone made contexts far shorter than the ones the
+encoders were trained on (issue 17). The context of episode e of a task, and the environment's reset seed,
+depend only on (seed, task, e): every evaluation of a run (the learning curve's points and the final one) sees
+the same contexts and start states, so differences along the curve are the policy's, not the draw's.
 """
 
 from __future__ import annotations
@@ -46,7 +49,7 @@ class Evaluator:
     building one costs 20-150 ms, and each episode starts from its own seeded reset anyway.
     """
 
-    def __init__(self, data: MultiTaskData, episodes: int, seed: int,
+    def __init__(self, data: MultiTaskData, episodes: int, seed: int, min_context_length: int,
                  env_cache: dict[tuple[str, int], object] | None = None) -> None:
         self.data = data
         self.slots: list[tuple[int, int]] = [(row, e) for row in range(data.n_tasks) for e in range(episodes)]
@@ -59,14 +62,14 @@ class Evaluator:
         self.reset_seeds = [seeding.int_seed(seed, "eval", data.tasks[row].task_id, e, "reset")
                             for row, e in self.slots]
         self.context_choice = [
-            int(seeding.rng(seed, "eval", data.tasks[row].task_id, e, "context").integers(
-                len(data.trajectories[row])))
+            context_trajectories(data.trajectory_lengths(row), min_context_length,
+                                 seeding.rng(seed, "eval", data.tasks[row].task_id, e, "context"))
             for row, e in self.slots]
 
     @torch.no_grad()
     def codes(self, encoder: TaskEncoder) -> torch.Tensor:
         """z of every slot's context, ``[slots, latent_dim]`` (contexts differ in length, so one by one)."""
-        return torch.cat([encoder.encode(self.data.trajectory(row, which)).z
+        return torch.cat([encoder.encode(self.data.joined_trajectories(row, which)).z
                           for (row, _), which in zip(self.slots, self.context_choice, strict=True)])
 
     @torch.no_grad()
@@ -97,6 +100,15 @@ class Evaluator:
         episodes = [EpisodeReturn(self.data.tasks[row].task_id, self.data.tasks[row].set, e, float(ret), int(n))
                     for (row, e), ret, n in zip(self.slots, returns, lengths, strict=True)]
         return EvaluationResult(episodes, codes.cpu().numpy())
+
+
+def context_trajectories(lengths: np.ndarray, min_length: int, rng: np.random.Generator) -> list[int]:
+    """Which trajectories form one test context: a random order of them all, cut after the first prefix that
+    holds at least ``min_length`` transitions (every trajectory, if even all of them hold fewer)."""
+    order = rng.permutation(len(lengths))
+    enough = np.flatnonzero(np.cumsum(lengths[order]) >= min_length)
+    stop = int(enough[0]) + 1 if len(enough) else len(order)
+    return [int(i) for i in order[:stop]]
 
 
 def mean_return(episodes: Sequence[EpisodeReturn]) -> float:

@@ -15,6 +15,7 @@ import torch
 from torch import Tensor
 
 from benchmark.data.store import TaskDataset
+from benchmark.learning.references import FactorTransitionBatch
 from benchmark.learning.task_encoder import TransitionBatch
 
 
@@ -31,9 +32,13 @@ class MultiTaskData:
     """The offline data of a list of tasks; row ``i`` of a batch comes from ``datasets[task_rows[i]]``.
 
     The tensors live on ``device`` (a training run's); indices are drawn on the CPU and sent along.
+    With ``task_factors=True`` every batch is a `FactorTransitionBatch` carrying each row's true, normalised
+    task factors: only for the oracle reference policy (`benchmark.learning.references`); the pipeline never
+    builds such data for a real method, which therefore cannot see the factors.
     """
 
-    def __init__(self, datasets: Sequence[TaskDataset], device: torch.device | str = "cpu") -> None:
+    def __init__(self, datasets: Sequence[TaskDataset], device: torch.device | str = "cpu",
+                 task_factors: bool = False) -> None:
         if not datasets:
             raise ValueError("MultiTaskData needs at least one task dataset")
         self.tasks = [d.task for d in datasets]
@@ -49,6 +54,11 @@ class MultiTaskData:
         self.obs, self.actions, self.next_obs = stacked("obs"), stacked("actions"), stacked("next_obs")
         self.rewards = stacked("rewards")[:, None]
         self.terminated = stacked("terminated").to(torch.float32)
+        self.factors: Tensor | None = None
+        """Normalised true factors per task row, ``[n_tasks, n_factors]``, if ``task_factors``."""
+        if task_factors:
+            self.factors = torch.tensor([[f.normalised(t.factors[f.name]) for f in t.spec.factors]
+                                         for t in self.tasks], dtype=torch.float32, device=self.device)
         # Global (start, stop) of every stored trajectory, per task: contexts at meta-test time.
         self.trajectories = [[(int(o + a), int(o + b)) for a, b in d.episode_bounds()]
                              for o, d in zip(self.offsets, datasets, strict=True)]
@@ -72,8 +82,10 @@ class MultiTaskData:
         def take(array: Tensor) -> Tensor:
             return array.index_select(0, flat).view(*shape, *array.shape[1:])
 
-        batch = TransitionBatch(take(self.obs), take(self.actions), take(self.rewards), take(self.next_obs),
-                                torch.from_numpy(task_rows.astype(np.int64)).to(self.device))
+        rows = torch.from_numpy(task_rows.astype(np.int64)).to(self.device)
+        parts = (take(self.obs), take(self.actions), take(self.rewards), take(self.next_obs), rows)
+        batch = (TransitionBatch(*parts) if self.factors is None
+                 else FactorTransitionBatch(*parts, factors=self.factors.index_select(0, rows)))
         return RLBatch(batch, take(self.terminated))
 
     def sample(self, rng: np.random.Generator, task_rows: np.ndarray, n: int) -> RLBatch:
@@ -89,6 +101,13 @@ class MultiTaskData:
 
     def trajectory(self, task_row: int, which: int) -> TransitionBatch:
         """Trajectory ``which`` of task ``task_row`` as a one-row context ``[1, length, ...]``."""
-        start, stop = self.trajectories[task_row][which]
-        index = np.arange(start, stop, dtype=np.int64)[None, :]
-        return self._gather(index, np.array([task_row])).transitions
+        return self.joined_trajectories(task_row, [which])
+
+    def joined_trajectories(self, task_row: int, which: Sequence[int]) -> TransitionBatch:
+        """Trajectories ``which`` of task ``task_row``, joined in that order, as one context ``[1, length, ...]``."""
+        index = np.concatenate([np.arange(*self.trajectories[task_row][w], dtype=np.int64) for w in which])
+        return self._gather(index[None, :], np.array([task_row])).transitions
+
+    def trajectory_lengths(self, task_row: int) -> np.ndarray:
+        """The length of every stored trajectory of task ``task_row``."""
+        return np.array([stop - start for start, stop in self.trajectories[task_row]], dtype=np.int64)

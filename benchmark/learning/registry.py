@@ -51,6 +51,15 @@ class MethodSpec:
     fixed: tuple[str, ...] = ()
     """Preset fields that define the entry (an ablation's switches); a params file may not change them."""
     description: str = ""
+    reference: bool = False
+    """A reference policy (task-blind, oracle: `benchmark.learning.references`), not a method: it runs on the
+    grid like one, but tables and statistics show it as a bound and keep it out of the paper's claims."""
+    privileged: bool = False
+    """Receives the true task factors (`benchmark.pipeline.runs.load_data`); allowed for references only."""
+
+    def __post_init__(self) -> None:
+        if self.privileged and not self.reference:
+            raise ValueError(f"method '{self.name}': only a reference policy may see the true task factors")
 
     @property
     def config_class(self) -> type:
@@ -147,5 +156,18 @@ _BUILTIN = (
     MethodSpec("csro", "CSRO", "baselines.csro:CSROConfig", "baselines.csro:CSRO",
                description="FOCAL's loss + CLUB bound on I(z; s, a)"),
 )
-for _spec in _BUILTIN:
+_REFERENCE = ("benchmark.learning.references:ReferenceConfig",)
+_REFERENCES = (
+    MethodSpec("task-blind", "Task-blind", *_REFERENCE, "benchmark.learning.references:TaskBlind", reference=True,
+               description="reference: the policy gets a constant code (what is possible without task inference)"),
+    MethodSpec("oracle", "Oracle", *_REFERENCE, "benchmark.learning.references:Oracle", reference=True,
+               privileged=True, description="reference: the policy gets the true factors, normalised to the "
+               "training ranges (what perfect task inference buys)"),
+)
+for _spec in (*_BUILTIN, *_REFERENCES):
     register(_spec)
+
+
+def reference_names() -> tuple[str, ...]:
+    """The registered reference policies, in registry order (tables list them apart from the methods)."""
+    return tuple(name for name, spec in METHODS.items() if spec.reference)

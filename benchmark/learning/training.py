@@ -273,7 +273,8 @@ class MetaTrainer:
 
     def _evaluate_curve(self, meta_step: int) -> None:
         if self._evaluator is None:
-            self._evaluator = Evaluator(self.curve_data, self.config.eval_episodes, self.eval_seed, self.env_cache)
+            self._evaluator = Evaluator(self.curve_data, self.config.eval_episodes, self.eval_seed,
+                                        self.config.context_size, self.env_cache)
         result = self._evaluator.run(self.encoder, self.brac)
         self.curve_rows += [(meta_step, e.set, e.task_id, e.episode, e.episode_return, e.length)
                             for e in result.episodes]

@@ -94,7 +94,7 @@ def cmd_build_tasks(args: argparse.Namespace) -> int:
 
 
 def cmd_rollout(args: argparse.Namespace) -> int:
-    from benchmark.tasks.rollout import random_rollouts, results_csv
+    from benchmark.tasks.rollout import fixed_policy_rollouts, results_csv
 
     params, name, profile = _profile(args)
     tasks_dir = Path(args.tasks_dir or f"results/{name}/tasks")
@@ -102,10 +102,10 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     for family in args.family or params.families:
         tasks += read_manifest(_manifest_path(tasks_dir, family))
     episodes = args.episodes or profile.rollout.episodes_per_task
-    results = random_rollouts(tasks, profile.seed, episodes)
-    out = Path(args.out or f"results/{name}/random_rollouts.csv")
+    results = fixed_policy_rollouts(tasks, profile.seed, episodes, args.policy)
+    out = Path(args.out or f"results/{name}/{args.policy}_rollouts.csv")
     atomic_write_text(out, results_csv(results))
-    print(f"{out}: {len(results)} random-policy episodes over {len(tasks)} tasks")
+    print(f"{out}: {len(results)} {args.policy}-policy episodes over {len(tasks)} tasks")
     return 0
 
 
@@ -426,13 +426,15 @@ def build_parser() -> argparse.ArgumentParser:
     sub.set_defaults(run=cmd_build_tasks)
 
     sub = with_profile(commands.add_parser(
-        "rollout", help="roll a random policy through every task's environment",
-        description="Run uniformly random actions in every task of the profile and write the returns "
-                    "(a sanity check of each environment and the random-policy reference return)."))
+        "rollout", help="roll a random (or zero-action) policy through every task's environment",
+        description="Run uniformly random actions (or zero actions) in every task of the profile and write the "
+                    "returns (a sanity check of each environment and a reference return)."))
+    sub.add_argument("--policy", choices=("random", "zero"), default="random",
+                     help="uniform random actions (default) or the zero action every step")
     sub.add_argument("--tasks-dir", help="manifest directory (default: results/<profile>/tasks)")
     sub.add_argument("--episodes", type=int, help="episodes per task (default: the profile's rollout setting)")
     sub.add_argument("--family", action="append", help="only this family (repeatable; default: every family)")
-    sub.add_argument("--out", help="output CSV (default: results/<profile>/random_rollouts.csv)")
+    sub.add_argument("--out", help="output CSV (default: results/<profile>/<policy>_rollouts.csv)")
     sub.set_defaults(run=cmd_rollout)
 
     sub = with_profile(commands.add_parser(

@@ -36,6 +36,7 @@ from benchmark.learning.brac import BRAC
 from benchmark.learning.config import MetaTrainConfig
 from benchmark.learning.evaluation import EpisodeReturn, Evaluator, mean_return
 from benchmark.learning.meta_batches import MultiTaskData
+from benchmark.learning import registry
 from benchmark.learning.registry import build_encoder
 from benchmark.learning.task_encoder import TaskEncoder
 from benchmark.learning.training import MetaTrainer
@@ -52,6 +53,7 @@ TRAINING_SOURCES = (
     "benchmark/learning/networks.py",
     "benchmark/learning/noise.py",
     "benchmark/learning/optim.py",
+    "benchmark/learning/references.py",
     "benchmark/learning/registry.py",
     "benchmark/learning/stacked_seeds.py",
     "benchmark/learning/task_encoder.py",
@@ -60,6 +62,7 @@ TRAINING_SOURCES = (
     "benchmark/pipeline/runs.py",
     "benchmark/tasks/dm_control_env.py",
     "benchmark/tasks/envs.py",
+    "benchmark/tasks/families.py",
     "catal",
 )
 """The code a run's result depends on (the cell stage's code deps in dvc.yaml; a test keeps the two equal)."""
@@ -81,9 +84,15 @@ def identity_digest(identity: Any) -> str:
     return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()
 
 
-def load_data(store: str | os.PathLike[str], tasks: Sequence[Task], device: str = "cpu") -> MultiTaskData:
-    """The tasks' offline data on ``device``, each file validated against the store and task manifests."""
-    return MultiTaskData([load_task_dataset(store, task) for task in tasks], device)
+def load_data(store: str | os.PathLike[str], tasks: Sequence[Task], device: str = "cpu",
+              method_name: str | None = None) -> MultiTaskData:
+    """The tasks' offline data on ``device``, each file validated against the store and task manifests.
+
+    The true task factors come with it only for a method the registry marks ``privileged`` (the oracle
+    reference policy): this is the one place that decides, so no real method can receive them.
+    """
+    privileged = method_name is not None and registry.method(method_name).privileged
+    return MultiTaskData([load_task_dataset(store, task) for task in tasks], device, task_factors=privileged)
 
 
 def build_networks(method: str, method_config: Any, train_data: MultiTaskData, config: MetaTrainConfig,
@@ -116,7 +125,8 @@ def build_trainer(method: str, method_config: Any, tasks: Sequence[Task], store:
     family = tasks[0].family
     train = [t for t in tasks if t.set == TRAIN_SET]
     curve = [t for t in tasks if t.set in curve_sets]
-    train_data, curve_data = load_data(store, train, config.device), load_data(store, curve, config.device)
+    train_data = load_data(store, train, config.device, method)
+    curve_data = load_data(store, curve, config.device, method)
     seed = seeding.int_seed(profile_seed, "metatrain", family, seed_index)
     encoder, brac, generator = build_networks(method, method_config, train_data, config, seed)
     identity = {
@@ -135,8 +145,9 @@ def evaluate_run(trainer: MetaTrainer, tasks: Sequence[Task], store: str | os.Pa
     if not (trainer.run_dir / CHECKPOINT_NAME).exists() or trainer.iteration < trainer.total_iterations:
         raise CatalBenchError(f"{trainer.run_dir}: the run is not trained to the end; run `train` first")
     test = [t for t in tasks if t.set != TRAIN_SET]
-    evaluator = Evaluator(load_data(store, test, trainer.config.device), trainer.config.eval_episodes,
-                          trainer.eval_seed, trainer.env_cache)
+    config = trainer.config
+    evaluator = Evaluator(load_data(store, test, config.device, trainer.identity["method"]), config.eval_episodes,
+                          trainer.eval_seed, config.context_size, trainer.env_cache)
     result = evaluator.run(trainer.encoder, trainer.brac)
     rows = [(e.set, e.task_id, e.episode, e.episode_return, e.length) for e in result.episodes]
     atomic_write_text(trainer.run_dir / RETURNS_NAME, csv_text(["set", "task_id", "episode", "return", "length"], rows))
