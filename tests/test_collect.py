@@ -163,3 +163,40 @@ def test_jobs_batch_tasks_of_one_family_in_order():
     assert [[t.task_id for t in job.tasks] for job in jobs] == [
         ["hopper-params/train/000", "hopper-params/train/001"], ["hopper-params/train/002"],
         ["halfcheetah-vel/train/000", "halfcheetah-vel/train/001"]]
+
+
+SHARED = CollectConfig(**{**TINY.__dict__, "collector": "shared", "shared_updates_per_step": 2})
+
+
+def test_the_per_task_identity_leaves_out_the_shared_collectors_fields(reference_store):
+    """Stores made before the shared collector existed stay valid: the per-task record has no new keys."""
+    assert "collector" not in read_store_manifest(reference_store)["collector"]
+    assert "shared_updates_per_step" not in read_store_manifest(reference_store)["collector"]
+
+
+def test_the_shared_collector_keeps_each_tasks_experience_apart(reference_store, tmp_path_factory):
+    tasks = hopper_tasks(3)
+    tmp_path = tmp_path_factory.mktemp("shared")
+    assert [len(job.tasks) for job in plan_jobs(tasks, SHARED, 5, str(tmp_path))] == [3]  # one job per family
+    collect(tasks, SHARED, seed=5, store=tmp_path, log=lambda _: None)
+    manifest = read_store_manifest(tmp_path)
+    assert manifest["collector"]["collector"] == "shared" and manifest["collector"]["shared_updates_per_step"] == 2
+    for task in tasks:
+        data = load_task_dataset(tmp_path, task)
+        assert len(data.episode_bounds()) == SHARED.n_trajectories
+        for start, stop in data.episode_bounds():  # consecutive transitions of this task's own environment
+            np.testing.assert_array_equal(data.next_obs[start:stop - 1], data.obs[start + 1:stop])
+    # The warm-up and resets of each task are its own streams, whatever the collector: the first warm-up
+    # episode of a task is the same under both.
+    for task in tasks:
+        shared, own = load_task_dataset(tmp_path, task), load_task_dataset(reference_store, task)
+        if shared.episode[0] == own.episode[0] == 0:
+            np.testing.assert_array_equal(shared.actions[:5], own.actions[:5])
+    second = tmp_path_factory.mktemp("shared-again")
+    collect(tasks, SHARED, seed=5, store=second, log=lambda _: None)
+    assert store_bytes(second) == store_bytes(tmp_path)
+
+
+def test_an_unknown_collector_is_refused():
+    with pytest.raises(ConfigError, match="collect.collector.*allowed: per-task, shared"):
+        CollectConfig(collector="pooled")

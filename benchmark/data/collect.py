@@ -4,7 +4,9 @@ The paper's protocol (DESIGN.md, "Offline data"): for each task an SAC agent is 
 environment steps and ``n_trajectories`` whole trajectories are drawn uniformly from everything it
 experienced. Tasks are trained ``batch_tasks`` at a time in one process with stacked weights
 (`benchmark.data.sac_training.train_sac`), and batches run in ``workers`` parallel processes with one torch
-thread each.
+thread each. With ``collector: shared`` one job per family trains one task-conditioned agent on all the
+family's tasks (`benchmark.data.sac_training.train_shared_sac`); the trajectories of each task are still drawn
+from that task's own experience, and the store's format is the same.
 
 Resumable: each finished batch is written (files first, then the manifest, each atomically), and a new run
 skips every task whose file the manifest vouches for under the same collector config. A killed run loses at
@@ -65,6 +67,11 @@ def _identity(config: CollectConfig) -> dict[str, Any]:
     # ``workers`` only decides how batches are spread over processes, never what they compute.
     record = dataclasses.asdict(config)
     record.pop("workers")
+    # The per-task collector ignores the shared collector's fields: leaving them out keeps the identity of
+    # stores made before the shared collector existed.
+    if record["collector"] == "per-task":
+        record.pop("collector")
+        record.pop("shared_updates_per_step")
     # Stores written before ``device`` existed were all made on the CPU and record no device: leaving the
     # default out keeps them valid, while a store made on a GPU records it.
     if record["device"] == "cpu":
@@ -87,15 +94,24 @@ def run_job(job: CollectionJob, position: int = 0) -> dict[str, dict[str, Any]]:
     """Train the batch, keep each task's trajectories, write each task's file; return manifest entries."""
     import torch
 
-    from benchmark.data.sac_training import train_sac
+    from benchmark.data.sac_training import train_sac, train_shared_sac
 
-    torch.set_num_threads(job.config.torch_threads)
+    config = job.config
+    torch.set_num_threads(config.torch_threads)
     seeds = [seeding.int_seed(job.seed, "collect", task.task_id) for task in job.tasks]
     label = job.tasks[0].task_id if len(job.tasks) == 1 else f"{job.tasks[0].task_id} +{len(job.tasks) - 1}"
-    with progress_bar(total=job.config.sac_steps, desc=label, unit="step", position=position, leave=False) as bar:
-        experiences = train_sac(job.tasks, job.config.sac, job.config.sac_steps, job.config.warmup_steps, seeds,
-                                device=job.config.device,
-                                on_step=lambda done: bar.update(done - bar.n))
+    with progress_bar(total=config.sac_steps, desc=label, unit="step", position=position, leave=False) as bar:
+        def report(done: int) -> None:
+            bar.update(done - bar.n)
+
+        if config.collector == "shared":
+            agent_seed = seeding.int_seed(job.seed, "collect", job.tasks[0].family, "shared-agent")
+            experiences = train_shared_sac(job.tasks, config.sac, config.sac_steps, config.warmup_steps, seeds,
+                                           agent_seed, config.shared_updates_per_step, on_step=report,
+                                           device=config.device)
+        else:
+            experiences = train_sac(job.tasks, config.sac, config.sac_steps, config.warmup_steps, seeds,
+                                    device=config.device, on_step=report)
     entries = {}
     for task, experience in zip(job.tasks, experiences, strict=True):
         rng = seeding.rng(job.seed, "collect", task.task_id, "trajectories")
@@ -110,14 +126,15 @@ def _run_job_in_worker(args: tuple[CollectionJob, int]) -> dict[str, dict[str, A
 
 
 def plan_jobs(tasks: Sequence[Task], config: CollectConfig, seed: int, store: str) -> list[CollectionJob]:
-    """Batches of ``batch_tasks`` tasks of the same family, in manifest order."""
+    """Batches of ``batch_tasks`` tasks of the same family, in manifest order; with the shared collector, one
+    batch per family (its agent learns from all of them)."""
     jobs: list[CollectionJob] = []
     families = list(dict.fromkeys(t.family for t in tasks))
     for family in families:
         members = [t for t in tasks if t.family == family]
-        for start in range(0, len(members), config.batch_tasks):
-            jobs.append(CollectionJob(len(jobs), tuple(members[start:start + config.batch_tasks]), config, seed,
-                                      store))
+        size = len(members) if config.collector == "shared" else config.batch_tasks
+        for start in range(0, len(members), size):
+            jobs.append(CollectionJob(len(jobs), tuple(members[start:start + size]), config, seed, store))
     return jobs
 
 

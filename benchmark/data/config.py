@@ -52,11 +52,22 @@ class SACConfig:
         require(self.log_std_min < self.log_std_max, "log_std_min", "must be smaller than log_std_max")
 
 
+COLLECTORS = ("per-task", "shared")
+"""``per-task``: one SAC agent per task (the paper's protocol, the paper profile's default); ``shared``: one
+task-conditioned SAC agent per family over all its tasks (`benchmark.data.sac_training.train_shared_sac`)."""
+
+
 @dataclass(frozen=True)
 class CollectConfig:
     """Offline data collection (DESIGN.md, "Offline data"): per task, SAC for ``sac_steps`` environment steps,
     then ``n_trajectories`` whole trajectories drawn uniformly from everything it experienced."""
 
+    collector: str = "per-task"
+    """Who collects: ``per-task`` SAC agents (the paper), or one ``shared`` task-conditioned agent per family,
+    which learns from all its tasks at once and so gets behaviour out of a small per-task budget."""
+    shared_updates_per_step: int = 1
+    """``shared`` only: gradient steps of the shared agent after each lock-step iteration (one environment
+    step of every task of the family)."""
     sac_steps: int = 100_000
     """Environment steps of SAC training per task (UTD 1: one update per step after warm-up)."""
     warmup_steps: int = 5_000
@@ -74,3 +85,10 @@ class CollectConfig:
     because results differ between devices."""
     sac: SACConfig = field(default_factory=SACConfig)
     """The SAC agent's hyper-parameters."""
+
+    def __post_init__(self) -> None:
+        if self.collector not in COLLECTORS:
+            raise ConfigError("collect.collector", "unknown collector", got=self.collector, allowed=COLLECTORS)
+        if not isinstance(self.shared_updates_per_step, int) or self.shared_updates_per_step < 1:
+            raise ConfigError("collect.shared_updates_per_step", "must be a positive integer",
+                              got=self.shared_updates_per_step)

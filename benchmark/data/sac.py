@@ -222,19 +222,20 @@ class BatchedSAC:
         return stacked_mlp_forward(x, layers).view(2, k, b)
 
     def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
-        """Actions ``[K, act_dim]`` in [-1, 1] for observations ``[K, obs_dim]`` (one per agent).
+        """Actions ``[K * R, act_dim]`` in [-1, 1] for observations ``[K * R, obs_dim]``: R consecutive rows per
+        agent (R = 1: one observation per agent; a shared agent, K = 1, acts for all R tasks at once).
 
         Stochastic actions sample the agent's own noise stream; deterministic ones are ``tanh(μ)``.
         """
         with torch.no_grad():
-            x = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device).view(self.n_agents, 1,
+            x = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device).view(self.n_agents, -1,
                                                                                           self.obs_dim)
             mean, log_std = self._policy(x)
             if deterministic:
                 action = torch.tanh(mean)
             else:
-                action = torch.tanh(mean + log_std.exp() * self._draw_noise((1, self.act_dim)))
-            return action.view(self.n_agents, self.act_dim).cpu().numpy()
+                action = torch.tanh(mean + log_std.exp() * self._draw_noise((x.shape[1], self.act_dim)))
+            return action.reshape(-1, self.act_dim).cpu().numpy()
 
     # ----------------------------------------------------------------------------------------- learning
     def critic_target_values(self, rewards: Tensor, next_obs: Tensor, terminated: Tensor, noise: Tensor) -> Tensor:
