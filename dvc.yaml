@@ -25,6 +25,7 @@ stages:
       deps:
         - benchmark/tasks/dm_control_env.py
         - benchmark/tasks/envs.py
+        - benchmark/tasks/families.py
         - benchmark/tasks/rollout.py
         - results/${profile}/tasks/${item}.csv
       params:
@@ -42,6 +43,7 @@ stages:
       deps:
         - benchmark/tasks/dm_control_env.py
         - benchmark/tasks/envs.py
+        - benchmark/tasks/families.py
         - benchmark/tasks/rollout.py
         - results/${profile}/tasks/${item}.csv
       params:
@@ -62,6 +64,7 @@ stages:
         - benchmark/data/store.py
         - benchmark/tasks/dm_control_env.py
         - benchmark/tasks/envs.py
+        - benchmark/tasks/families.py
         - results/${profile}/tasks/${item}.csv
       params:
         - profiles.${profile}.seed
@@ -218,6 +221,22 @@ stages:
       - paper_figures/${profile}/fig6.png:
           cache: false
       - paper_figures/${profile}/fig6.pdf:
+          cache: false
+
+  # Per family: random, zero-action, offline data, task-blind, oracle, the methods' mean and the seed noise.
+  signal:
+    cmd: python -m benchmark signal --profile ${profile}
+    deps:
+      - benchmark/analysis/signal.py
+      - results/${profile}/scores.csv
+      - results/${profile}/random_rollouts
+      - results/${profile}/zero_rollouts
+      - results/${profile}/datasets
+    params:
+      - families
+      - methods
+    outs:
+      - results/${profile}/signal.csv:
           cache: false
 
   report:

@@ -222,6 +222,23 @@ def cmd_aggregate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_signal(args: argparse.Namespace) -> int:
+    from benchmark.analysis.signal import signal_flags, write_signal
+    from benchmark.learning.registry import method
+
+    params, name, _ = _profile(args)
+    references = [m for m in params.methods if method(m).reference]
+    if not {"task-blind", "oracle"} <= set(references):
+        raise ConfigError("methods", "the signal check needs both reference policies in the grid",
+                          got=", ".join(params.methods), allowed=["task-blind", "oracle"])
+    methods = [m for m in params.methods if m not in references]
+    path, signal = write_signal(Path(f"results/{name}"), params.families, methods)
+    print(path)
+    for line in signal_flags(signal):
+        print(f"- {line}")
+    return 0
+
+
 def _run_scores(name: str):
     import pandas as pd
 
@@ -496,6 +513,8 @@ def build_parser() -> argparse.ArgumentParser:
             ("statistics", cmd_statistics, "write stats.md and its CSVs to results/<profile>/statistics/"),
             ("disentanglement", cmd_disentanglement,
              "write results/<profile>/disentanglement.csv (MIG, DCI, SAP) and figure_claims.csv"),
+            ("signal", cmd_signal, "write results/<profile>/signal.csv: per family the random, zero-action, "
+                                   "data, task-blind and oracle returns beside the methods' and the seed noise"),
             ("report", cmd_report, "write results/<profile>/REPORT.md: the paper beside ours, claim by claim")):
         sub = with_profile(commands.add_parser(command, help=text, description=text[0].upper() + text[1:] + "."))
         sub.set_defaults(run=function)
