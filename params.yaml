@@ -33,6 +33,7 @@ profiles:
     rollout:
       episodes_per_task: 1
     collect:
+      collector: per-task      # per-task | shared (one task-conditioned SAC per family)
       sac_steps: 400
       warmup_steps: 200
       n_trajectories: 2
@@ -92,6 +93,10 @@ profiles:
     rollout:
       episodes_per_task: 2
     collect:
+      # One task-conditioned SAC per family (docs/protocol.md, "Offline data"): per-task SAC at 6k steps did
+      # not beat the random policy on ant, halfcheetah and dm_control cheetah (issue 17).
+      collector: shared
+      shared_updates_per_step: 8
       sac_steps: 6000
       warmup_steps: 1000
       n_trajectories: 20
@@ -150,6 +155,7 @@ profiles:
     rollout:
       episodes_per_task: 3
     collect:
+      collector: per-task      # per-task | shared (one task-conditioned SAC per family)
       sac_steps: 100000
       warmup_steps: 5000
       n_trajectories: 200

@@ -78,6 +78,9 @@ def test_smoke_pipeline_end_to_end(tmp_path):
         for fmt in ("png", "pdf"):
             assert (project / "paper_figures" / "smoke" / f"{figure}.{fmt}").stat().st_size > 0
     assert "## The figures' claims, measured" in report and "## Disentanglement of the task codes" in report
+    signal = (results / "signal.csv").read_text().splitlines()
+    assert signal[0] == "family,random,zero_action,data,task_blind,oracle,methods_mean,seed_std,spread_over_noise"
+    assert len(signal) == 1 + 5 and (results / "zero_rollouts" / "ant-dir.csv").exists()
     header = (results / "scores.csv").read_text().splitlines()[0]
     assert header.startswith("method,family,setting,seed,task_id,episode,return") and "mujoco_version" in header
     assert "Data and pipelines are up to date" in dvc(project, "repro").stdout

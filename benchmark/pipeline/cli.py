@@ -227,11 +227,8 @@ def cmd_signal(args: argparse.Namespace) -> int:
     from benchmark.learning.registry import method
 
     params, name, _ = _profile(args)
-    references = [m for m in params.methods if method(m).reference]
-    if not {"task-blind", "oracle"} <= set(references):
-        raise ConfigError("methods", "the signal check needs both reference policies in the grid",
-                          got=", ".join(params.methods), allowed=["task-blind", "oracle"])
-    methods = [m for m in params.methods if m not in references]
+    # A grid without the reference policies gets empty task_blind / oracle columns, and flags saying so.
+    methods = [m for m in params.methods if not method(m).reference]
     path, signal = write_signal(Path(f"results/{name}"), params.families, methods)
     print(path)
     for line in signal_flags(signal):
