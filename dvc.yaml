@@ -25,6 +25,7 @@ stages:
       deps:
         - benchmark/tasks/dm_control_env.py
         - benchmark/tasks/envs.py
+        - benchmark/tasks/families.py
         - benchmark/tasks/rollout.py
         - results/${profile}/tasks/${item}.csv
       params:
@@ -32,6 +33,24 @@ stages:
         - profiles.${profile}.rollout
       outs:
         - results/${profile}/random_rollouts/${item}.csv
+
+  # Standing still: the second trivial reference of the signal check (benchmark/analysis/signal.py).
+  zero-rollouts:
+    foreach: ${families}
+    do:
+      cmd: python -m benchmark rollout --profile ${profile} --family ${item} --policy zero
+        --out results/${profile}/zero_rollouts/${item}.csv
+      deps:
+        - benchmark/tasks/dm_control_env.py
+        - benchmark/tasks/envs.py
+        - benchmark/tasks/families.py
+        - benchmark/tasks/rollout.py
+        - results/${profile}/tasks/${item}.csv
+      params:
+        - profiles.${profile}.seed
+        - profiles.${profile}.rollout
+      outs:
+        - results/${profile}/zero_rollouts/${item}.csv
 
   collect:
     foreach: ${families}
@@ -45,6 +64,7 @@ stages:
         - benchmark/data/store.py
         - benchmark/tasks/dm_control_env.py
         - benchmark/tasks/envs.py
+        - benchmark/tasks/families.py
         - results/${profile}/tasks/${item}.csv
       params:
         - profiles.${profile}.seed
@@ -74,6 +94,7 @@ stages:
         - benchmark/learning/networks.py
         - benchmark/learning/noise.py
         - benchmark/learning/optim.py
+        - benchmark/learning/references.py
         - benchmark/learning/registry.py
         - benchmark/learning/stacked_seeds.py
         - benchmark/learning/task_encoder.py
@@ -82,6 +103,7 @@ stages:
         - benchmark/pipeline/runs.py
         - benchmark/tasks/dm_control_env.py
         - benchmark/tasks/envs.py
+        - benchmark/tasks/families.py
         - catal
         - results/${profile}/tasks/${item}.csv
         - results/${profile}/datasets/${item}
@@ -215,6 +237,22 @@ stages:
       - paper_figures/${profile}/fig6.png:
           cache: false
       - paper_figures/${profile}/fig6.pdf:
+          cache: false
+
+  # Per family: random, zero-action, offline data, task-blind, oracle, the methods' mean and the seed noise.
+  signal:
+    cmd: python -m benchmark signal --profile ${profile}
+    deps:
+      - benchmark/analysis/signal.py
+      - results/${profile}/scores.csv
+      - results/${profile}/random_rollouts
+      - results/${profile}/zero_rollouts
+      - results/${profile}/datasets
+    params:
+      - families
+      - methods
+    outs:
+      - results/${profile}/signal.csv:
           cache: false
 
   report:

@@ -19,7 +19,13 @@ from pathlib import Path
 import pytest
 
 from benchmark.common.errors import ConfigError
-from benchmark.common.executors import LocalExecutor, RayExecutor, SlurmExecutor, WorkerLostError, ray_available
+from benchmark.common.executors import (
+    LocalExecutor,
+    RayExecutor,
+    SlurmExecutor,
+    WorkerLostError,
+    ray_available,
+)
 
 # Nothing here imports torch at module level: spawned workers import this module to find the unit functions,
 # and the cheap ones should start in a fraction of a second.
