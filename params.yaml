@@ -6,7 +6,7 @@ profile: smoke
 # the paper's four; it appears as an extra column of the tables.
 families: [halfcheetah-vel, ant-dir, hopper-params, walker-params, cheetah-run-params]
 # The methods of the grid (registry names, benchmark/learning/registry.py): Table 1's five and Table 2's ablations,
-# then the two reference policies (bounds, not claims: DESIGN.md "Reference policies"): task-blind (a constant
+# then the two reference policies (bounds, not claims: docs/protocol.md "Reference policies"): task-blind (a constant
 # task code) and oracle (the true factors, normalised to the training ranges).
 methods: [pearl, focal, corro, csro, catal, catal-i, catal-c, catal-r, catal-icr, task-blind, oracle]
 
@@ -94,7 +94,7 @@ profiles:
       episodes_per_task: 2
     collect:
       # One task-conditioned SAC per family (docs/protocol.md, "Offline data"): per-task SAC at 6k steps did
-      # not beat the random policy on ant, halfcheetah and dm_control cheetah (issue 17).
+      # not beat the random policy on ant, halfcheetah and dm_control cheetah.
       collector: shared
       shared_updates_per_step: 8
       sac_steps: 6000

@@ -1,7 +1,7 @@
 """CORRO: contrastive transition encoder with negatives that keep (s, a) and change (r, s') (Yuan & Lu, ICML 2022).
 
 Reference code: ``PKU-RL/CORRO`` (``train_contrastive.py``, ``models/encoder.py``, ``models/generative.py``,
-``offline_rl_config/*``); facts in ../shared/reference/implementations.md section 2. Three parts:
+``offline_rl_config/*``); the reference settings and their sources are summarised in docs/protocol.md ("Baselines"). Three parts:
 
 1. A transition encoder E1 (MLP, L2-normalised output) trained with InfoNCE (`info_nce_loss`): the query and
    the key are two transitions of the same task; the negatives keep the query's (s, a) and replace (r, s')
@@ -85,7 +85,7 @@ REFERENCE_BY_FAMILY: dict[str, dict[str, object]] = {
                       "generator_latent_dim": 64},
 }
 """CORRO's settings per environment (``offline_rl_config/args_*.py``, ``relabel_model_config/*``;
-implementations.md section 2): task_embedding_size, 2 x aggregator_hidden_size, and the CVAE's width and
+docs/protocol.md, "Baselines"): task_embedding_size, 2 x aggregator_hidden_size, and the CVAE's width and
 latent size. A family without an entry (the dm_control cheetah) keeps `CORROConfig`'s defaults (cheetah's)."""
 
 

@@ -1,7 +1,7 @@
 """CSRO: FOCAL's metric loss plus a CLUB upper bound on I(z; (s, a)) (Gao et al., NeurIPS 2023).
 
 Reference code: ``MoreanP/CSRO`` (``rlkit/torch/sac/sac.py`` ``_take_step``, ``launch_experiment.py``);
-facts in ../shared/reference/implementations.md section 3. The encoder is FOCAL's (imported, not copied); its
+the reference settings and their sources are summarised in docs/protocol.md ("Baselines"). The encoder is FOCAL's (imported, not copied); its
 loss adds z_loss_weight * FOCAL + club_loss_weight * CLUB, where CLUB penalises how well the behaviour
 (s, a) predicts the per-transition code, so the code carries the task and not the data-collecting policy.
 A variational network q_psi(z | s, a) is trained on detached codes with its own optimiser (the
@@ -44,7 +44,7 @@ REFERENCE_BY_FAMILY: dict[str, dict[str, object]] = {
     "hopper-params": {"club_loss_weight": 25.0, "latent_dim": 20},
     "walker-params": {"club_loss_weight": 25.0, "latent_dim": 40},
 }
-"""CSRO's settings per environment (``MoreanP/CSRO`` configs; implementations.md section 3): club_loss_weight
+"""CSRO's settings per environment (``MoreanP/CSRO`` configs; docs/protocol.md, "Baselines"): club_loss_weight
 10 for cheetah-vel, 50 for its Ant task (ant-goal), 25 for hopper and walker; latent_size 20, walker 40. A
 family without an entry (the dm_control cheetah) keeps `CSROConfig`'s defaults."""
 

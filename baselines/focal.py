@@ -1,7 +1,7 @@
 """FOCAL: a deterministic context encoder trained with a distance metric loss (Li, Yang & Luo, ICLR 2021).
 
 Reference code: ``LanqingLi1993/FOCAL-ICLR`` (``rlkit/torch/sac/sac.py`` ``z_loss``; the same function is
-``FOCAL_z_loss`` in ``MoreanP/CSRO``); facts in ../shared/reference/implementations.md section 4a.
+``FOCAL_z_loss`` in ``MoreanP/CSRO``); the reference settings and their sources are summarised in docs/protocol.md ("Baselines").
 Per transition an MLP with a tanh output gives a code; the task code is their mean over the context. Task
 codes of the meta-batch's rows are pulled together when the rows are the same task and pushed apart otherwise
 (`distance_metric_loss`). The encoder gets no gradient from the RL losses.

@@ -1,7 +1,7 @@
 """Offline PEARL: a probabilistic context encoder trained through the critic (Rakelly et al., ICML 2019).
 
 Reference code: ``katerakelly/oyster`` (``rlkit/torch/sac/agent.py``, ``sac.py``, ``configs/default.py``);
-facts in ../shared/reference/implementations.md section 5. No dedicated Offline-PEARL code exists: as CATAL and
+the reference settings and their sources are summarised in docs/protocol.md ("Baselines"). No dedicated Offline-PEARL code exists: as CATAL and
 CSRO describe it, it is PEARL's encoder and KL, trained jointly with the critic, on the suite's BRAC.
 
 - Each transition gives a Gaussian factor N(mu_n, sigma_n^2) (MLP, no output activation, sigma^2 = softplus).

@@ -42,14 +42,16 @@ def _set(path: str, value: object) -> Callable[[dict], None]:
 
 # (case id, params.yaml text, command line, what the one line must contain)
 PARAMS_CASES = [
-    ("yaml-syntax", PARAMS_TEXT.replace("families: [", "families: [[", 1), ["tables"], "line 9, column 1: is not valid YAML"),
+    ("yaml-syntax", PARAMS_TEXT.replace("families: [", "families: [[", 1), ["tables"], "is not valid YAML"),
     ("yaml-duplicate-key", PARAMS_TEXT.replace("profile: smoke", "profile: smoke\nprofile: mini", 1), ["tables"],
      "duplicate key 'profile'"),
     ("not-a-mapping", "- smoke\n- mini\n", ["tables"], "must be a mapping"),
     ("missing-profiles", _edited(lambda d: d.pop("profiles")), ["tables"], "profiles: is required"),
     ("unknown-top-key", _edited(lambda d: d.update(extra=1)), ["tables"], "extra: unknown key"),
-    ("unknown-family", _edited(lambda d: d["families"].append("pong")), ["tables"], "families[5]: unknown family"),
-    ("unknown-method", _edited(lambda d: d["methods"].append("maml")), ["tables"], "methods[9]: unknown method"),
+    ("unknown-family", _edited(lambda d: d["families"].append("pong")), ["tables"],
+     f"families[{len(yaml.safe_load(PARAMS_TEXT)['families'])}]: unknown family"),
+    ("unknown-method", _edited(lambda d: d["methods"].append("maml")), ["tables"],
+     f"methods[{len(yaml.safe_load(PARAMS_TEXT)['methods'])}]: unknown method"),
     ("undefined-profile", _edited(lambda d: d.update(profile="huge")), ["tables"], "profile: must name a defined"),
     ("missing-paper-profile", _edited(lambda d: d["profiles"].pop("paper")), ["tables"], "profile 'paper' is missing"),
     ("n-train-zero", _edited(_set("splits.n_train", 0)), ["tables"], "splits.n_train: must be at least 1"),
@@ -125,6 +127,8 @@ def test_a_bad_params_file_is_one_line_naming_it(tmp_path, monkeypatch, capsys, 
     before = _files(tmp_path)
     line = _one_line_error(capsys, [*argv, "--params", str(params)], expected)
     assert str(params) in line, f"the message must name the file: {line}"
+    if "YAML" in expected:
+        assert re.search(r"line \d+, column \d+", line), f"a syntax error names its line and column: {line}"
     assert _files(tmp_path) == before, "a refused command must write nothing"
 
 

@@ -1,4 +1,4 @@
-"""The family table is consistent with DESIGN.md and internally coherent."""
+"""The family table is consistent with docs/protocol.md and internally coherent."""
 
 from __future__ import annotations
 
@@ -51,7 +51,7 @@ def test_physics_factors_name_real_model_fields(name):
 
 
 def test_design_ranges():
-    """Spot-check the DESIGN.md table."""
+    """Spot-check the protocol's table (docs/protocol.md)."""
     cheetah = get_family("halfcheetah-vel")
     assert cheetah.factor_names == ("velocity", "mass", "friction")
     assert (cheetah.factor("velocity").train.low, cheetah.factor("velocity").train.high) == (0.5, 2.5)

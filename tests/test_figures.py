@@ -187,7 +187,7 @@ def test_figure4_is_drawn_from_catal_own_names():
         assert any(f"λ = {weight:g}" in text for text in texts), term
     # An ablation draws fewer losses: the diagram follows the code, not a drawing.
     ablation = F.FrameworkSpec.from_dict(describe_method("catal-icr"))
-    assert ablation.loss_terms == ("recon",)
+    assert set(ablation.loss_terms) == {"recon", "kl"}  # the prior p(z) stays in the base framework
     assert "indep" not in _texts(F.build_figure4(ablation))
     # Another method's stages: CORRO's generator phase comes first.
     assert F.FrameworkSpec.from_dict(describe_method("corro")).phases[0] == "generator:generator"

@@ -70,7 +70,7 @@ def test_smoke_pipeline_end_to_end(tmp_path):
     assert "# Replication report: profile `smoke`" in report
     for label in ("Offline PEARL", "FOCAL", "CORRO", "CSRO", "CATAL-ICR"):
         assert label in report
-    assert "CATAL > CORRO on hopper ood" in report
+    assert "CATAL > CORRO on hopper OOD" in report
     for name in ("table1.md", "table1.tex", "table1.csv", "table2.md"):
         assert (results / "tables" / name).exists()
     assert (results / "statistics" / "stats.md").exists()
@@ -106,7 +106,8 @@ def test_two_runs_from_clean_are_byte_identical_and_reruns_are_granular(tmp_path
     assert "focal/seed0: trained and evaluated" in log and "catal/seed0: up to date" in log, log
     after = tree_hashes(runs)
     assert {k for k in before if before[k] != after[k]} == {f"focal/seed0/{name}" for name in (
-        "checkpoint.pt", "losses.csv", "curve.csv", "returns.csv", "codes.npz", "score.json", "run.json")}
+        "checkpoint.pt", "checkpoint.previous.pt", "losses.csv", "curve.csv", "returns.csv", "codes.npz", "score.json",
+        "run.json")}
 
     # Two seeds, trained as one stacked group per method: each seed still gets its own complete run directory.
     params["profiles"]["smoke"]["seeds"] = 2

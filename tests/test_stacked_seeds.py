@@ -109,7 +109,8 @@ def test_a_group_whose_checkpoints_disagree_starts_from_scratch(hopper, tmp_path
     config = dataclasses.replace(FIFTY_STEPS, pretrain_steps=4, behaviour_steps=4, meta_steps=8, eval_every=4,
                                  checkpoint_every=3, seed_batch=2)
     StackedSeedsTrainer(runs_of(hopper, tmp_path, config=config, seeds=range(2))).train()
-    (tmp_path / "seed1" / "checkpoint.pt").unlink()  # as if killed between the two members' writes
+    for name in ("checkpoint.pt", "checkpoint.previous.pt"):  # as if killed between the members' first writes
+        (tmp_path / "seed1" / name).unlink()
     messages: list[str] = []
     group = StackedSeedsTrainer(runs_of(hopper, tmp_path, config=config, seeds=range(2)))
     assert not group.try_resume(log=messages.append) and group.iteration == 0

@@ -35,7 +35,7 @@ from benchmark.tasks.manifest import TRAIN_SET
 CAVEAT_SIMULATOR = (
     "Our environments are gymnasium v5 on MuJoCo {mujoco}; the paper's baselines used mujoco-py 1.31/2.0 and "
     "older environment versions, and the paper does not publish its factor ranges, network sizes, step counts "
-    "or loss weights (DESIGN.md records our choices). Absolute returns are therefore not comparable with the "
+    "or loss weights (docs/protocol.md records our choices). Absolute returns are therefore not comparable with the "
     "paper's: compare orderings and differences.")
 CAVEAT_PROFILE = {
     "smoke": "This is the **smoke** profile: tiny sizes that exercise every code path in minutes. Its numbers "

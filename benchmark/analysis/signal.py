@@ -34,7 +34,7 @@ from benchmark.tasks.manifest import TEST_SETS, TRAIN_SET
 SIGNAL_COLUMNS = ("family", "random", "zero_action", "data", "task_blind", "oracle", "methods_mean", "seed_std",
                   "spread_over_noise")
 NOISE_MULTIPLE = 2.0
-"""A difference counts only when it is at least this many seed standard deviations (issue 17's "2x")."""
+"""A difference counts only when it is at least this many seed standard deviations (docs/protocol.md, "Signal check")."""
 ROLLOUT_DIRS = {"random": "random_rollouts", "zero_action": "zero_rollouts"}
 """The column each fixed-policy rollout directory of a profile's results fills."""
 

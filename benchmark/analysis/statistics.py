@@ -705,7 +705,7 @@ def _seed_means(per_seed: pd.Series, method: str, strata: Sequence[str]) -> pd.S
 CLAIMS_COLUMNS = ("claim", "source", "family", "setting", "method", "difference", "ci_low", "ci_high", "p_holm",
                   "verdict", "seeds", "seeds_needed", "group", "where", "margin", "min_detectable",
                   "paper_difference")
-"""``claims.csv``: one row per claim; the first twelve columns are the contract of issue 18, the rest say where
+"""``claims.csv``: one row per claim; the first twelve columns are its contract (docs/statistics.md), the rest say where
 the claim comes from and what the margin and power were. ``method`` is the method CATAL is compared with."""
 
 

@@ -39,7 +39,7 @@ from benchmark.tasks.families import FAMILIES
 from benchmark.tasks.manifest import TEST_SETS
 
 SCORE_RULE = "mean return over test tasks and episodes at the last evaluation"
-"""The documented score of a run (DESIGN.md, "Meta-testing"); every table states it."""
+"""The documented score of a run (docs/protocol.md, "Evaluation and scoring"); every table states it."""
 
 EPISODE_COLUMNS = ("method", "family", "setting", "seed", "task_id", "episode", "return")
 """Columns an episode-scores frame must have (others, such as library versions, are carried but unused)."""

@@ -1,6 +1,6 @@
 """Offline data collection: per task, train SAC and keep ``n_trajectories`` trajectories of its experience.
 
-The paper's protocol (DESIGN.md, "Offline data"): for each task an SAC agent is trained for ``sac_steps``
+The paper's protocol (docs/protocol.md, "Offline data"): for each task an SAC agent is trained for ``sac_steps``
 environment steps and ``n_trajectories`` whole trajectories are drawn uniformly from everything it
 experienced. Tasks are trained ``batch_tasks`` at a time in one process with stacked weights
 (`benchmark.data.sac_training.train_sac`), and batches run in ``workers`` parallel processes with one torch

@@ -59,7 +59,7 @@ task-conditioned SAC agent per family over all its tasks (`benchmark.data.sac_tr
 
 @dataclass(frozen=True)
 class CollectConfig:
-    """Offline data collection (DESIGN.md, "Offline data"): per task, SAC for ``sac_steps`` environment steps,
+    """Offline data collection (docs/protocol.md, "Offline data"): per task, SAC for ``sac_steps`` environment steps,
     then ``n_trajectories`` whole trajectories drawn uniformly from everything it experienced."""
 
     collector: str = "per-task"

@@ -1,12 +1,12 @@
 """Soft Actor-Critic for K tasks at once, with the K agents' weights stacked into batched matrix products.
 
 SAC as in Haarnoja et al., "Soft Actor-Critic Algorithms and Applications" (2018, arXiv:1812.05905), the form
-DESIGN.md ("Offline data") fixes for collecting the offline datasets: twin Q networks with Polyak-averaged
+docs/protocol.md ("Offline data") fixes for collecting the offline datasets: twin Q networks with Polyak-averaged
 target copies, a tanh-squashed Gaussian actor, a learned temperature α driven towards a target entropy, and one
 gradient step per environment step (UTD 1, the caller's loop; see `benchmark.data.sac_training`).
 
 Why stacked: on this machine's CPU an update of one 2x256 agent at batch 256 is too small to keep the matrix
-unit busy (about 45 % of the single-thread matmul peak, measurements.md §4), and the collector trains one
+unit busy (about 45 % of the single-thread matmul peak, docs/performance.md), and the collector trains one
 agent per task. `BatchedSAC` holds K independent agents whose parameters are stacked along a leading
 dimension, ``weight[k]`` being agent k's ``[in, out]`` matrix, so every layer of all K agents is one
 ``torch.baddbmm``; the two Q heads of each agent are stacked too (2K groups, index ``head * K + k``). One Adam

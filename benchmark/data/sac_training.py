@@ -6,11 +6,11 @@ Two collectors (``collect.collector``) share the lock-step loop (`_LockStep`) an
 - `train_shared_sac` (``shared``): one task-conditioned agent for all K tasks of a family, its input the
   observation plus the task's normalised factors. SAC is the data collector, not a method under test, so
   giving it the task is allowed; it learns from all K tasks' experience at once, so a small per-task budget
-  still yields behaviour (issue 17: at mini sizes per-task SAC did not beat a random policy on ant, halfcheetah
+  still yields behaviour (docs/protocol.md: at mini sizes per-task SAC did not beat a random policy on ant, halfcheetah
   and dm_control cheetah). Each task's experience is still kept in its own buffer, and its trajectories are
   drawn from that buffer only.
 
-DESIGN.md ("Offline data"): per task, SAC is trained for ``total_steps`` environment steps, uniform random
+docs/protocol.md ("Offline data"): per task, SAC is trained for ``total_steps`` environment steps, uniform random
 actions for the first ``warmup_steps`` of them, then one gradient step per environment step (UTD 1). Training
 K tasks together changes only the speed: each task keeps its own environment, replay buffer, random streams
 and agent (`benchmark.data.sac.BatchedSAC` stacks the K agents' weights), so task k's data is the data it would

@@ -1,11 +1,11 @@
 """Meta-testing: deterministic episodes on unseen tasks, each conditioned on a context from the task's own data.
 
-DESIGN.md ("Meta-testing", "Context"): per test task, ``episodes`` deterministic episodes, each with its own
+docs/protocol.md ("Evaluation and scoring", "Context"): per test task, ``episodes`` deterministic episodes, each with its own
 context from that test task's offline dataset (the COMRL paradigm): whole trajectories of the task in a random
 order, joined until the context holds at least ``min_context_length`` transitions (the training context size,
 the same rule for every method). One trajectory is usually enough; on hopper and walker many stored
 trajectories are warm-up falls of 10-30 transitions, which alone made contexts far shorter than the ones the
-encoders were trained on (issue 17). The context of episode e of a task, and the environment's reset seed,
+encoders were trained on (docs/protocol.md, "Context"). The context of episode e of a task, and the environment's reset seed,
 depend only on (seed, task, e): every evaluation of a run (the learning curve's points and the final one) sees
 the same contexts and start states, so differences along the curve are the policy's, not the draw's.
 """

@@ -1,5 +1,5 @@
 """The two reference policies: what BRAC does on the same data with no task information and with perfect task
-information (DESIGN.md, "Reference policies").
+information (docs/protocol.md, "Reference policies").
 
 Both are `TaskEncoder` entries of the registry, so the grid trains and scores them on the same BRAC, data,
 seeds and evaluation as the methods; `benchmark.learning.registry.MethodSpec.reference` marks them so that

@@ -28,7 +28,7 @@ class ProbeConfig:
 
 @dataclass(frozen=True)
 class SplitConfig:
-    """Sizes of the task sets of each family (DESIGN.md, "Settings")."""
+    """Sizes of the task sets of each family (docs/protocol.md, "Splits")."""
 
     n_train: int = 20
     """Training tasks per family. As many as the recombination set leaves room for lie on the level grid."""

@@ -32,10 +32,10 @@ def target_velocity_reward(factors: Mapping[str, float], action: np.ndarray, inf
 
 def target_direction_reward(factors: Mapping[str, float], action: np.ndarray, info: Mapping[str, Any],
                             env_reward: float) -> float:
-    """Ant-Dir: the torso's velocity along (cos θ, sin θ), nothing else (CORRO's ant_dir, DESIGN.md).
+    """Ant-Dir: the torso's velocity along (cos θ, sin θ), nothing else (CORRO's ant_dir; docs/protocol.md).
 
     No survive bonus and no control or contact cost: with Ant-v5's +1 per step a policy that stands still
-    scored about 200 per 200-step episode, as much as the paper's best method (issue 17), so the return did
+    scored about 200 per 200-step episode, as much as the paper's best method (docs/protocol.md), so the return did
     not measure walking in the task's direction at all. The family also switches off early termination
     (``terminate_when_unhealthy=False``), which the survive bonus was there to balance.
     """

@@ -4,11 +4,11 @@
 figures) reads it, so adding a family is one entry here plus, for a new kind of reward, one function in
 `benchmark.tasks.envs.REWARDS`; adding a physics factor is one `FactorSpec` naming the MuJoCo model field it scales.
 
-Values follow DESIGN.md: physics factors are multipliers of the default model values (the paper's "m * 1.2"),
+Values follow docs/protocol.md: physics factors are multipliers of the default model values (the paper's "m * 1.2"),
 log-uniform as in the reference rand_param_envs: trained on 1.5^u with u in [-2, 2] (x0.44 to x2.25; damping
 1.3^u) and tested out of distribution on u in [-3, -2) U (2, 3]; their levels, draws and normalisation live in
 log space. Reward factors are absolute and linear (target velocity in m/s, direction in radians). The earlier
-x0.7-1.3 ranges were too narrow for anything to show that the tasks need task inference (issue 17).
+x0.7-1.3 ranges were too narrow for anything to show that the tasks need task inference (docs/protocol.md).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import numpy as np
 from benchmark.common.errors import ConfigError
 
 HORIZON = 200
-"""Episode length in environment steps, for every family (DESIGN.md, "Tasks")."""
+"""Episode length in environment steps, for every family (docs/protocol.md, "Task families and factors")."""
 
 
 @dataclass(frozen=True)
@@ -86,7 +86,7 @@ class FactorSpec:
         """Recombination levels: ``n_levels`` evenly spaced points (on the factor's axis, so in log space for a
         multiplier) from one end of the train range to the other.
 
-        With the default of 3 these are the ends and the middle (DESIGN.md). The ends are the range's own
+        With the default of 3 these are the ends and the middle (docs/protocol.md). The ends are the range's own
         bounds exactly, so that they pass the range's membership test despite rounding.
         """
         axis = np.linspace(self.to_axis(self.train.low), self.to_axis(self.train.high), n_levels)
@@ -169,7 +169,7 @@ OOD_EXPONENT = 3.0
 
 
 def _multiplier(name: str, model_field: str, model_column: int | None = None, base: float = 1.5) -> FactorSpec:
-    """A physics factor with DESIGN.md's log-uniform multiplier ranges, ``base^u`` (rand_param_envs' bases:
+    """A physics factor with the protocol's log-uniform multiplier ranges, ``base^u`` (rand_param_envs' bases:
     1.5 for mass, friction and inertia, 1.3 for damping)."""
     low, high = base ** -TRAIN_EXPONENT, base ** TRAIN_EXPONENT
     return FactorSpec(
@@ -188,7 +188,7 @@ def _multiplier(name: str, model_field: str, model_column: int | None = None, ba
 
 MASS = _multiplier("mass", "body_mass")
 DAMPING = _multiplier("damping", "dof_damping", base=1.3)
-# Only the slide column: torsional and rolling friction are tiny and scaling them changes little (measurements.md).
+# Only the slide column: torsional and rolling friction are tiny and scaling them changes little.
 FRICTION = _multiplier("friction", "geom_friction", model_column=0)
 INERTIA = _multiplier("inertia", "body_inertia")
 
@@ -226,7 +226,7 @@ FAMILIES: dict[str, FamilySpec] = {
             env_id="Ant-v5",
             reward="target_direction",
             factors=(TARGET_DIRECTION, MASS, FRICTION),
-            # 27-d observations: the 78 contact-force entries are noise for this task (DESIGN.md). No early
+            # 27-d observations: the 78 contact-force entries are noise for this task (docs/protocol.md). No early
             # termination: the reward is the directional velocity alone (benchmark.tasks.envs).
             env_kwargs={"include_cfrc_ext_in_observation": False, "terminate_when_unhealthy": False},
             description="walk in a target direction",
@@ -237,6 +237,10 @@ FAMILIES: dict[str, FamilySpec] = {
             env_id="Hopper-v5",
             reward="environment",
             factors=(MASS, DAMPING, FRICTION, INERTIA),
+            # CORRO's hopper: no alive bonus and no early termination, so the return is forward progress
+            # minus the control cost. With v5's +1 per step, standing still (152) outscored the offline data
+            # (77) in the reference-policy pilot (docs/protocol.md, "Task families and factors").
+            env_kwargs={"healthy_reward": 0.0, "terminate_when_unhealthy": False},
             description="hop forward as fast as possible under varied physics",
         ),
         FamilySpec(

@@ -1,8 +1,8 @@
 """The fixed-policy rollout stages: every task's environment is run with uniform random or with zero actions.
 
 They check that each task can be simulated and give two reference returns that later stages compare learned
-returns against: the random policy's (issue 10: "returns move clearly away from a random policy's") and the
-zero-action policy's, standing still (issue 17: Ant-Dir's survive bonus once paid a still ant as much as the
+returns against: the random policy's (the 0 of normalised scores) and the
+zero-action policy's, standing still (Ant-Dir's survive bonus once paid a still ant as much as the
 paper's best method; a signal check against random actions alone lets such trivial behaviour pass).
 """
 

@@ -3,7 +3,7 @@
 Everything is deterministic from the profile's root seed; each set of each family draws from its own named
 stream (`benchmark.common.seeding`), so changing one set's size never moves the tasks of another.
 
-Design (DESIGN.md, "Settings"):
+Design (docs/protocol.md, "Splits"):
 - Levels: each factor has ``n_levels`` evenly spaced values on its training range (3: ends and middle), in
   log space for physics multipliers; every uniform draw below is log-uniform for them too.
 - Training set: first a covering design on the level grid in which every level of every factor appears
