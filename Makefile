@@ -8,6 +8,8 @@ INSTALLED := $(VENV)/.installed
 export OMP_NUM_THREADS ?= 1
 export DVC_NO_ANALYTICS := 1
 export PATH := $(abspath $(BIN)):$(PATH)
+# dvc under PROFILE: params.yaml's profile is set for the command and restored after it (no tracked file changes).
+DVC := $(BIN)/python -m benchmark with-profile $(PROFILE) -- $(BIN)/dvc
 
 .PHONY: help install install-ray test bench replicate tasks rollouts collect cells table1 table2 stats figures fig2 fig3 fig4 fig5 fig6 disentanglement report verify lock clean
 
@@ -42,46 +44,36 @@ test: $(TEST_INSTALLED)  ## run the test suite, Ray's two-node cluster tests inc
 	$(BIN)/python -m pytest -n 2 -q tests
 
 replicate: $(INSTALLED)  ## run the whole pipeline for PROFILE (smoke | mini | paper; default smoke)
-	$(BIN)/python -m benchmark use-profile $(PROFILE)
-	$(BIN)/dvc repro
+	$(BIN)/python -m benchmark with-profile $(PROFILE) $(if $(filter mini paper,$(PROFILE)),--publish-lock) -- $(BIN)/dvc repro
 
 tasks: $(INSTALLED)  ## build the task manifests of PROFILE
-	$(BIN)/python -m benchmark use-profile $(PROFILE)
-	$(BIN)/dvc repro --glob 'tasks@*'
+	$(DVC) repro --glob 'tasks@*'
 
 rollouts: $(INSTALLED)  ## roll a random policy through every task of PROFILE
-	$(BIN)/python -m benchmark use-profile $(PROFILE)
-	$(BIN)/dvc repro --glob 'random-rollouts@*'
+	$(DVC) repro --glob 'random-rollouts@*'
 
 collect: $(INSTALLED)  ## collect the offline datasets of PROFILE (resumes a killed run)
-	$(BIN)/python -m benchmark use-profile $(PROFILE)
-	$(BIN)/dvc repro --glob 'collect@*'
+	$(DVC) repro --glob 'collect@*'
 
 cells: $(INSTALLED)  ## train and evaluate every grid cell of PROFILE (resumes killed runs)
-	$(BIN)/python -m benchmark use-profile $(PROFILE)
-	$(BIN)/dvc repro --glob 'cell@*'
+	$(DVC) repro --glob 'cell@*'
 
 table1 table2: $(INSTALLED)  ## Tables 1 and 2 of PROFILE (Markdown, LaTeX, CSV in results/PROFILE/tables/)
-	$(BIN)/python -m benchmark use-profile $(PROFILE)
-	$(BIN)/dvc repro tables
+	$(DVC) repro tables
 
 stats: $(INSTALLED)  ## statistics of PROFILE (results/PROFILE/statistics/stats.md and CSVs)
-	$(BIN)/python -m benchmark use-profile $(PROFILE)
-	$(BIN)/dvc repro statistics
+	$(DVC) repro statistics
 
 fig2 fig3 fig4 fig5 fig6: $(INSTALLED)  ## one figure of PROFILE (paper_figures/PROFILE/figN.png and .pdf)
-	$(BIN)/python -m benchmark use-profile $(PROFILE)
-	$(BIN)/dvc repro $@
+	$(DVC) repro $@
 
 figures: fig2 fig3 fig4 fig5 fig6  ## every figure of PROFILE
 
 disentanglement: $(INSTALLED)  ## MIG / DCI / SAP of every method's codes, and the figures' claims measured
-	$(BIN)/python -m benchmark use-profile $(PROFILE)
-	$(BIN)/dvc repro disentanglement
+	$(DVC) repro disentanglement
 
 report: $(INSTALLED)  ## results/PROFILE/REPORT.md: the paper beside ours, claim by claim
-	$(BIN)/python -m benchmark use-profile $(PROFILE)
-	$(BIN)/dvc repro report
+	$(DVC) repro report
 
 verify: $(INSTALLED)  ## run the smoke profile twice from clean and compare the sha256 of every output file
 	$(BIN)/python -m benchmark use-profile smoke

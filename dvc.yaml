@@ -75,12 +75,25 @@ stages:
         - results/${profile}/datasets/${item}:
             persist: true
 
+  # Each method's own source files and their digest: always run (it reads source files only, about a second),
+  # so that a changed plug-in method outside the repository's code deps reaches the cells below.
+  method-sources:
+    cmd: python -m benchmark method-sources --profile ${profile}
+    always_changed: true
+    params:
+      - methods
+      - plugins
+    outs:
+      - results/${profile}/method_sources.json:
+          cache: false
+
   # One cell = one family: every method of the grid, every seed, its runs spread over the executor's workers
   # (dvc repro runs stages one at a time, so per-method stages would leave a core idle and pay a Python start
   # with torch, ~2.5 s, per method). DVC reruns a family's stage when any method's parameters change, but
   # the stage skips every run already evaluated under the same identity (method, config, sizes, tasks, code:
   # benchmark/pipeline/runs.py), so only the changed method retrains. Pretraining, meta-training and evaluation share
-  # the run's process for the same reason. The code deps are benchmark/pipeline/runs.py's TRAINING_SOURCES.
+  # the run's process for the same reason. The code deps are benchmark/pipeline/runs.py's
+  # SHARED_TRAINING_SOURCES and METHOD_SOURCES, plus method_sources.json for plug-ins.
   cell:
     foreach: ${families}
     do:
@@ -105,6 +118,7 @@ stages:
         - benchmark/tasks/envs.py
         - benchmark/tasks/families.py
         - catal
+        - results/${profile}/method_sources.json
         - results/${profile}/tasks/${item}.csv
         - results/${profile}/datasets/${item}
       params:
@@ -133,6 +147,9 @@ stages:
           cache: false
       - results/${profile}/curves.csv:
           cache: false
+    metrics:
+      - results/${profile}/metrics.json:
+          cache: false
 
   tables:
     cmd: python -m benchmark tables --profile ${profile}
@@ -157,6 +174,9 @@ stages:
       - profiles.${profile}.seed
     outs:
       - results/${profile}/statistics:
+          cache: false
+    metrics:
+      - results/${profile}/aggregate_metrics.json:
           cache: false
 
   disentanglement:
@@ -280,3 +300,13 @@ stages:
     outs:
       - results/${profile}/REPORT.md:
           cache: false
+
+# `dvc plots show` / `dvc plots diff`: the learning curves (return by evaluation step, every run's test episodes)
+# and the figures as images.
+plots:
+  - results/${profile}/curves.csv:
+      x: step
+      y: return
+      template: scatter
+  - paper_figures/${profile}/fig5.png
+  - paper_figures/${profile}/aggregate.png

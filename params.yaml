@@ -9,6 +9,9 @@ families: [halfcheetah-vel, ant-dir, hopper-params, walker-params, cheetah-run-p
 # then the two reference policies (bounds, not claims: docs/protocol.md "Reference policies"): task-blind (a constant
 # task code) and oracle (the true factors, normalised to the training ranges).
 methods: [pearl, focal, corro, csro, catal, catal-i, catal-c, catal-r, catal-icr, task-blind, oracle]
+# Modules of your own package that register methods when imported (README, "Adding a method"); installed
+# packages can use the entry-point group catal_bench.methods instead.
+plugins: []
 
 # Probe sets for the figures (the same in every profile; only their sizes change).
 # mass-scale: Fig. 6 (mass 0.5x / 1.0x / 1.5x, other factors at their defaults, every family).

@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -23,9 +24,11 @@ COPIED = ("benchmark", "catal", "baselines", "dvc.yaml", "params.yaml", ".dvcign
 pytestmark = pytest.mark.slow
 
 
-def dvc(project: Path, *args: str) -> subprocess.CompletedProcess:
+def dvc(project: Path, *args: str, pythonpath: Path | None = None) -> subprocess.CompletedProcess:
     env = {**os.environ, "DVC_NO_ANALYTICS": "1", "OMP_NUM_THREADS": "1",
            "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    if pythonpath is not None:  # a user's own package, outside the project
+        env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(pythonpath), os.environ.get("PYTHONPATH")]))
     result = subprocess.run([str(Path(sys.executable).parent / "dvc"), *args], cwd=project, env=env,
                             capture_output=True, text=True)
     assert result.returncode == 0, f"dvc {' '.join(args)} failed:\n{result.stdout}\n{result.stderr}"
@@ -83,7 +86,9 @@ def test_smoke_pipeline_end_to_end(tmp_path):
     assert len(signal) == 1 + 5 and (results / "zero_rollouts" / "ant-dir.csv").exists()
     header = (results / "scores.csv").read_text().splitlines()[0]
     assert header.startswith("method,family,setting,seed,task_id,episode,return") and "mujoco_version" in header
-    assert "Data and pipelines are up to date" in dvc(project, "repro").stdout
+    again = dvc(project, "repro").stdout
+    # Only the always-run method-sources check runs again (it reads source files, about a second).
+    assert re.findall(r"Running stage '([^']+)'", again) == ["method-sources"], again
 
 
 def test_two_runs_from_clean_are_byte_identical_and_reruns_are_granular(tmp_path):
@@ -99,7 +104,7 @@ def test_two_runs_from_clean_are_byte_identical_and_reruns_are_granular(tmp_path
     params["profiles"]["smoke"]["method_configs"]["focal"]["z_loss_weight"] = 5.0
     (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     changed = json.loads(dvc(project, "status", "--json").stdout)
-    assert set(changed) == {"cell@hopper-params"}, changed
+    assert set(changed) - {"method-sources"} == {"cell@hopper-params"}, changed
     runs = project / "results" / "smoke" / "runs" / "hopper-params"
     before = tree_hashes(runs)
     log = dvc(project, "repro", "cell@hopper-params").stdout
@@ -118,6 +123,35 @@ def test_two_runs_from_clean_are_byte_identical_and_reruns_are_granular(tmp_path
     for method in ("focal", "catal"):
         for seed in (0, 1):
             assert (runs / method / f"seed{seed}" / "score.json").exists()
+
+    # README's "Adding a method", in a package outside the project: only the new method trains, and a change
+    # to its file (not one of dvc.yaml's code deps) retrains it alone.
+    package = tmp_path / "userpkg"
+    plugin = write_readme_plugin(package)
+    params["plugins"] = ["mymethods.mean_decoder"]
+    params["methods"] = [*params["methods"], "mean-decoder"]
+    (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    log = dvc(project, "repro", "cell@hopper-params", pythonpath=package).stdout
+    assert "mean-decoder/seed1: trained and evaluated" in log and "focal/seed0, " in log, log
+    assert log.count("up to date") == 2, log  # focal's and catal's stacked groups
+    plugin.write_text(plugin.read_text().replace("latent_dim: int = 4", "latent_dim: int = 3"))
+    log = dvc(project, "repro", "cell@hopper-params", pythonpath=package).stdout
+    assert "mean-decoder/seed1: trained and evaluated" in log and log.count("up to date") == 2, log
+    dvc(project, "repro", "aggregate", pythonpath=package)
+    assert "\nmean-decoder,hopper-params," in (project / "results" / "smoke" / "scores.csv").read_text()
+
+
+def write_readme_plugin(package: Path) -> Path:
+    """The README's example method and its registration, as the module ``mymethods.mean_decoder``."""
+    readme = (REPO / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", readme, flags=re.S)
+    method = next(b for b in blocks if b.startswith("# mymethods/mean_decoder.py"))
+    registration = next(b for b in blocks if "register(MethodSpec(" in b)
+    (package / "mymethods").mkdir(parents=True)
+    (package / "mymethods" / "__init__.py").write_text("")
+    path = package / "mymethods" / "mean_decoder.py"
+    path.write_text(method + "\n\n" + registration)
+    return path
 
 
 def test_a_malformed_params_file_stops_before_any_stage(tmp_path):

@@ -193,7 +193,7 @@ def test_a_run_is_up_to_date_only_once_evaluated_under_the_same_identity(smoke_f
     assert is_evaluated(trainer_for(smoke_family, tmp_path))
     assert not is_evaluated(trainer_for(smoke_family, tmp_path, config=dataclasses.replace(TINY_TRAIN, meta_steps=9)))
     # Changed training code is a different run too: neither reused nor resumed.
-    monkeypatch.setattr("benchmark.pipeline.runs.training_code_digest", lambda: "0" * 64)
+    monkeypatch.setattr("benchmark.pipeline.runs.training_code_digest", lambda method: "0" * 64)
     changed_code = trainer_for(smoke_family, tmp_path)
     assert not is_evaluated(changed_code)
     assert not changed_code.try_resume(lambda _: None)
@@ -203,10 +203,20 @@ def test_the_code_digest_covers_exactly_the_cell_stages_code_deps():
     import yaml
     from repo_paths import REPO
 
-    from benchmark.pipeline.runs import TRAINING_SOURCES
+    from benchmark.pipeline.runs import METHOD_SOURCES, SHARED_TRAINING_SOURCES
 
     deps = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]["cell"]["do"]["deps"]
-    assert sorted(d for d in deps if not d.startswith("results/")) == sorted(TRAINING_SOURCES)
+    assert sorted(d for d in deps if not d.startswith("results/")) == sorted(SHARED_TRAINING_SOURCES + METHOD_SOURCES)
+    assert "results/${profile}/method_sources.json" in deps
+
+
+def test_a_methods_code_digest_covers_its_own_files_and_not_the_others():
+    from benchmark.common.source_digest import method_source_files
+    from benchmark.learning.registry import method
+
+    assert {p.name for p in method_source_files(method("csro").source_module)} == {"csro.py", "focal.py"}
+    assert {p.name for p in method_source_files(method("catal-icr").source_module)} >= {"method.py", "hsic.py"}
+    assert {p.name for p in method_source_files(method("oracle").source_module)} == {"references.py"}
 
 
 def test_evaluating_an_untrained_run_is_refused(smoke_family, tmp_path):

@@ -71,10 +71,22 @@ def frame_text(frame: pd.DataFrame) -> str:
     return csv_text(list(frame.columns), frame.itertuples(index=False, name=None))
 
 
+def score_metrics(scores: pd.DataFrame) -> dict[str, dict[str, dict[str, float]]]:
+    """``metrics.json`` (for ``dvc metrics show / diff``): method -> family -> setting -> the mean over seeds of
+    the runs' scores (a run's score: its mean return over the setting's tasks and episodes)."""
+    runs = scores.groupby(["method", "family", "setting", "seed"], sort=True)["return"].mean()
+    means = runs.groupby(level=["method", "family", "setting"]).mean()
+    metrics: dict[str, dict[str, dict[str, float]]] = {}
+    for (method, family, setting), value in means.items():
+        metrics.setdefault(method, {}).setdefault(family, {})[setting] = round(float(value), 4)
+    return metrics
+
+
 def write_aggregates(runs_root: str | os.PathLike[str], out_dir: str | os.PathLike[str], families: Sequence[str],
-                     methods: Sequence[str], seeds: int) -> tuple[Path, Path]:
+                     methods: Sequence[str], seeds: int) -> tuple[Path, Path, Path]:
     scores, curves = gather(runs_root, families, methods, seeds)
     out = Path(out_dir)
     atomic_write_text(out / "scores.csv", frame_text(scores))
     atomic_write_text(out / "curves.csv", frame_text(curves))
-    return out / "scores.csv", out / "curves.csv"
+    atomic_write_text(out / "metrics.json", json.dumps(score_metrics(scores), indent=1, sort_keys=True) + "\n")
+    return out / "scores.csv", out / "curves.csv", out / "metrics.json"

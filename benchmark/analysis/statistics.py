@@ -896,6 +896,15 @@ def statistics_files(result: StatisticsResult, labels: Mapping[str, str] | None 
     return {name: texts[name] for name in STATISTICS_FILES}
 
 
+def iqm_metrics(result: StatisticsResult) -> dict[str, dict[str, float | None]]:
+    """``aggregate_metrics.json`` (for ``dvc metrics``): method -> setting -> IQM of normalised scores."""
+    metrics: dict[str, dict[str, float | None]] = {}
+    for row in result.iqm.itertuples(index=False):
+        value = None if pd.isna(row.iqm) else round(float(row.iqm), 4)
+        metrics.setdefault(str(row.method), {})[str(row.setting)] = value
+    return metrics
+
+
 def write_statistics(result: StatisticsResult, directory: str | os.PathLike[str],
                      labels: Mapping[str, str] | None = None) -> list[Path]:
     """Write `STATISTICS_FILES` into ``directory`` atomically; return the paths in that order."""

@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-from collections.abc import Callable, Mapping
+import importlib.metadata
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -66,6 +67,12 @@ class MethodSpec:
             raise ValueError(f"method '{self.name}': only a reference policy may see the true task factors")
 
     @property
+    def source_module(self) -> str:
+        """The module that defines the method's encoder (its code identity starts there), without importing
+        a method registered by path."""
+        return self.build.partition(":")[0] if isinstance(self.build, str) else self.build.__module__
+
+    @property
     def config_class(self) -> type:
         """The config dataclass (imported on first use when registered by path)."""
         return _resolve(self.config)
@@ -109,6 +116,30 @@ def register(spec: MethodSpec, replace: bool = False) -> MethodSpec:
         spec.check()
     METHODS[spec.name] = spec
     return spec
+
+
+ENTRY_POINT_GROUP = "catal_bench.methods"
+"""The entry-point group through which an installed package registers methods: each entry names a module
+(importing it registers its methods) or a `MethodSpec`."""
+
+
+def load_plugins(modules: Sequence[str] = (), source: str | None = None) -> None:
+    """Register the methods of the installed ``catal_bench.methods`` entry points, then import ``modules``
+    (params.yaml's ``plugins``), each of which registers its methods when imported. Idempotent: Python
+    imports a module once, and an entry point's spec is registered once."""
+    for entry in sorted(importlib.metadata.entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
+        try:
+            loaded = entry.load()
+        except Exception as exc:  # noqa: BLE001  (a broken plug-in: name it, in one line)
+            raise ConfigError(f"entry point {ENTRY_POINT_GROUP}:{entry.name}", f"cannot be loaded ({exc})") from None
+        if isinstance(loaded, MethodSpec) and METHODS.get(loaded.name) is not loaded:
+            register(loaded)
+    for i, module in enumerate(modules):
+        try:
+            importlib.import_module(module)
+        except Exception as exc:  # noqa: BLE001  (ImportError, or the plug-in's own error while registering)
+            raise ConfigError(f"plugins[{i}]", f"cannot be imported ({type(exc).__name__}: {exc})", got=module,
+                              source=source) from None
 
 
 def method(name: str) -> MethodSpec:

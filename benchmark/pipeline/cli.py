@@ -7,6 +7,8 @@ Each command is one function; `main` parses arguments, runs it, and turns user e
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import re
 import sys
 import typing
@@ -241,6 +243,42 @@ def cmd_aggregate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export_minari(args: argparse.Namespace) -> int:
+    import warnings
+
+    from benchmark.data.minari_io import export_minari
+
+    params, name, _ = _profile(args)
+    with warnings.catch_warnings():  # Minari asks for a code permalink and an e-mail on every dataset
+        warnings.simplefilter("ignore", UserWarning)
+        for family in args.family or params.families:
+            tasks = read_manifest(_manifest_path(args.tasks_dir or f"results/{name}/tasks", family))
+            store = Path(args.store_dir or f"results/{name}/datasets") / family
+            ids = export_minari(store, tasks, args.out, log=lambda _: None)
+            print(f"{args.out}: {len(ids)} Minari datasets of {family} (catal_bench/{family}/...)")
+    return 0
+
+
+def cmd_import_minari(args: argparse.Namespace) -> int:
+    from benchmark.data.minari_io import import_minari
+
+    params, name, _ = _profile(args)
+    for family in args.family or params.families:
+        tasks = read_manifest(_manifest_path(args.tasks_dir or f"results/{name}/tasks", family))
+        store = Path(args.store_dir or f"results/{name}/datasets") / family
+        manifest = import_minari(tasks, args.minari_dir, store, log=lambda _: None)
+        print(f"{store}: {len(manifest['tasks'])} task datasets read from {args.minari_dir}")
+    return 0
+
+
+def cmd_method_sources(args: argparse.Namespace) -> int:
+    from benchmark.pipeline.method_sources import write_method_sources
+
+    params, name, _ = _profile(args)
+    print(write_method_sources(Path(f"results/{name}/method_sources.json"), params.methods))
+    return 0
+
+
 def cmd_signal(args: argparse.Namespace) -> int:
     from benchmark.analysis.signal import signal_flags, write_signal
     from benchmark.learning.registry import method
@@ -299,6 +337,7 @@ def cmd_statistics(args: argparse.Namespace) -> int:
         Normalisation,
         StatisticsConfig,
         compute_statistics,
+        iqm_metrics,
         write_statistics,
     )
     from benchmark.analysis.tables import run_scores
@@ -316,8 +355,12 @@ def cmd_statistics(args: argparse.Namespace) -> int:
     normalisation = (Normalisation(kind="reference-policies") if with_references
                      else Normalisation(low=_random_policy_scores(name, params.families)))
     config = StatisticsConfig(seed=profile.seed, normalisation=normalisation, random_policy=random_policy)
-    for path in write_statistics(compute_statistics(scores, config), Path(f"results/{name}/statistics")):
+    result = compute_statistics(scores, config)
+    for path in write_statistics(result, Path(f"results/{name}/statistics")):
         print(path)
+    metrics = Path(f"results/{name}/aggregate_metrics.json")
+    atomic_write_text(metrics, json.dumps(iqm_metrics(result), indent=1, sort_keys=True) + "\n")
+    print(metrics)
     return 0
 
 
@@ -443,6 +486,41 @@ def cmd_use_profile(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_with_profile(args: argparse.Namespace) -> int:
+    """Run a command (``dvc repro ...``) with ``profile:`` set to PROFILE, then restore the file's own
+    profile, even after a failure, Ctrl-C or SIGTERM: choosing a profile leaves no tracked file changed.
+    ``--publish-lock`` copies the run's dvc.lock to ``results/<profile>/dvc.lock`` once it succeeds."""
+    import shutil
+    import signal
+    import subprocess
+
+    if not args.command:
+        raise UsageError("with-profile: give the command to run after --, e.g. -- dvc repro")
+    previous = load_params(args.params).profile
+    path = Path(args.params)
+    original = path.read_text(encoding="utf-8")
+
+    def stop(signum: int, _frame: object) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    handler = signal.signal(signal.SIGTERM, stop)
+    try:
+        cmd_use_profile(argparse.Namespace(params=args.params, name=args.name))
+        code = subprocess.run(args.command, check=False).returncode
+        if code == 0 and args.publish_lock:
+            target = Path(f"results/{args.name}/dvc.lock")
+            shutil.copyfile("dvc.lock", target)
+            print(f"{target}: the lock of this run")
+        return code
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        if path.read_text(encoding="utf-8") != original:
+            atomic_write_text(path, original)
+            print(f"{args.params}: profile back to {previous}")
+        signal.signal(signal.SIGTERM, handler)
+
+
 def _set_order(tasks: Sequence[Task]) -> list[str]:
     present = {t.set for t in tasks}
     ordered = [s for s in (TRAIN_SET, *TEST_SETS) if s in present]
@@ -557,10 +635,29 @@ def build_parser() -> argparse.ArgumentParser:
             ("statistics", cmd_statistics, "write stats.md and its CSVs to results/<profile>/statistics/"),
             ("disentanglement", cmd_disentanglement,
              "write results/<profile>/disentanglement.csv (MIG, DCI, SAP) and figure_claims.csv"),
+            ("method-sources", cmd_method_sources, "write results/<profile>/method_sources.json: each method's own "
+                                                   "source files and their digest (the cell stage's plug-in dep)"),
             ("signal", cmd_signal, "write results/<profile>/signal.csv: per family the random, zero-action, "
                                    "data, task-blind and oracle returns beside the methods' and the seed noise"),
             ("report", cmd_report, "write results/<profile>/REPORT.md: the paper beside ours, claim by claim")):
         sub = with_profile(commands.add_parser(command, help=text, description=text[0].upper() + text[1:] + "."))
+        sub.set_defaults(run=function)
+
+    for command, function, text in (
+            ("export-minari", cmd_export_minari, "write a family's offline datasets as Minari datasets, one per "
+                                                 "task (catal_bench/<family>/<set>-<index>-v0)"),
+            ("import-minari", cmd_import_minari, "read Minari datasets written by export-minari into a store")):
+        sub = with_profile(commands.add_parser(command, help=text, description=text[0].upper() + text[1:] + "."))
+        sub.add_argument("--family", type=_family_name, action="append",
+                         help="only this family (repeatable; default: every family)")
+        sub.add_argument("--tasks-dir", help="manifest directory (default: results/<profile>/tasks)")
+        sub.add_argument("--store-dir", help="dataset root, one store per family (default: results/<profile>/datasets)")
+        if command == "export-minari":
+            sub.add_argument("--out", default=os.environ.get("MINARI_DATASETS_PATH", str(Path.home() / ".minari" /
+                                                                                      "datasets")),
+                             help="Minari's datasets root (default: $MINARI_DATASETS_PATH or ~/.minari/datasets)")
+        else:
+            sub.add_argument("--minari-dir", required=True, help="the Minari datasets root to read from")
         sub.set_defaults(run=function)
 
     sub = with_profile(commands.add_parser(
@@ -575,6 +672,17 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_argument("name", help="profile name (smoke, mini, paper, or one you defined)")
     sub.add_argument("--params", default=DEFAULT_PARAMS, help="params file (default: %(default)s)")
     sub.set_defaults(run=cmd_use_profile)
+
+    sub = commands.add_parser(
+        "with-profile", help="run a command (dvc repro ...) under a profile, then restore params.yaml",
+        description="Select PROFILE in the params file, run the command after --, and put the file's own "
+                    "profile back afterwards, whatever happens (the make targets run dvc this way).")
+    sub.add_argument("name", help="profile name (smoke, mini, paper, or one you defined)")
+    sub.add_argument("--params", default=DEFAULT_PARAMS, help="params file (default: %(default)s)")
+    sub.add_argument("--publish-lock", action="store_true",
+                     help="after success, copy dvc.lock to results/<profile>/dvc.lock (a published profile's lock)")
+    sub.add_argument("command", nargs=argparse.REMAINDER, help="-- and the command, e.g. -- dvc repro")
+    sub.set_defaults(run=cmd_with_profile)
     return parser
 
 

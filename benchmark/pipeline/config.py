@@ -44,8 +44,8 @@ class ProfileConfig:
     curve_sets: tuple[str, ...] = TEST_SETS
     """Test sets evaluated along the learning curve (the final evaluation covers every test and probe set)."""
     method_configs: dict[str, dict[str, object]] = field(default_factory=dict)
-    """Per-method overrides of the registered configs, by registry name (``catal: {lambda_indep: 5.0}``). Every
-    method of the grid has an entry (``{}`` for none): each DVC cell stage depends on its own entry only."""
+    """Per-method overrides of the registered configs, by registry name (``catal: {lambda_indep: 5.0}``). A
+    method without an entry runs with its registered defaults."""
     workers: int = 0
     """Parallel processes for the seeds of a grid cell; 0 = one per CPU core. Never changes a result."""
 
@@ -59,6 +59,9 @@ class Params:
     methods: tuple[str, ...]
     profiles: dict[str, ProfileConfig]
     source: str
+    plugins: tuple[str, ...] = ()
+    """Modules imported before the methods are checked, each registering methods of the user's own package
+    (`benchmark.learning.registry.load_plugins`); installed packages may also use the entry-point group."""
 
     def selected(self, name: str | None = None) -> ProfileConfig:
         """The profile called ``name``, or the file's selected profile when ``name`` is None."""
@@ -75,7 +78,7 @@ def load_params(path: str | Path = "params.yaml") -> Params:
     if not isinstance(raw, dict):
         raise ConfigError("params", "must be a mapping with keys 'profile', 'families', 'methods' and 'profiles'",
                           source=source)
-    check_keys(raw, {"profile", "families", "methods", "profiles"}, "", source,
+    check_keys(raw, {"profile", "families", "methods", "profiles", "plugins"}, "", source,
                 required={"profile", "families", "methods", "profiles"})
     families = parse_value(tuple[str, ...], raw["families"], "families", source)
     if not families:
@@ -84,7 +87,10 @@ def load_params(path: str | Path = "params.yaml") -> Params:
         if family not in FAMILIES:
             raise ConfigError(f"families[{i}]", "unknown family", got=family, allowed=sorted(FAMILIES), source=source)
     methods = parse_value(tuple[str, ...], raw["methods"], "methods", source)
-    from benchmark.learning.registry import METHODS  # names only: importing the registry imports no method
+    plugins = parse_value(tuple[str, ...], raw.get("plugins") or [], "plugins", source)
+    from benchmark.learning.registry import METHODS, load_plugins  # importing the registry imports no method
+
+    load_plugins(plugins, source)
 
     for i, name in enumerate(methods):
         if name not in METHODS:
@@ -106,12 +112,8 @@ def load_params(path: str | Path = "params.yaml") -> Params:
     if selected not in profiles:
         raise ConfigError("profile", "must name a defined profile", got=selected, allowed=sorted(profiles),
                           source=source)
-    for name, profile in profiles.items():
-        missing = [m for m in methods if m not in profile.method_configs]
-        if missing:
-            raise ConfigError(f"profiles.{name}.method_configs", f"has no entry for method '{missing[0]}' (give "
-                              "'{}' for the registered defaults)", source=source)
-    return Params(profile=selected, families=families, methods=methods, profiles=profiles, source=source)
+    return Params(profile=selected, families=families, methods=methods, profiles=profiles, source=source,
+                  plugins=plugins)
 
 
 def check_method_configs(params: Params) -> None:

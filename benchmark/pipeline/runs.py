@@ -18,7 +18,6 @@ import hashlib
 import json
 import os
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -38,6 +37,7 @@ from benchmark.common.run_files import (
     damaged_files,
     file_checksums,
 )
+from benchmark.common.source_digest import files_digest, method_source_files
 from benchmark.data.store import load_task_dataset, npz_bytes
 from benchmark.learning import registry
 from benchmark.learning.brac import BRAC
@@ -47,12 +47,12 @@ from benchmark.learning.meta_batches import MultiTaskData
 from benchmark.learning.registry import build_encoder
 from benchmark.learning.task_encoder import TaskEncoder
 from benchmark.learning.training import MetaTrainer
+from benchmark.pipeline.method_sources import REPOSITORY
 from benchmark.tasks.manifest import TRAIN_SET, Task
 
 ALTERNATIVE_SCORE_RULE = "mean return over the last k evaluations of the learning curve"
 
-TRAINING_SOURCES = (
-    "baselines",
+SHARED_TRAINING_SOURCES = (
     "benchmark/learning/brac.py",
     "benchmark/learning/config.py",
     "benchmark/learning/evaluation.py",
@@ -60,8 +60,6 @@ TRAINING_SOURCES = (
     "benchmark/learning/networks.py",
     "benchmark/learning/noise.py",
     "benchmark/learning/optim.py",
-    "benchmark/learning/references.py",
-    "benchmark/learning/registry.py",
     "benchmark/learning/stacked_seeds.py",
     "benchmark/learning/task_encoder.py",
     "benchmark/learning/training.py",
@@ -70,21 +68,21 @@ TRAINING_SOURCES = (
     "benchmark/tasks/dm_control_env.py",
     "benchmark/tasks/envs.py",
     "benchmark/tasks/families.py",
-    "catal",
 )
-"""The code a run's result depends on (the cell stage's code deps in dvc.yaml; a test keeps the two equal)."""
-_SOURCE_ROOT = Path(__file__).resolve().parents[2]  # the repository root
+"""The harness code every run's result depends on. A run's code digest is these files plus its method's own
+(`benchmark.common.source_digest`), so a change here retrains everything and a change to one method
+retrains that method."""
+METHOD_SOURCES = ("baselines", "benchmark/learning/references.py", "benchmark/learning/registry.py", "catal")
+"""Where the built-in methods live. With `SHARED_TRAINING_SOURCES` they are the cell stage's code deps in
+dvc.yaml (a test keeps the two equal); a plug-in's files reach the stage through ``method_sources.json``."""
 
 
-def training_code_digest() -> str:
-    """sha256 over `TRAINING_SOURCES`' Python files: part of a run's identity, so that a changed loss or
-    network retrains the run instead of resuming or reusing a checkpoint made by the old code."""
-    digest = hashlib.sha256()
-    for source in TRAINING_SOURCES:
-        path = _SOURCE_ROOT / source
-        for file in sorted(path.rglob("*.py")) if path.is_dir() else [path]:
-            digest.update(file.relative_to(_SOURCE_ROOT).as_posix().encode() + b"\0" + file.read_bytes())
-    return digest.hexdigest()
+def training_code_digest(method: str) -> str:
+    """sha256 over the shared training code and ``method``'s own source files: part of a run's identity, so
+    that a changed loss or network retrains the runs it affects instead of reusing their checkpoints."""
+    shared = [REPOSITORY / source for source in SHARED_TRAINING_SOURCES]
+    own = method_source_files(registry.method(method).source_module)
+    return hashlib.sha256((files_digest(shared, REPOSITORY) + files_digest(own, REPOSITORY)).encode()).hexdigest()
 
 
 def identity_digest(identity: Any) -> str:
@@ -141,7 +139,7 @@ def build_trainer(method: str, method_config: Any, tasks: Sequence[Task], store:
         "family": family, "seed_index": seed_index, "profile_seed": profile_seed,
         "metatrain": dataclasses.asdict(config), "train_tasks": [t.task_id for t in train],
         "curve_tasks": [t.task_id for t in curve], "torch_threads": torch.get_num_threads(),
-        "code_sha256": training_code_digest(),
+        "code_sha256": training_code_digest(method),
     }
     return MetaTrainer(encoder, brac, train_data, curve_data, config, seed, generator,
                        seeding.int_seed(profile_seed, "evaluation", family, seed_index), run_dir, identity)

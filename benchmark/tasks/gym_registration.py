@@ -57,7 +57,8 @@ def register_families() -> list[str]:
         name = env_id(spec)
         if name not in gym.registry:
             # The horizon lives in make_env's TimeLimit, so gymnasium adds none of its own.
-            gym.register(name, entry_point=make_family_env, kwargs={"family": spec.name},
+            # The entry point by name, so that an env spec serialises (Minari records it with the datasets).
+            gym.register(name, entry_point=f"{__name__}:make_family_env", kwargs={"family": spec.name},
                          max_episode_steps=None, disable_env_checker=True)
         ids.append(name)
     return ids
