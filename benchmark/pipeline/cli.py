@@ -225,8 +225,8 @@ def cmd_run_cell(args: argparse.Namespace) -> int:
         if method not in params.methods:
             raise ConfigError("--method", "not a method of the grid (params.yaml 'methods')", got=method,
                               allowed=params.methods)
-    specs = cell_specs(params, name, args.family, methods)
     with executor_from_args(args, profile.workers, gpus_per_task=gpu_share(profile.metatrain.device)) as executor:
+        specs = cell_specs(params, name, args.family, methods, workers=getattr(executor, "workers", 1))
         for _index, outcome in progress(executor.imap_unordered(run_one, specs), total=len(specs),
                                         desc=f"{args.family} runs"):
             print(outcome)

@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from benchmark.common.progress import progress_bar
 from benchmark.pipeline.config import Params, ProfileConfig
 from benchmark.tasks.families import get_family
 from benchmark.tasks.manifest import read_manifest
@@ -36,6 +37,8 @@ class RunSpec:
     seed_indices: tuple[int, ...]
     """The unit's seeds: one, or a group trained with stacked weights."""
     results_root: str
+    bar_position: int = 1
+    """The terminal line of the unit's per-iteration progress bar (one line per worker, under the cell's)."""
 
 
 def results_dir(profile: str) -> Path:
@@ -72,7 +75,10 @@ def run_one(spec: RunSpec) -> str:
     trainer = runs[0] if len(runs) == 1 else StackedSeedsTrainer(runs)
     trainer.try_resume(log=notes.append)
     finished = trainer.iteration == trainer.total_iterations
-    trainer.train()
+    seeds = ",".join(str(s) for s in spec.seed_indices)
+    with progress_bar(total=trainer.total_iterations, initial=trainer.iteration, unit="it", leave=False,
+                      desc=f"{spec.method} seed {seeds}", position=spec.bar_position) as bar:
+        trainer.train(on_iteration=lambda i: bar.update(i - bar.n))
     for run in runs:
         evaluate_run(run, tasks, store)
     done = "re-evaluated from the final checkpoint" if finished else "trained and evaluated"
@@ -80,13 +86,18 @@ def run_one(spec: RunSpec) -> str:
     return "\n".join([*notes, f"{where}: {done}{stacked}"])
 
 
-def cell_specs(params: Params, profile_name: str, family: str, methods: Sequence[str]) -> list[RunSpec]:
+def cell_specs(params: Params, profile_name: str, family: str, methods: Sequence[str], workers: int = 1
+               ) -> list[RunSpec]:
     """The units of ``methods`` on ``family``, method by method: every seed of the profile, in groups of
-    ``metatrain.seed_batch`` consecutive seeds."""
+    ``metatrain.seed_batch`` consecutive seeds. ``workers`` spreads their progress bars over that many lines.
+    """
     profile: ProfileConfig = params.selected(profile_name)
     get_family(family, where="--family")
-    return [RunSpec(params.source, profile_name, family, method, group, str(results_dir(profile_name)))
-            for method in methods for group in seed_groups(profile.seeds, profile.metatrain.seed_batch)]
+    groups = seed_groups(profile.seeds, profile.metatrain.seed_batch)
+    units = [(method, group) for method in methods for group in groups]
+    slots = max(1, workers)
+    return [RunSpec(params.source, profile_name, family, method, group, str(results_dir(profile_name)),
+                    bar_position=1 + index % slots) for index, (method, group) in enumerate(units)]
 
 
 def seed_groups(seeds: int, seed_batch: int) -> list[tuple[int, ...]]:
