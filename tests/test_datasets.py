@@ -28,11 +28,14 @@ def synthetic_arrays(n_episodes=3, length=5, obs_dim=11, act_dim=3, seed=0):
     n = n_episodes * length
     truncated = np.zeros(n, dtype=bool)
     truncated[length - 1::length] = True
+    next_obs = rng.normal(size=(n, obs_dim)).astype(np.float32)
+    obs = np.roll(next_obs, 1, axis=0)  # each step starts where the previous one ended ...
+    obs[::length] = rng.normal(size=(n_episodes, obs_dim))  # ... except after a reset
     return {
-        "obs": rng.normal(size=(n, obs_dim)).astype(np.float32),
+        "obs": obs,
         "actions": rng.uniform(-1, 1, size=(n, act_dim)).astype(np.float32),
         "rewards": rng.normal(size=n).astype(np.float32),
-        "next_obs": rng.normal(size=(n, obs_dim)).astype(np.float32),
+        "next_obs": next_obs,
         "terminated": np.zeros(n, dtype=bool),
         "truncated": truncated,
         "episode": np.repeat(np.arange(n_episodes, dtype=np.int32) * 2, length),
@@ -116,12 +119,25 @@ def rewrite_consistently(store, task, mutate):
     write_store_manifest(store, manifest)
 
 
+def _one_long_trajectory(arrays: dict, repeats: int) -> None:
+    """The arrays repeated and chained into one trajectory, longer than any episode can be."""
+    for key in list(arrays):
+        arrays[key] = np.concatenate([arrays[key]] * repeats)
+    arrays["terminated"][:] = False
+    arrays["truncated"][:] = False
+    arrays["truncated"][-1] = True
+    arrays["obs"][1:] = arrays["next_obs"][:-1]
+
+
 @pytest.mark.parametrize("mutate,message", [
     (lambda a: a.update(rewards=a["rewards"].astype(np.float64)), "array 'rewards' must be float32"),
     (lambda a: a["obs"].__setitem__((2, 3), np.nan), "array 'obs' holds NaN"),
     (lambda a: a.update(actions=a["actions"][:-1]), "array 'actions' has 14 rows, rewards has 15"),
     (lambda a: a.pop("next_obs"), "array 'next_obs' is missing"),
     (lambda a: a["truncated"].__setitem__(-1, False), "last trajectory is incomplete"),
+    (lambda a: a["obs"].__setitem__((3, 0), 7.0), "transition 3's obs is not the previous step's next_obs"),
+    (lambda a: a["rewards"].__setitem__(4, 5e4), "a reward of 50000"),
+    (lambda a: _one_long_trajectory(a, repeats=50), "a trajectory of 750 steps"),
 ])
 def test_malformed_contents_are_refused(store, task, mutate, message):
     rewrite_consistently(store, task, mutate)

@@ -27,6 +27,7 @@ import numpy as np
 
 from benchmark.common.errors import DataIntegrityError
 from benchmark.common.io import atomic_write_bytes, atomic_write_text
+from benchmark.tasks.families import HORIZON
 from benchmark.tasks.manifest import Task
 
 MANIFEST_NAME = "manifest.json"
@@ -193,3 +194,30 @@ def _check_arrays(arrays: Mapping[str, np.ndarray], where: str) -> None:
         raise DataIntegrityError(f"{where}: obs and next_obs widths differ")
     if not (arrays["terminated"][-1] or arrays["truncated"][-1]):
         raise DataIntegrityError(f"{where}: the last trajectory is incomplete (no terminal or truncation flag)")
+    _check_plausible(arrays, where)
+
+
+MAX_ABS_REWARD = 1e3
+"""No family pays more than this per step (HalfCheetah-Vel, Ant-Dir and the locomotion rewards stay within tens):
+a larger reward is a forged or corrupted dataset, not behaviour."""
+
+
+def _check_plausible(arrays: Mapping[str, np.ndarray], where: str) -> None:
+    """Refuse arrays that no environment step can have produced, even with a checksum that matches: each stored
+    trajectory is a chain (every ``obs`` is the previous step's ``next_obs``), lasts at most `HORIZON` steps,
+    ends at its first terminal or truncation flag, and its rewards stay within `MAX_ABS_REWARD`."""
+    ends = np.flatnonzero(arrays["terminated"] | arrays["truncated"])
+    starts = np.concatenate([[0], ends[:-1] + 1])
+    lengths = ends - starts + 1
+    if lengths.max() > HORIZON:
+        raise DataIntegrityError(f"{where}: a trajectory of {int(lengths.max())} steps; episodes last at most "
+                                 f"{HORIZON}")
+    chained = np.ones(len(arrays["rewards"]), dtype=bool)
+    chained[starts] = False  # a trajectory's first step follows a reset, not the previous step
+    broken = np.flatnonzero(chained[1:] & np.any(arrays["obs"][1:] != arrays["next_obs"][:-1], axis=1))
+    if broken.size:
+        raise DataIntegrityError(f"{where}: transition {int(broken[0]) + 1}'s obs is not the previous step's "
+                                 f"next_obs (the trajectories are not chains of environment steps)")
+    if np.abs(arrays["rewards"]).max() > MAX_ABS_REWARD:
+        raise DataIntegrityError(f"{where}: a reward of {float(np.abs(arrays['rewards']).max()):g}; no family pays "
+                                 f"more than {MAX_ABS_REWARD:g} per step")
