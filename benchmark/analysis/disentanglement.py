@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import math
 import os
+import zlib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -77,11 +78,15 @@ SCORE_COLUMNS = ("mig", "dci_disentanglement", "dci_completeness", "dci_informat
 """The scores, in the order of every table."""
 SCORE_LABELS = {"mig": "MIG", "dci_disentanglement": "DCI-D", "dci_completeness": "DCI-C",
                 "dci_informativeness": "DCI-I", "sap": "SAP"}
+BASELINE_COLUMNS = ("random_mig", "random_dci_disentanglement", "random_sap")
+"""The same scores of a random code of the run's size, on the same rows: what chance gives. A random code's DCI
+disentanglement grows with its size (about 0.17, 0.33 and 0.54 for 5, 8 and 20 dimensions), so methods with
+different code sizes are compared against their own baselines."""
 RUN_SCORE_COLUMNS = ("method", "family", "seed", "sets", "code_dims", "n_rows", "n_tasks", "n_codes",
-                     "factors", *SCORE_COLUMNS)
+                     "factors", *SCORE_COLUMNS, *BASELINE_COLUMNS)
 """Columns of `disentanglement_scores` (one row per run)."""
 SUMMARY_COLUMNS = ("method", "family", "sets", "code_dims", "n_seeds", "factors",
-                   *(f"{s}_{stat}" for s in SCORE_COLUMNS for stat in ("mean", "std")))
+                   *(f"{s}_{stat}" for s in (*SCORE_COLUMNS, *BASELINE_COLUMNS) for stat in ("mean", "std")))
 """Columns of `summarise_scores` (one row per method and family)."""
 
 REGRESSORS = ("gradient-boosting", "random-forest")
@@ -496,10 +501,22 @@ def score_run(run: RunCodes, config: DisentanglementConfig | None = None) -> dic
     z, v = rows.codes(config.code_dims), rows.factors
     used = varying_factors(v) if len(v) else np.zeros(len(run.factor_names), dtype=bool)
     scores = score_codes(z, v, rows.task_id, config) if len(z) else dict.fromkeys(SCORE_COLUMNS, math.nan)
+    baseline = (score_codes(random_task_codes(rows.task_id, z.shape[1], (config.seed, run.method, run.family,
+                                                                          run.seed)), v, rows.task_id, config)
+                if len(z) else dict.fromkeys(SCORE_COLUMNS, math.nan))
     return {"method": run.method, "family": run.family, "seed": run.seed, "sets": "+".join(config.sets),
             "code_dims": config.code_dims, "n_rows": len(z), "n_tasks": int(np.unique(rows.task_id).size),
             "n_codes": int(z.shape[1]), "factors": ";".join(n for n, u in zip(run.factor_names, used) if u),
-            **{k: float(scores[k]) for k in SCORE_COLUMNS}}
+            **{k: float(scores[k]) for k in SCORE_COLUMNS},
+            **{f"random_{k}": float(baseline[k]) for k in ("mig", "dci_disentanglement", "sap")}}
+
+
+def random_task_codes(task_ids: np.ndarray, dims: int, key: tuple[object, ...]) -> np.ndarray:
+    """One standard-normal code of ``dims`` dimensions per task, repeated on the task's rows: a code that
+    separates tasks but knows nothing of their factors. Seeded by ``key``, so the baseline is reproducible."""
+    rng = np.random.default_rng(zlib.crc32(repr(key).encode()))
+    tasks, index = np.unique(np.asarray(task_ids), return_inverse=True)
+    return rng.standard_normal((len(tasks), dims))[index]
 
 
 def disentanglement_scores(runs: Iterable[RunCodes], config: DisentanglementConfig | None = None) -> pd.DataFrame:
@@ -520,7 +537,7 @@ def summarise_scores(scores: pd.DataFrame, ddof: int = 1) -> pd.DataFrame:
                                   "code_dims": ",".join(sorted(set(group["code_dims"].astype(str)))),
                                   "n_seeds": int(group["seed"].nunique()),
                                   "factors": ",".join(sorted(set(group["factors"].astype(str))))}
-        for column in SCORE_COLUMNS:
+        for column in (*SCORE_COLUMNS, *BASELINE_COLUMNS):
             values = group[column].astype(float).dropna()
             row[f"{column}_mean"] = float(values.mean()) if len(values) else math.nan
             row[f"{column}_std"] = float(values.std(ddof=ddof)) if len(values) > ddof else math.nan
@@ -555,13 +572,15 @@ def _cell(mean: float, std: float, digits: int) -> str:
 
 def disentanglement_markdown(summary: pd.DataFrame, digits: int = 2, labels: Mapping[str, str] | None = None) -> str:
     """The summary as a Markdown table: a row per (family, method), "mean ± std over seeds" per score (no ± with
-    one seed, "–" where a score is undefined)."""
-    header = ["Family", "Method", "Seeds", *(SCORE_LABELS[s] for s in SCORE_COLUMNS)]
+    one seed, "–" where a score is undefined), then a random code's MIG, DCI-D and SAP at the same size."""
+    baseline_labels = {"random_mig": "random MIG", "random_dci_disentanglement": "random DCI-D",
+                       "random_sap": "random SAP"}
+    columns = (*SCORE_COLUMNS, *BASELINE_COLUMNS)
+    header = ["Family", "Method", "Seeds", *(SCORE_LABELS.get(s) or baseline_labels[s] for s in columns)]
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     for row in sort_frame(summary).itertuples(index=False):
         cells = [family_short_name(row.family), method_label(row.method, labels), str(row.n_seeds)]
         cells += [_cell(float(getattr(row, f"{s}_mean")), float(getattr(row, f"{s}_std")), digits)
-                  for s in SCORE_COLUMNS]
+                  for s in columns]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
-
