@@ -248,5 +248,20 @@ def test_tables_from_runs(codes_files, tmp_path):
     back = pd.read_csv(path)
     assert back["mig_mean"].to_numpy() == pytest.approx(summary["mig_mean"].to_numpy(), rel=1e-5)
     markdown = D.disentanglement_markdown(summary)
-    assert markdown.splitlines()[0] == "| Family | Method | Seeds | MIG | DCI-D | DCI-C | DCI-I | SAP |"
+    assert markdown.splitlines()[0] == ("| Family | Method | Seeds | MIG | DCI-D | DCI-C | DCI-I | SAP | random MIG | "
+                                        "random DCI-D | random SAP |")
     assert "| halfcheetah | CORRO | 1 |" in markdown and " ± " in markdown.splitlines()[3]
+
+
+def test_a_random_code_scores_near_chance_and_its_baseline_is_reproducible():
+    rng = np.random.default_rng(0)
+    task_ids = np.repeat(np.arange(40), 3)
+    factors = rng.uniform(size=(40, 2))[task_ids]
+    first = D.random_task_codes(task_ids, 8, ("seed", 0))
+    assert np.array_equal(first, D.random_task_codes(task_ids, 8, ("seed", 0)))
+    assert not np.array_equal(first, D.random_task_codes(task_ids, 8, ("seed", 1)))
+    assert np.array_equal(first[0], first[2]) and not np.array_equal(first[0], first[3])  # one code per task
+    random_scores = D.score_codes(first, factors, task_ids)
+    informative = D.score_codes(np.concatenate([factors, rng.normal(size=(120, 6)) * 0.01], axis=1), factors,
+                                task_ids)
+    assert random_scores["mig"] < 0.2 < informative["mig"]
