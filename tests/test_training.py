@@ -68,7 +68,10 @@ def test_every_method_trains_and_evaluates(smoke_family, tmp_path, method):
     phases = {line.split(",")[1] for line in (tmp_path / LOSSES_NAME).read_text().splitlines()[1:]}
     assert {"behaviour", "meta"} <= phases
     with np.load(tmp_path / CODES_NAME) as codes:
-        assert codes["z"].shape == (3, trainer.encoder.latent_dim)
+        episodes = codes["episode"] >= 0
+        assert codes["z"][episodes].shape == (3, trainer.encoder.latent_dim)  # one per test task and episode
+        # and at least one code per test task from its offline data cut into disjoint contexts
+        assert set(codes["task_id"][~episodes]) == set(codes["task_id"][episodes])
         assert len(codes["policy_dims"]) == trainer.encoder.policy_input_dim
 
 
@@ -293,3 +296,12 @@ def test_a_large_alpha_keeps_the_actor_near_the_behaviour_policy():
                                 .abs().mean())
     assert gaps[100.0] < 0.1 < 0.5 < gaps[0.0]
     assert kls[100.0][-1] < kls[100.0][0] / 10 and kls[0.0][-1] > kls[0.0][0]
+
+
+def test_disjoint_contexts_cover_every_trajectory_once():
+    from benchmark.learning.evaluation import disjoint_contexts
+
+    groups = disjoint_contexts(np.array([30, 40, 10, 70, 5]), 64)
+    assert groups == [[0, 1], [2, 3, 4]]  # the short remainder joins the last group
+    assert disjoint_contexts(np.array([10, 10]), 64) == [[0, 1]]
+    assert sorted(i for g in disjoint_contexts(np.arange(1, 30), 50) for i in g) == list(range(29))

@@ -149,7 +149,9 @@ class DisentanglementConfig:
 
 @dataclass(frozen=True, eq=False)
 class RunCodes:
-    """The task codes of one run (its ``codes.npz``) under the run's key; one row per evaluated episode.
+    """The task codes of one run (its ``codes.npz``) under the run's key; one row per code: ``episode`` >= 0 is
+    an evaluation episode's context, ``episode`` = -1 a disjoint context of the task's offline data (many codes
+    per task, for embeddings and held-out DCI).
 
     Attributes:
         method, family, seed: the run (registry id, `FamilySpec.name`, seed index).

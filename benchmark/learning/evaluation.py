@@ -61,6 +61,7 @@ class Evaluator:
         self.envs = [cache[(data.tasks[row].task_id, e)] for row, e in self.slots]
         self.reset_seeds = [seeding.int_seed(seed, "eval", data.tasks[row].task_id, e, "reset")
                             for row, e in self.slots]
+        self.min_context_length = min_context_length
         self.context_choice = [
             context_trajectories(data.trajectory_lengths(row), min_context_length,
                                  seeding.rng(seed, "eval", data.tasks[row].task_id, e, "context"))
@@ -71,6 +72,21 @@ class Evaluator:
         """z of every slot's context, ``[slots, latent_dim]`` (contexts differ in length, so one by one)."""
         return torch.cat([encoder.encode(self.data.joined_trajectories(row, which)).z
                           for (row, _), which in zip(self.slots, self.context_choice, strict=True)])
+
+    @torch.no_grad()
+    def offline_context_codes(self, encoder: TaskEncoder) -> tuple[list[int], torch.Tensor]:
+        """The codes of every task's offline data cut into disjoint contexts (`disjoint_contexts`), with the
+        task row of each: many codes per task, for embeddings and disentanglement scores that need more than
+        the ``episodes`` codes the evaluation infers."""
+        was_training = encoder.training
+        encoder.eval()
+        rows, codes = [], []
+        for row in range(self.data.n_tasks):
+            for which in disjoint_contexts(self.data.trajectory_lengths(row), self.min_context_length):
+                rows.append(row)
+                codes.append(encoder.encode(self.data.joined_trajectories(row, which)).z)
+        encoder.train(was_training)
+        return rows, torch.cat(codes)
 
     @torch.no_grad()
     def run(self, encoder: TaskEncoder, brac: BRAC) -> EvaluationResult:
@@ -109,6 +125,26 @@ def context_trajectories(lengths: np.ndarray, min_length: int, rng: np.random.Ge
     enough = np.flatnonzero(np.cumsum(lengths[order]) >= min_length)
     stop = int(enough[0]) + 1 if len(enough) else len(order)
     return [int(i) for i in order[:stop]]
+
+
+def disjoint_contexts(lengths: np.ndarray, min_length: int) -> list[list[int]]:
+    """A task's trajectories in stored order, cut into consecutive groups of at least ``min_length``
+    transitions (the test contexts' rule, without overlap); a short remainder joins the last group."""
+    groups: list[list[int]] = []
+    current: list[int] = []
+    held = 0
+    for index, length in enumerate(lengths.tolist()):
+        current.append(index)
+        held += int(length)
+        if held >= min_length:
+            groups.append(current)
+            current, held = [], 0
+    if current:
+        if groups:
+            groups[-1].extend(current)
+        else:
+            groups.append(current)
+    return groups
 
 
 def mean_return(episodes: Sequence[EpisodeReturn]) -> float:

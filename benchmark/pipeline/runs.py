@@ -158,14 +158,19 @@ def evaluate_run(trainer: MetaTrainer, tasks: Sequence[Task], store: str | os.Pa
     atomic_write_text(trainer.run_dir / RETURNS_NAME, csv_text(["set", "task_id", "episode", "return", "length"], rows))
     by_task = {t.task_id: t for t in test}
     factor_names = test[0].spec.factor_names
+    # One row per code: the evaluation episodes' (episode = its index), then every task's offline data in
+    # disjoint contexts (episode = -1): many codes per task for the embeddings and disentanglement scores.
+    context_rows, context_z = evaluator.offline_context_codes(trainer.encoder)
+    context_tasks = [evaluator.data.tasks[row] for row in context_rows]
+    task_ids = [e.task_id for e in result.episodes] + [t.task_id for t in context_tasks]
     atomic_write_bytes(trainer.run_dir / CODES_NAME, npz_bytes({
-        "task_id": np.array([e.task_id for e in result.episodes]),
-        "set": np.array([e.set for e in result.episodes]),
-        "episode": np.array([e.episode for e in result.episodes], dtype=np.int32),
-        "z": result.codes.astype(np.float32),
+        "task_id": np.array(task_ids),
+        "set": np.array([e.set for e in result.episodes] + [t.set for t in context_tasks]),
+        "episode": np.array([e.episode for e in result.episodes] + [-1] * len(context_tasks), dtype=np.int32),
+        "z": np.concatenate([result.codes, context_z.cpu().numpy()]).astype(np.float32),
         "policy_dims": np.array(_policy_dims(trainer), dtype=np.int32),
         "factor_names": np.array(factor_names),
-        "factors": np.array([[by_task[e.task_id].factors[n] for n in factor_names] for e in result.episodes]),
+        "factors": np.array([[by_task[task_id].factors[n] for n in factor_names] for task_id in task_ids]),
     }))
     trainer.write_logs()  # restores a damaged log from the checkpoint's rows (identical bytes otherwise)
     score = score_record(result.episodes, trainer.curve_rows, trainer.config.score_last_k)
