@@ -204,3 +204,20 @@ def test_write_table_is_atomic_and_deterministic(scores: pd.DataFrame, tmp_path)
 def test_unknown_table_is_a_config_error(scores: pd.DataFrame) -> None:
     with pytest.raises(ConfigError, match="unknown table"):
         tables.build_table(scores, "table9")
+
+
+def test_a_grid_extends_table1_with_plug_ins_and_both_tables_with_the_references_as_bounds():
+    grid = ["pearl", "focal", "corro", "csro", "catal", "catal-i", "catal-c", "catal-r", "catal-icr",
+            "mean-decoder", "task-blind", "oracle"]
+    table1 = tables.TABLE1.extended(grid, references=("task-blind", "oracle"))
+    table2 = tables.TABLE2.extended(grid, references=("task-blind", "oracle"))
+    assert table1.methods == (*tables.TABLE1.methods, "mean-decoder")
+    assert table2.methods == tables.TABLE2.methods  # the ablation table keeps the paper's rows
+    assert table1.bounds == table2.bounds == ("task-blind", "oracle")
+    rows = [{"method": m, "family": "hopper-params", "setting": s, "seed": 0, "score": float(i)}
+            for i, m in enumerate(table1.rows) for s in ("id", "ood")]
+    markdown = tables.build_table(pd.DataFrame(rows), table1, labels={"mean-decoder": "Mean decoder"}).markdown
+    body = [line for line in markdown.splitlines() if line.startswith("| ")]
+    assert [line.split(" | ")[0].strip("| ") for line in body[-3:]] == ["Mean decoder", "Task-blind", "Oracle"]
+    assert "**" in body[-3] and "**" not in body[-1], "a bound is never the best of its column"
+    assert "reference policies" in markdown

@@ -22,6 +22,7 @@ appended in name order.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import math
 import os
@@ -57,8 +58,11 @@ METHOD_LABELS: dict[str, str] = {
     "catal-c": "CATAL-C",
     "catal-i": "CATAL-I",
     "catal-r": "CATAL-R",
+    "task-blind": "Task-blind",
+    "oracle": "Oracle",
 }
-"""Registry id -> the name the paper prints, in the order of reports (Table 1's rows, then Table 2's ablations).
+"""Registry id -> the name the paper prints, in the order of reports (Table 1's rows, then Table 2's ablations),
+then the reference policies' names (they are not in the paper).
 
 This is the one place the paper's names live: the published tables are keyed through it, and
 `benchmark.learning.registry` registers the same labels (a test checks that they agree). A method the paper does not
@@ -86,6 +90,7 @@ class TableSpec:
         caption: what the table shows, printed after the title.
         methods: row order, by registry id; a method without runs still gets a row, of `MISSING_CELL`.
         settings: the settings shown under each family, lower case, in column order.
+        bounds: rows printed after the methods and never bold: the reference policies (task-blind, oracle).
     """
 
     name: str
@@ -93,6 +98,19 @@ class TableSpec:
     caption: str
     methods: tuple[str, ...]
     settings: tuple[str, ...] = ("id", "ood")
+    bounds: tuple[str, ...] = ()
+
+    @property
+    def rows(self) -> tuple[str, ...]:
+        return (*self.methods, *self.bounds)
+
+    def extended(self, grid: Sequence[str], references: Sequence[str]) -> TableSpec:
+        """This table for a grid: the paper's rows first, then the grid's methods that no paper table has
+        (plug-ins), then the grid's reference policies as bounds."""
+        paper = {m for spec in TABLES.values() for m in spec.methods}
+        extra = tuple(m for m in grid if m not in paper and m not in references and self is TABLE1)
+        bounds = tuple(m for m in grid if m in references)
+        return dataclasses.replace(self, methods=(*self.methods, *extra), bounds=bounds)
 
 
 TABLE1 = TableSpec(
@@ -266,13 +284,13 @@ def table_cells(scores: pd.DataFrame, spec: TableSpec, ddof: int = 1) -> pd.Data
         table order: methods as in ``spec``, then families and settings in column order.
     """
     frame = validate_run_scores(scores)
-    frame = frame[frame["method"].isin(spec.methods) & frame["setting"].isin(spec.settings)]
+    frame = frame[frame["method"].isin(spec.rows) & frame["setting"].isin(spec.settings)]
     families = sort_families(frame["family"])
     grouped = frame.groupby(["method", "family", "setting"])["score"]
     stats = {key: (int(group.size), float(group.mean()),
                    float(group.std(ddof=ddof)) if group.size > ddof else math.nan) for key, group in grouped}
     rows = []
-    for method in spec.methods:
+    for method in spec.rows:
         for family in families:
             for setting in spec.settings:
                 n, mean, std = stats.get((method, family, setting), (0, math.nan, math.nan))
@@ -311,13 +329,15 @@ class _Layout:
 def _layout(cells: pd.DataFrame, spec: TableSpec, digits: int, labels: Mapping[str, str] | None) -> _Layout:
     families = tuple(sort_families(cells["family"]))
     lookup = {(r.method, r.family, r.setting): r for r in cells.itertuples(index=False) if r.n_seeds > 0}
-    # Bold compares the printed means, so that two cells that read the same are both bold (a tie as shown).
+    # Bold compares the printed means, so that two cells that read the same are both bold (a tie as shown);
+    # the bounds are not contenders.
     best: dict[tuple[str, str], float] = {}
-    for (_, family, setting), row in lookup.items():
-        best[(family, setting)] = max(best.get((family, setting), -math.inf), float(_fmt(row.mean, digits)))
+    for (method, family, setting), row in lookup.items():
+        if method in spec.methods:
+            best[(family, setting)] = max(best.get((family, setting), -math.inf), float(_fmt(row.mean, digits)))
     rows = []
     single = missing = False
-    for method in spec.methods:
+    for method in spec.rows:
         printed: list[_PrintedCell | None] = []
         for family in families:
             for setting in spec.settings:
@@ -329,7 +349,8 @@ def _layout(cells: pd.DataFrame, spec: TableSpec, digits: int, labels: Mapping[s
                 single = single or math.isnan(row.std)
                 mean = _fmt(row.mean, digits)
                 std = NOT_AVAILABLE if math.isnan(row.std) else _fmt(row.std, digits)
-                printed.append(_PrintedCell(mean, std, float(mean) == best[(family, setting)]))
+                printed.append(_PrintedCell(mean, std, float(mean) == best.get((family, setting))
+                                            and method in spec.methods))
         rows.append((method_label(method, labels), tuple(printed)))
     return _Layout(spec, families, tuple(rows), single, missing)
 
@@ -341,6 +362,9 @@ def _notes(layout: _Layout, score_rule: str, ddof: int) -> list[str]:
         notes.append(f"{NOT_AVAILABLE}: a single seed, so the standard deviation is undefined.")
     if layout.any_missing:
         notes.append(f"{MISSING_CELL}: no runs.")
+    if layout.spec.bounds:
+        notes.append("The last rows are reference policies, bounds rather than methods: a constant task code "
+                     "(task-blind) and the true factors (oracle).")
     return notes
 
 
@@ -436,7 +460,7 @@ def render_csv(cells: pd.DataFrame, spec: TableSpec, *, digits: int = 1,
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(CSV_COLUMNS)
-    order = {method: i for i, method in enumerate(spec.methods)}
+    order = {method: i for i, method in enumerate(spec.rows)}
     families = sort_families(cells["family"])
     ranked = cells.assign(__m=cells["method"].map(order), __f=cells["family"].map(families.index),
                           __s=cells["setting"].map(list(spec.settings).index))

@@ -307,11 +307,14 @@ def _run_scores(name: str):
 
 def cmd_tables(args: argparse.Namespace) -> int:
     from benchmark.analysis.tables import SCORE_RULE, TABLES, build_table, write_table
+    from benchmark.learning.registry import method, reference_names
 
-    _, name, _ = _profile(args)
+    params, name, _ = _profile(args)
     scores = _run_scores(name)
+    labels = {m: method(m).label for m in params.methods}
     for spec in TABLES.values():
-        for path in write_table(build_table(scores, spec, SCORE_RULE), Path(f"results/{name}/tables")):
+        table = build_table(scores, spec.extended(params.methods, reference_names()), SCORE_RULE, labels=labels)
+        for path in write_table(table, Path(f"results/{name}/tables")):
             print(path)
     return 0
 
