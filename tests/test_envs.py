@@ -131,27 +131,28 @@ def test_ant_standing_still_scores_about_zero(theta):
     assert abs(total) < 10.0
 
 
-@pytest.mark.parametrize("family,alive_bonus", [("hopper-params", 0.0), ("walker-params", 1.0)])
-def test_locomotion_reward_formula(family, alive_bonus):
-    """Forward velocity - 1e-3 ||a||^2, plus v5's alive bonus on walker (hopper has none: docs/protocol.md)."""
+@pytest.mark.parametrize("family", ["hopper-params", "walker-params"])
+def test_locomotion_reward_formula(family):
+    """Forward velocity - 1e-3 ||a||^2: v5's reward without its alive bonus (docs/protocol.md)."""
     actions = random_actions(family, 15)
     env = make_env(task_with(family, mass=1.2, friction=0.8))
     velocities, rewards, _ = forward_velocities(env, actions)
     n = len(rewards)
-    expected = velocities[:, 0] + alive_bonus - 1e-3 * (actions[:n] ** 2).sum(axis=1)
+    expected = velocities[:, 0] - 1e-3 * (actions[:n] ** 2).sum(axis=1)
     np.testing.assert_allclose(rewards, expected, rtol=1e-9, atol=1e-9)
 
 
-def test_hopper_standing_still_earns_nothing_and_never_ends():
-    env = make_env(task_with("hopper-params", mass=1.0))
+@pytest.mark.parametrize("family", ["hopper-params", "walker-params"])
+def test_standing_still_earns_nothing_and_never_ends(family):
+    env = make_env(task_with(family, mass=1.0))
     env.reset(seed=0)
     steps, total, done = 0, 0.0, False
     while not done:
         _, reward, terminated, truncated, _ = env.step(np.zeros(env.action_space.shape))
         total, steps, done = total + reward, steps + 1, terminated or truncated
-    assert steps == HORIZON, "hopper-params has no early termination"
-    # It tips over and slides: a few tens of return at most, either sign, against about 150 (1 per step
-    # alive) with v5's bonus, more than the offline data earned at a small budget.
+    assert steps == HORIZON, f"{family} has no early termination"
+    # It tips over and slides: a few tens of return at most, either sign, against 116-152 (1 per step alive)
+    # with v5's bonus, more than the offline data earned at a small budget.
     assert abs(total) < 50.0
 
 

@@ -249,6 +249,9 @@ FAMILIES: dict[str, FamilySpec] = {
             env_id="Walker2d-v5",
             reward="environment",
             factors=(MASS, DAMPING, FRICTION, INERTIA),
+            # As hopper: no alive bonus and no early termination. With v5's +1 per step, standing still (116)
+            # outscored the offline data (42) in the reference-policy pilot (docs/protocol.md).
+            env_kwargs={"healthy_reward": 0.0, "terminate_when_unhealthy": False},
             description="walk forward as fast as possible under varied physics",
         ),
         FamilySpec(
