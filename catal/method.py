@@ -68,10 +68,14 @@ class CATALConfig:
     """Use L_cons (on z_s and z_l). False in CATAL-C and CATAL-ICR."""
     remapping: bool = True
     """Decode from the remapped z~1 (Eq. 8); False: from z1 itself. False in CATAL-R and CATAL-ICR."""
-    lambda_indep: float = 10.0
+    lambda_indep: float = 50.0
     """Weight of L_indep. Paper: "non-negative hyperparameters", values NOT FOUND. HSIC with the median-bandwidth
-    RBF kernel is small: ~0.08 for two identical dimensions at n = 256, ~5e-4 for independent ones, so 10
-    makes full dependence cost ~1, the order of the other terms at initialisation."""
+    RBF kernel is small: ~0.08 for two identical dimensions at n = 256, ~5e-4 for independent ones. 50,
+    measured on the synthetic testbed (docs/protocol.md): at 10 several z_l dimensions copy the same factor
+    (the reward factor in three of four), and since Î is monotone in |delta| its AUROC is that of the code;
+    50 raised Î AUROC on seeds 0 / 1 / 2 from 0.69 / 0.55 / 0.55 to 0.81 / 0.70 / 0.65 at equal MIG (0.41 /
+    0.15 / 0.31 against 0.41 / 0.20 / 0.30); 100-300 raised AUROC on seed 0 (0.79-0.83) but lowered MIG
+    (0.21-0.24)."""
     lambda_cons: float = 10.0
     """Weight of L_cons. Values NOT FOUND. 10, measured on the synthetic identifiability testbed
     (`benchmark.pipeline.identifiability`, docs/protocol.md): at 1 the consistency term is too weak against
@@ -102,7 +106,7 @@ class CATALConfig:
     mu(x, y) over each row's transitions), the paper's "dimension-wise difference between two tasks";
     ``transition``: between the two paired transitions' means (the suite's first reading, under which
     per-transition noise swamps the task signal)."""
-    indicator_scale: Literal["within_task", "none"] = "within_task"
+    indicator_scale: Literal["within_task", "between_task", "none"] = "within_task"
     """How delta is normalised before Eq. 6. ``within_task``: divided per dimension by the batch's pooled
     within-task std of mu (a detached batch statistic), so Î reacts to a difference measured in units of the
     dimension's own per-transition noise whatever the latent's scale; ``none``: raw delta."""
@@ -116,6 +120,17 @@ class CATALConfig:
     transition's (s', r) (within-task spread above the between-task spread). On the synthetic testbed 0.05
     leaves that, 0.5 halves the latent's task spread, 0.2 makes z_l carry the factors (between / within
     about 4 on every z_l dimension) and leaves z_g and z_s unused (docs/protocol.md)."""
+    consistency_on: Literal["sample", "mean", "task"] = "sample"
+    """What Eq. 7's z1, z2 are. ``sample``: latent samples of two paired transitions (Eq. 7 as written);
+    ``mean``: their posterior means mu; ``task``: the two rows' task-level codes (the mean of each row's
+    samples), with Î per pair of tasks. Measured on the synthetic testbed (docs/protocol.md): ``mean`` and
+    ``task`` collapse z_l within 250 steps (between-task spread <= 0.002), because there the only evidence
+    that raises Î is the task-level difference, which is ~0 at initialisation; only ``sample`` keeps z_l."""
+    remap_on: Literal["sample", "task"] = "sample"
+    """What Eq. 8 remaps and the decoder sees. ``sample``: each transition's latent sample, mixed with its
+    partner's; ``task``: the row's task-level code, mixed with the partner row's (every transition of a row
+    decoded from its task code). ``task`` measured on the testbed: with ``consistency_on="sample"`` Î AUROC
+    0.64 against 0.69 (seed 0); with ``consistency_on="task"`` z_l collapses and z_g takes the factors."""
     hsic_max_samples: int = 256
     """Latent samples per HSIC evaluation (random subset of the batch's T x N). DESIGN.md / measurements.md 4c."""
     learning_rate: float = 3e-4
@@ -251,6 +266,8 @@ class CATAL(TaskEncoder):
             delta = local - pair_partners(local, partner_rows)
         if c.indicator_scale == "within_task":
             delta = delta / within_task_scale(local)
+        elif c.indicator_scale == "between_task":
+            delta = delta / local.detach().mean(dim=1).std(dim=0).clamp_min(1e-4)
         return self.indicator(delta)
 
     def pair_indicator(self, context: TransitionBatch, partner_rows: Tensor) -> Tensor:
@@ -292,9 +309,20 @@ class CATAL(TaskEncoder):
         else:
             # No z_l, or CATAL-ICR: the split alone fixes the indicator (0 on z_s, 1 on z_g).
             indicator = self.split.full_indicator(z1.new_zeros(*z1.shape[:-1], self.split.local_dim))
+        task1 = z1.mean(dim=1, keepdim=True)
+        task2 = task1[partners]
         if c.consistency:
-            losses["cons"] = consistency_loss(z1, z2, indicator)
-        decoder_code = remap(z1, z2, indicator) if c.remapping else z1
+            if c.consistency_on == "task":
+                losses["cons"] = consistency_loss(task1, task2, indicator.mean(dim=1, keepdim=True))
+            elif c.consistency_on == "mean":
+                losses["cons"] = consistency_loss(mean, pair_partners(mean, partners), indicator)
+            else:
+                losses["cons"] = consistency_loss(z1, z2, indicator)
+        if c.remap_on == "task":
+            code1 = task1.expand_as(z1)
+            decoder_code = remap(code1, task2.expand_as(z1), indicator) if c.remapping else code1
+        else:
+            decoder_code = remap(z1, z2, indicator) if c.remapping else z1
         losses["recon"] = reconstruction_loss(self.decoder, batch.obs, batch.actions, batch.rewards,
                                               batch.next_obs, decoder_code)
         if c.lambda_kl > 0:
