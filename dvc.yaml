@@ -154,6 +154,39 @@ stages:
       - results/${profile}/figure_claims.csv:
           cache: false
 
+  # Does each method's task code recover known causal factors? The synthetic testbed (3 seeds, the profile's
+  # encoder-phase length capped at 2000 steps) and every family's probe tasks after encoder pretraining on the
+  # family's offline data at the profile's size (docs/protocol.md, "CATAL's readings").
+  identifiability:
+    cmd: python -m benchmark identifiability --profile ${profile}
+    deps:
+      - baselines
+      - benchmark/analysis/disentanglement.py
+      - benchmark/learning/brac.py
+      - benchmark/learning/config.py
+      - benchmark/learning/meta_batches.py
+      - benchmark/learning/networks.py
+      - benchmark/learning/noise.py
+      - benchmark/learning/optim.py
+      - benchmark/learning/registry.py
+      - benchmark/learning/task_encoder.py
+      - benchmark/learning/training.py
+      - benchmark/pipeline/identifiability.py
+      - benchmark/pipeline/runs.py
+      - catal
+      - results/${profile}/tasks
+      - results/${profile}/datasets
+    params:
+      - families
+      - methods
+      - profiles.${profile}.seed
+      - profiles.${profile}.seeds
+      - profiles.${profile}.metatrain
+      - profiles.${profile}.method_configs
+    outs:
+      - results/${profile}/identifiability.csv:
+          cache: false
+
   fig2:
     cmd: python -m benchmark figure fig2 --profile ${profile}
     deps:

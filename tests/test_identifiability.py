@@ -10,13 +10,17 @@ import pytest
 import torch
 
 from benchmark.pipeline.identifiability import (
+    TABLE_COLUMNS,
     SyntheticTestbed,
     SyntheticTestbedConfig,
     TestbedTraining,
     config_for_testbed,
     evaluate_encoder,
     factor_assignment,
+    family_rows,
+    identifiability_table,
     latent_spreads,
+    profile_training,
     train_encoder,
 )
 
@@ -106,3 +110,56 @@ def test_catal_icr_has_no_indicator_to_score(testbed: SyntheticTestbed) -> None:
     scores = evaluate_encoder(train_encoder("catal-icr", testbed, seed=0, training=training), testbed)
     assert math.isnan(scores.indicator_auroc) and scores.indicated_dims == ()
     assert math.isfinite(scores.mig) and math.isfinite(scores.dci_d)
+
+
+# ------------------------------------------------------------------------------ the pipeline's table
+
+
+def test_pearl_gets_an_unscored_row_in_the_table(testbed: SyntheticTestbed) -> None:
+    frame = identifiability_table(["pearl"], [0], dataclasses.replace(SMALL, steps=5), testbed)
+    assert list(frame.columns) == list(TABLE_COLUMNS) and len(frame) == 1
+    row = frame.iloc[0]
+    assert row["testbed"] == "synthetic" and row["method"] == "pearl" and "critic" in row["note"]
+    assert math.isnan(row["mig"]) and math.isnan(row["indicator_auroc"])
+
+
+@pytest.fixture(scope="module")
+def tiny_probe_family(tmp_path_factory):
+    """Hopper tasks with a 3-task mass probe, tiny real SAC data (a few seconds)."""
+    from tiny_data import TINY_COLLECT
+
+    from benchmark.data.collect import collect
+    from benchmark.tasks.config import ProbeConfig, SplitConfig
+    from benchmark.tasks.families import get_family
+    from benchmark.tasks.splits import build_family_tasks
+
+    store = tmp_path_factory.mktemp("store")
+    probes = {"mass-scale": ProbeConfig(families=("all",), values={"mass": (0.5, 1.0, 1.5)})}
+    tasks = build_family_tasks(get_family("hopper-params"),
+                               SplitConfig(n_train=3, n_recombination=1, n_id=1, n_ood=1, probes=probes), seed=0)
+    collect(tasks, TINY_COLLECT, seed=0, store=store, log=lambda _: None)
+    return tasks, store
+
+
+def test_family_rows_pretrain_on_the_family_and_score_its_probe_tasks(params, tiny_probe_family) -> None:
+    tasks, store = tiny_probe_family
+    profile = params.selected("smoke")
+    profile = dataclasses.replace(profile, metatrain=dataclasses.replace(profile.metatrain, pretrain_steps=5,
+                                                                         meta_batch_tasks=3, context_size=16))
+    rows = family_rows("hopper-params", ["catal", "pearl"], tasks, store, profile, "smoke", "params.yaml", [0])
+    catal_row, pearl_row = rows
+    assert catal_row["testbed"] == "hopper-params" and catal_row["n_tasks"] == 3
+    assert catal_row["factors"] == "mass"  # only the probe's varying factor is scored
+    assert math.isfinite(catal_row["mig"]) and math.isfinite(catal_row["indicator_changed"])
+    # every pair of the probe differs in mass: one class of labels, so no AUROC (NaN), as documented
+    assert math.isnan(catal_row["indicator_auroc"]) and math.isnan(catal_row["indicator_unchanged"])
+    assert len(catal_row["between_spread"].split()) == 8
+    assert pearl_row["note"] and math.isnan(pearl_row["mig"])
+
+
+def test_synthetic_sizes_follow_the_profile_capped() -> None:
+    from benchmark.learning.config import MetaTrainConfig
+    from benchmark.pipeline.config import ProfileConfig
+
+    assert profile_training(ProfileConfig(metatrain=MetaTrainConfig(pretrain_steps=20))).steps == 20
+    assert profile_training(ProfileConfig(metatrain=MetaTrainConfig(pretrain_steps=10000))).steps == 2000

@@ -376,6 +376,39 @@ def cmd_disentanglement(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_identifiability(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from benchmark.analysis.statistics import frame_csv
+    from benchmark.learning.registry import method
+    from benchmark.pipeline import identifiability as ident
+
+    params, name, profile = _profile(args)
+    methods = args.method or list(params.methods)
+    for method_name in methods:
+        method(method_name)  # an unknown name fails before any training
+    families = args.family or list(params.families)
+
+    def progress(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
+    import torch
+
+    torch.set_num_threads(profile.metatrain.torch_threads)
+    frames = [] if args.no_synthetic else [ident.identifiability_table(
+        methods, range(ident.SYNTHETIC_SEEDS), ident.profile_training(profile), progress=progress)]
+    tasks_dir = Path(args.tasks_dir or f"results/{name}/tasks")
+    store_dir = Path(args.store_dir or f"results/{name}/datasets")
+    for family in families:
+        rows = ident.family_rows(family, methods, read_manifest(_manifest_path(tasks_dir, family)),
+                                 store_dir / family, profile, name, params.source, range(profile.seeds), progress)
+        frames.append(pd.DataFrame(rows, columns=list(ident.TABLE_COLUMNS)))
+    out = Path(args.out or f"results/{name}/identifiability.csv")
+    atomic_write_text(out, frame_csv(pd.concat(frames, ignore_index=True)))
+    print(out)
+    return 0
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     import pandas as pd
 
@@ -543,6 +576,24 @@ def build_parser() -> argparse.ArgumentParser:
             ("report", cmd_report, "write results/<profile>/REPORT.md: the paper beside ours, claim by claim")):
         sub = with_profile(commands.add_parser(command, help=text, description=text[0].upper() + text[1:] + "."))
         sub.set_defaults(run=function)
+
+    sub = with_profile(commands.add_parser(
+        "identifiability", help="write results/<profile>/identifiability.csv: do the task codes recover known factors?",
+        description="Train every method's encoder on the synthetic identifiability testbed (3 seeds, the "
+                    "profile's encoder-phase length capped at 2000 steps, 64 x 64 networks) and pretrain it on "
+                    "each family's offline data at the profile's size (encoder phase only), then score Î's "
+                    "AUROC, MIG, DCI and SAP against the true factors (the testbed's, and the probe tasks' from "
+                    "the manifest) and every latent dimension's spread between and within tasks. Methods "
+                    "trained through the critic (Offline PEARL) get a row marked n/a."))
+    sub.add_argument("--method", action="append",
+                     help="only this method (repeatable; default: params.yaml's 'methods')")
+    sub.add_argument("--family", type=_family_name, action="append",
+                     help="only this family (repeatable; default: every family in params.yaml)")
+    sub.add_argument("--no-synthetic", action="store_true", help="leave out the synthetic testbed's rows")
+    sub.add_argument("--tasks-dir", help="task manifests (default: results/<profile>/tasks)")
+    sub.add_argument("--store-dir", help="dataset stores (default: results/<profile>/datasets)")
+    sub.add_argument("--out", help="output CSV (default: results/<profile>/identifiability.csv)")
+    sub.set_defaults(run=cmd_identifiability)
 
     sub = with_profile(commands.add_parser(
         "figure", help="draw one of the paper's figures into paper_figures/<profile>/ (PNG and PDF)",

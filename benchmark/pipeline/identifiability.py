@@ -48,6 +48,7 @@ import dataclasses
 import itertools
 import math
 import sys
+import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -60,14 +61,25 @@ from scipy.optimize import linear_sum_assignment
 from sklearn.metrics import roc_auc_score
 from torch import Tensor
 
-from benchmark.analysis.disentanglement import DisentanglementConfig, score_codes, squared_correlations
+from benchmark.analysis.disentanglement import (
+    DisentanglementConfig,
+    score_codes,
+    squared_correlations,
+    varying_factors,
+)
 from benchmark.analysis.statistics import frame_csv
 from benchmark.common import seeding
+from benchmark.common.errors import CatalBenchError
 from benchmark.common.io import atomic_write_text
+from benchmark.learning.meta_batches import MultiTaskData
 from benchmark.learning.noise import NoiseSource, drawing_from
 from benchmark.learning.optim import Adam
-from benchmark.learning.registry import build_encoder, method
+from benchmark.learning.registry import build_encoder, method, parse_method_config
 from benchmark.learning.task_encoder import Objective, Phase, TaskEncoder, TransitionBatch
+from benchmark.learning.training import MetaTrainer
+from benchmark.pipeline.config import ProfileConfig
+from benchmark.pipeline.runs import build_trainer
+from benchmark.tasks.manifest import PROBE_PREFIX, Task
 
 TESTBED_NAME = "synthetic"
 """The ``testbed`` column of the synthetic testbed's rows."""
@@ -330,23 +342,37 @@ def factor_assignment(codes: np.ndarray, factors: np.ndarray) -> np.ndarray:
     return assignment
 
 
-def _indicator_scores(encoder: InterventionIndicating, testbed: SyntheticTestbed, task_codes: np.ndarray) -> tuple[float, float, float]:
-    """(AUROC, mean Î changed, mean Î unchanged) over all pairs of distinct tasks (module docstring)."""
+def indicator_scores(encoder: InterventionIndicating, context: TransitionBatch, factors: np.ndarray,
+                     task_codes: np.ndarray, code_tasks: np.ndarray) -> tuple[float, float, float]:
+    """(AUROC, mean Î changed, mean Î unchanged) over all pairs of distinct tasks (module docstring).
+
+    ``context`` has one row per task (row t = task t), ``factors [n_tasks, F]`` their true factors (only the
+    varying ones), ``task_codes [M, L]`` codes of held-out contexts of task ``code_tasks[m]``, from which each
+    factor is assigned a gated dimension. NaN where fewer than two tasks or one class of labels."""
+    n_tasks = factors.shape[0]
+    if n_tasks < 2 or factors.shape[1] == 0:
+        return math.nan, math.nan, math.nan
     dims = encoder.indicated_dims
-    factors = testbed.factors.numpy()
-    assignment = factor_assignment(task_codes[:, dims], factors[np.repeat(np.arange(testbed.n_tasks),
-                                                                          len(task_codes) // testbed.n_tasks)])
-    context = testbed.held_out_contexts(testbed.held_out.n_transitions, 1)
-    first, second = torch.triu_indices(testbed.n_tasks, testbed.n_tasks, offset=1)
+    assignment = factor_assignment(task_codes[:, dims], factors[code_tasks])
+    first, second = torch.triu_indices(n_tasks, n_tasks, offset=1)
     with torch.no_grad():
-        indicator = torch.cat([encoder.pair_indicator(context, partners) for partners in
-                               _partner_sweeps(testbed.n_tasks)])  # [sweeps * n_tasks, |dims|]
-    sweep_rows = _sweep_index(testbed.n_tasks)
+        indicator = torch.cat([encoder.pair_indicator(context, partners.to(context.obs.device))
+                               for partners in _partner_sweeps(n_tasks)]).cpu()  # [sweeps * n_tasks, |dims|]
+    sweep_rows = _sweep_index(n_tasks)
     values = indicator[sweep_rows[first, second]][:, assignment].numpy()  # [pairs, F]
     changed = (factors[first.numpy()] != factors[second.numpy()])
     labels, scores = changed.reshape(-1), values.reshape(-1)
     auroc = float(roc_auc_score(labels, scores)) if 0 < labels.sum() < labels.size else math.nan
-    return auroc, float(scores[labels].mean()), float(scores[~labels].mean())
+    changed_mean = float(scores[labels].mean()) if labels.any() else math.nan
+    unchanged_mean = float(scores[~labels].mean()) if (~labels).any() else math.nan
+    return auroc, changed_mean, unchanged_mean
+
+
+def _indicator_scores(encoder: InterventionIndicating, testbed: SyntheticTestbed, task_codes: np.ndarray) -> tuple[float, float, float]:
+    """`indicator_scores` on the testbed: every task's held-out transitions, codes in task-major order."""
+    context = testbed.held_out_contexts(testbed.held_out.n_transitions, 1)
+    code_tasks = np.repeat(np.arange(testbed.n_tasks), len(task_codes) // testbed.n_tasks)
+    return indicator_scores(encoder, context, testbed.factors.numpy(), task_codes, code_tasks)
 
 
 def _partner_sweeps(n_tasks: int) -> list[Tensor]:
@@ -414,37 +440,158 @@ def evaluate_encoder(encoder: TaskEncoder, testbed: SyntheticTestbed, eval_conte
 
 TABLE_COLUMNS = ("testbed", "method", "seed", "indicator_auroc", "mig", "dci_d", "dci_c", "dci_i", "sap",
                  "indicator_changed", "indicator_unchanged", "zl_min_spread_ratio", "between_spread",
-                 "within_spread")
+                 "within_spread", "n_tasks", "factors", "note")
+"""The identifiability table: ``between_spread`` / ``within_spread`` list every latent dimension's spreads
+(space-separated, in z's order), ``zl_min_spread_ratio`` is the smallest between / within over the used gated
+dimensions (`IdentifiabilityScores.min_spread_ratio`), ``factors`` the varying factors scored, ``note`` why
+a row has no scores."""
+
+NO_ENCODER_PHASE = "n/a: trains its representation through the critic (no encoder phase to score)"
 
 
 def _spread_text(values: Sequence[float]) -> str:
     return " ".join(f"{v:.4g}" for v in values)
 
 
-def score_row(name: str, seed: int, scores: IdentifiabilityScores) -> dict[str, object]:
+def score_row(name: str, seed: int, scores: IdentifiabilityScores, testbed: str = TESTBED_NAME,
+              n_tasks: int | None = None, factors: Sequence[str] = ()) -> dict[str, object]:
     """One row of the identifiability table."""
-    return {"testbed": TESTBED_NAME, "method": name, "seed": seed, "indicator_auroc": scores.indicator_auroc,
+    return {"testbed": testbed, "method": name, "seed": seed, "indicator_auroc": scores.indicator_auroc,
             "mig": scores.mig, "dci_d": scores.dci_d, "dci_c": scores.dci_c, "dci_i": scores.dci_i,
             "sap": scores.sap, "indicator_changed": scores.indicator_changed,
             "indicator_unchanged": scores.indicator_unchanged, "zl_min_spread_ratio": scores.min_spread_ratio(),
-            "between_spread": _spread_text(scores.between), "within_spread": _spread_text(scores.within)}
+            "between_spread": _spread_text(scores.between), "within_spread": _spread_text(scores.within),
+            "n_tasks": n_tasks, "factors": ";".join(factors), "note": ""}
+
+
+def unscored_row(name: str, seed: int, testbed: str, note: str = NO_ENCODER_PHASE) -> dict[str, object]:
+    """A row for a method that cannot be scored (Offline PEARL): every score NaN, ``note`` says why."""
+    row: dict[str, object] = dict.fromkeys(TABLE_COLUMNS, math.nan)
+    return row | {"testbed": testbed, "method": name, "seed": seed, "between_spread": "", "within_spread": "",
+                  "factors": "", "note": note}
+
+
+def has_encoder_phase(name: str) -> bool:
+    """Whether method ``name`` has a representation objective of its own (`Phase.ENCODER`), i.e. can be scored
+    after pretraining; Offline PEARL trains its encoder through the critic and cannot."""
+    encoder = build_encoder(name, 2, 1, config_for_testbed(name, TestbedTraining()))
+    return any(o.name == "representation" for o in encoder.objectives_in(Phase.ENCODER))
 
 
 def identifiability_table(methods: Sequence[str], seeds: Sequence[int], training: TestbedTraining = TestbedTraining(),
                           testbed: SyntheticTestbed | None = None,
                           progress: Callable[[str], None] | None = None) -> pd.DataFrame:
-    """Train and score every method x seed on the synthetic testbed (methods at their registered defaults)."""
+    """Train and score every method x seed on the synthetic testbed (methods at their registered defaults,
+    networks at ``training.hidden_sizes``); a method without an encoder phase gets `unscored_row`."""
     testbed = testbed or SyntheticTestbed()
     rows = []
     for name in methods:
         for seed in seeds:
+            if not has_encoder_phase(name):
+                rows.append(unscored_row(name, seed, TESTBED_NAME))
+                continue
             encoder = train_encoder(name, testbed, seed, training)
             scores = evaluate_encoder(encoder, testbed, training.eval_contexts, training.context_size)
-            rows.append(score_row(name, seed, scores))
+            rows.append(score_row(name, seed, scores, n_tasks=testbed.n_tasks,
+                                  factors=[f"theta{k}" for k in range(testbed.config.n_factors)]))
             if progress is not None:
                 progress(f"{name} seed {seed}: auroc {scores.indicator_auroc:.3f} mig {scores.mig:.3f} "
                          f"dci_d {scores.dci_d:.3f} sap {scores.sap:.3f} zl ratio {scores.min_spread_ratio():.2f}")
     return pd.DataFrame(rows, columns=list(TABLE_COLUMNS))
+
+
+# ---------------------------------------------------------------------------------- the real families
+
+
+def pretrain_encoder(trainer: MetaTrainer) -> TaskEncoder:
+    """Run only the pretraining phases of a run (its generator objectives, then `Phase.ENCODER`) with the
+    trainer's own steps (`MetaTrainer._pretrain_step`: the same meta-batches, optimisers and noise as a full
+    run), and return the encoder in eval mode. Nothing is written to the run directory."""
+    for span in trainer.schedule:
+        if not (span.name.startswith("generator:") or span.name == "encoder"):
+            break
+        trainer._set_trainable(span.name)
+        for _ in range(span.start, span.stop):
+            trainer._pretrain_step(span.name)
+    trainer.encoder.eval()
+    return trainer.encoder
+
+
+def score_tasks(encoder: TaskEncoder, data: MultiTaskData, factor_names: Sequence[str], seed: int,
+                context_size: int, eval_contexts: int = 4, spread_transitions: int = 256,
+                scores_config: DisentanglementConfig | None = None) -> tuple[IdentifiabilityScores, list[str]]:
+    """`IdentifiabilityScores` of ``encoder`` on the tasks of ``data`` (a family's probe sets) against their
+    true factors (the manifest's values; only the factors that vary among these tasks are scored): codes of
+    ``eval_contexts`` contexts of ``context_size`` transitions per task, spreads and Î from
+    ``spread_transitions`` transitions per task, all drawn from ``(seed, "identifiability")``."""
+    scores_config = scores_config or DisentanglementConfig(n_estimators=50)
+    rng = seeding.rng(seed, "identifiability")
+    all_factors = np.array([[task.factors[n] for n in factor_names] for task in data.tasks], dtype=np.float64)
+    varying = varying_factors(all_factors)
+    factors = all_factors[:, varying]
+    rows = np.arange(data.n_tasks)
+    code_tasks = np.repeat(rows, eval_contexts)
+    with torch.no_grad():
+        contexts = data.sample(rng, code_tasks, context_size).transitions
+        codes = encoder.encode(contexts).z.cpu().numpy()
+        spread_context = data.sample(rng, rows, spread_transitions).transitions
+        between, within = latent_spreads(encoder.encode(spread_context).mean.cpu())
+    scores = score_codes(codes, factors[code_tasks], code_tasks, scores_config) if factors.shape[1] else \
+        dict.fromkeys(("mig", "dci_disentanglement", "dci_completeness", "dci_informativeness", "sap"), math.nan)
+    auroc = changed = unchanged = math.nan
+    dims: tuple[int, ...] = ()
+    if isinstance(encoder, InterventionIndicating) and encoder.uses_indicator:
+        auroc, changed, unchanged = indicator_scores(encoder, spread_context, factors, codes, code_tasks)
+        dims = tuple(range(encoder.latent_dim))[encoder.indicated_dims]
+    result = IdentifiabilityScores(auroc, scores["mig"], scores["dci_disentanglement"], scores["dci_completeness"],
+                                   scores["dci_informativeness"], scores["sap"], tuple(between.tolist()),
+                                   tuple(within.tolist()), dims, changed, unchanged)
+    return result, [n for n, v in zip(factor_names, varying, strict=True) if v]
+
+
+def family_rows(family: str, methods: Sequence[str], tasks: Sequence[Task], store: str | Path,
+                profile: ProfileConfig, profile_name: str, params_source: str, seeds: Sequence[int],
+                progress: Callable[[str], None] | None = None) -> list[dict[str, object]]:
+    """Rows for one real family: every method x seed pretrained on the family's training tasks exactly as the
+    profile's runs pretrain (`benchmark.pipeline.runs.build_trainer`, `pretrain_encoder`), then scored on all of
+    its probe tasks pooled (`score_tasks`)."""
+    probe_sets = sorted({t.set for t in tasks if t.set.startswith(PROBE_PREFIX)})
+    if not probe_sets:
+        raise CatalBenchError(f"family '{family}' has no probe sets in its task manifest")
+    spec = tasks[0].spec
+    rows: list[dict[str, object]] = []
+    for name in methods:
+        method_config = parse_method_config(name, profile.method_configs.get(name),
+                                            where=f"profiles.{profile_name}.method_configs.{name}",
+                                            source=params_source, family=family)
+        for seed in seeds:
+            if not has_encoder_phase(name):
+                rows.append(unscored_row(name, seed, family))
+                continue
+            with tempfile.TemporaryDirectory() as run_dir:
+                trainer = build_trainer(name, method_config, tasks, store, profile.metatrain, profile.seed, seed,
+                                        run_dir, probe_sets)
+                encoder = pretrain_encoder(trainer)
+                scores, factor_names = score_tasks(encoder, trainer.curve_data, spec.factor_names,
+                                                   seeding.int_seed(profile.seed, "identifiability", family, seed),
+                                                   profile.metatrain.context_size)
+            rows.append(score_row(name, seed, scores, testbed=family, n_tasks=trainer.curve_data.n_tasks,
+                                  factors=factor_names))
+            if progress is not None:
+                progress(f"{family} {name} seed {seed}: auroc {scores.indicator_auroc:.3f} mig {scores.mig:.3f} "
+                         f"dci_d {scores.dci_d:.3f} zl ratio {scores.min_spread_ratio():.2f}")
+    return rows
+
+
+def profile_training(profile: ProfileConfig) -> TestbedTraining:
+    """The synthetic testbed's sizes under a profile: the profile's encoder phase length
+    (``metatrain.pretrain_steps``), capped at `TestbedTraining.steps` (2000) so the testbed stays minutes on
+    one core; networks, meta-batches and contexts at the testbed's defaults."""
+    return TestbedTraining(steps=min(profile.metatrain.pretrain_steps, TestbedTraining.steps))
+
+
+SYNTHETIC_SEEDS = 3
+"""Seeds of the synthetic rows in every profile (the issue's acceptance is over 3 seeds)."""
 
 
 def main(argv: Sequence[str] | None = None) -> int:
