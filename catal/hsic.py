@@ -4,10 +4,10 @@ HSIC(z^i, z^j) = tr(K H L H) / (n - 1)^2 with K, L the Gram matrices of dimensio
 H = I - 11^T / n. Because H is symmetric and idempotent, tr(K H L H) = <H K H, H L H>_F, so each dimension's
 centred Gram matrix is built once and every pair costs one Frobenius inner product; all d^2 of them are one
 matrix product of the flattened centred Grams. That is 10-35x faster than forming K H L H per pair
-(measurements.md, 4c). Centring is done by subtracting row, column and grand means (O(n^2)), not with H
+(as measured when it was written; docs/performance.md has current timings). Centring is done by subtracting row, column and grand means (O(n^2)), not with H
 matmuls (O(n^3)).
 
-Choices the paper leaves open (DESIGN.md, "CATAL's unstated choices"): an RBF kernel
+Choices the paper leaves open (docs/protocol.md, "CATAL's fixed choices"): an RBF kernel
 k(x, y) = exp(-(x - y)^2 / (2 sigma^2)) whose bandwidth sigma is the median pairwise distance of that
 dimension in the batch (the median heuristic), and at most 256 samples (a random subset beyond that).
 """
@@ -135,7 +135,7 @@ def independence_loss(samples: Tensor, max_samples: int = 256) -> Tensor:
     """L_indep = 1 / (d (d - 1)) * sum_{i != j} HSIC(z^i, z^j) (Eq. 3), on a batch of latent samples ``[n, d]``.
 
     With more than ``max_samples`` rows a random subset (global torch RNG) is used: the cost is O(d n^2) in
-    time and memory, and measurements.md 4c puts n = 256 at a few ms and n = 1024 at ~1 s per backward pass.
+    time and memory, and our measurements put n = 256 at a few ms and n = 1024 at ~1 s per backward pass.
     """
     if samples.dim() != 2:
         raise ValueError(f"samples must be [n, d], got shape {tuple(samples.shape)}")

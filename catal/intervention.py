@@ -4,7 +4,7 @@
 learnable and C a normalising constant (C = 1 on a delta already normalised by the latent's within-task
 scale; see the readings below).
 
-The degenerate optimum (DESIGN.md). The consistency loss sum (1 - Î) (z1 - z2)^2 and the remapped
+The degenerate optimum (docs/protocol.md, "CATAL's fixed choices"). The consistency loss sum (1 - Î) (z1 - z2)^2 and the remapped
 reconstruction are both smallest when Î = 1 everywhere: that turns consistency off and remapping into the
 identity, i.e. switches CATAL off. The paper states no remedy. Our guard has two parts:
 
@@ -22,7 +22,7 @@ identity, i.e. switches CATAL off. The paper states no remedy. Our guard has two
    intuition ("Î -> 1 for large latent differences"). Without it the indicator could learn to flag *small*
    differences, the ones consistency should keep small.
 
-Why not the other option DESIGN.md mentions (b, c >= 0 with a fixed offset a): with a fixed a, b -> infinity
+Why not the other option (b, c >= 0 with a fixed offset a): with a fixed a, b -> infinity
 still drives Î -> 1 for every delta != 0, and per-transition deltas are never exactly 0, so the collapse remains.
 
 Readings of Eq. 5-6 (docs/protocol.md, "CATAL's readings"), chosen by measurement on the synthetic testbed

@@ -1,6 +1,6 @@
 """CATAL (Cong, Yu & Lan, AAAI-26): causally disentangled task representations for offline meta-RL.
 
-Paper: ../shared/paper/catal-paper.txt (DOI 10.1609/aaai.v40i25.39200); no code was released. The encoder
+Paper: Cong, Yu & Lan, AAAI-26 (DOI 10.1609/aaai.v40i25.39200); no code was released. The encoder
 maps each transition (s, a, r, s') to a Gaussian over z = (z_s, z_l, z_g) and is trained on
 
     L = lambda_indep L_indep + lambda_cons L_cons + lambda_recon L_recon  (Eq. 10)  + lambda_prior L_prior
@@ -11,10 +11,14 @@ transitions (`catal.losses`), L_recon the NLL of (s', r) decoded from (s, a, z~)
 not in the paper), plus lambda_kl KL(q(z|x,y) || N(0, I)), the prior p(z) the theorem assumes. The policy
 sees (z_l, z_g) only ("representation filtering"), except in CATAL-ICR, where nothing makes z_s shared.
 
-Readings where the paper is not explicit (docs/protocol.md, "CATAL's readings"; measured on the synthetic
-testbed `benchmark.pipeline.identifiability`): Î from the difference of task-level latent means, normalised by the
-within-task latent scale, with gradient (`catal.intervention`); pairs of distinct tasks (meta-batches of
-distinct tasks, rows paired by a random derangement, `distinct_row_partners`); the prior p(z) at 0.2.
+Readings where the paper is not explicit (docs/protocol.md, "CATAL's readings", with every measurement; on the
+synthetic testbed `benchmark.pipeline.identifiability`): Î from the difference of task-level latent means,
+normalised by the within-task latent scale, with gradient (`catal.intervention`); Eq. 7 and 8 on latent
+samples of paired transitions (``consistency_on``, ``remap_on``: on posterior means or task-level codes z_l
+collapses); pairs of distinct tasks (meta-batches of distinct tasks, rows paired by a random derangement,
+`distinct_row_partners`); the prior p(z) at 0.2; lambda_indep 50. At these readings, over 3 seeds of the
+testbed: Î AUROC 0.72, MIG 0.30 (CATAL-ICR 0.10), DCI-D 0.76, every z_l dimension used; the AUROC >= 0.9 and
+MIG >= 0.5 targets are not reached (docs/protocol.md says why).
 
 The ablations of Table 2 are this class with switches off (`CATALConfig.independence`, ``consistency``,
 ``remapping``), registered as ``catal-i``, ``catal-c``, ``catal-r`` and ``catal-icr`` in `benchmark.learning.registry`.
@@ -50,11 +54,11 @@ class CATALConfig:
 
     shared_dim: int = 2
     """|z_s|: factors shared by all tasks; always consistent (Î = 0) and dropped from the policy's input.
-    DESIGN.md (paper: sizes NOT FOUND)."""
+    docs/protocol.md, "CATAL's fixed choices" (paper: sizes NOT FOUND)."""
     local_dim: int = 4
-    """|z_l|: locally varying factors; consistency and remapping gated by Î. DESIGN.md."""
+    """|z_l|: locally varying factors; consistency and remapping gated by Î. docs/protocol.md."""
     global_dim: int = 2
-    """|z_g|: globally varying factors; unconstrained (Î = 1). DESIGN.md."""
+    """|z_g|: globally varying factors; unconstrained (Î = 1). docs/protocol.md."""
     hidden_sizes: tuple[int, ...] = (200, 200, 200)
     """Encoder MLP widths. Not in the paper: 3 x 200 as in FOCAL, CSRO and PEARL, so the comparison with them
     is at equal encoder capacity."""
@@ -92,7 +96,7 @@ class CATALConfig:
     """rho: prior probability that a factor is intervened on between the two transitions of a pair; Î sits
     near it where there is no evidence of a change (ours)."""
     indicator_temperature: float = 1.0
-    """C in Eq. 6. DESIGN.md: 1."""
+    """C in Eq. 6: 1, on a delta already normalised by ``indicator_scale`` (docs/protocol.md)."""
     indicator_init_offset: float = -2.0
     """Initial a; Î starts at sigmoid(-2) = 0.12 for equal means."""
     indicator_init_linear: float = 1.0
@@ -132,7 +136,8 @@ class CATALConfig:
     decoded from its task code). ``task`` measured on the testbed: with ``consistency_on="sample"`` Î AUROC
     0.64 against 0.69 (seed 0); with ``consistency_on="task"`` z_l collapses and z_g takes the factors."""
     hsic_max_samples: int = 256
-    """Latent samples per HSIC evaluation (random subset of the batch's T x N). DESIGN.md / measurements.md 4c."""
+    """Latent samples per HSIC evaluation (random subset of the batch's T x N). docs/protocol.md; docs/performance.md
+    times it (1024 made a 2000-step testbed run take 480 s instead of 30 s)."""
     learning_rate: float = 3e-4
     """Adam step size for encoder, decoder and indicator. Not in the paper; the baselines' common 3e-4."""
 
@@ -236,7 +241,7 @@ class CATAL(TaskEncoder):
         return self.config.consistency or self.config.remapping
 
     def encode(self, context: TransitionBatch, sample: bool = False) -> TaskCode:
-        """Per-transition q(z | x, y); z = mean of the per-transition means (DESIGN.md; the paper does not say
+        """Per-transition q(z | x, y); z = mean of the per-transition means (docs/protocol.md; the paper does not say
         how transitions are aggregated). z is deterministic, ``sample`` is ignored. ``z_std`` is the std of
         the average of the N per-transition Gaussians, sqrt(sum sigma^2) / N."""
         mean, std = self.encoder(context.transitions())

@@ -278,3 +278,23 @@ def test_config_rejects_impossible_splits() -> None:
         CATALConfig(shared_dim=1, local_dim=0, global_dim=0)
     with pytest.raises(ValueError, match="policy"):
         CATALConfig(shared_dim=3, local_dim=0, global_dim=0)
+
+
+@pytest.mark.parametrize("consistency_on", ["sample", "mean", "task"])
+@pytest.mark.parametrize("remap_on", ["sample", "task"])
+def test_every_reading_of_consistency_and_remapping_gives_finite_losses(consistency_on: str, remap_on: str) -> None:
+    """The readings measured in docs/protocol.md ("CATAL's readings") all run; only ``sample`` is the default."""
+    config = dataclasses.replace(CATALConfig(hidden_sizes=(16,), decoder_hidden_sizes=(16,)),
+                                 consistency_on=consistency_on, remap_on=remap_on,
+                                 indicator_scale="between_task" if consistency_on == "task" else "within_task")
+    torch.manual_seed(0)
+    encoder = CATAL(config, OBS_DIM, ACTION_DIM)
+    g = torch.Generator().manual_seed(0)
+    batch = TransitionBatch(torch.randn(4, 8, OBS_DIM, generator=g), torch.rand(4, 8, ACTION_DIM, generator=g),
+                            torch.randn(4, 8, 1, generator=g), torch.randn(4, 8, OBS_DIM, generator=g),
+                            torch.arange(4))
+    losses = encoder.representation_loss(batch)
+    assert set(losses) == {"indep", "cons", "recon", "indicator_prior", "kl"}
+    assert all(torch.isfinite(v) for v in losses.values())
+    sum(losses.values()).backward()
+    assert encoder.indicator.offset.grad is not None

@@ -597,7 +597,7 @@ SYNTHETIC_SEEDS = 3
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m benchmark.pipeline.identifiability --methods catal,catal-icr --seeds 3 --out identifiability.csv``."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--methods", default="catal,catal-i,catal-c,catal-r,catal-icr,focal,corro,csro")
+    parser.add_argument("--methods", default="catal,catal-i,catal-c,catal-r,catal-icr,focal,corro,csro,pearl")
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--steps", type=int, default=TestbedTraining.steps)
     parser.add_argument("--out", type=Path, default=None)
