@@ -16,9 +16,9 @@ synthetic testbed `benchmark.pipeline.identifiability`): Î from the difference 
 normalised by the within-task latent scale, with gradient (`catal.intervention`); Eq. 7 and 8 on latent
 samples of paired transitions (``consistency_on``, ``remap_on``: on posterior means or task-level codes z_l
 collapses); pairs of distinct tasks (meta-batches of distinct tasks, rows paired by a random derangement,
-`distinct_row_partners`); the prior p(z) at 0.2; lambda_indep 50. At these readings, over 3 seeds of the
-testbed: Î AUROC 0.72, MIG 0.30 (CATAL-ICR 0.10), DCI-D 0.76, every z_l dimension used; the AUROC >= 0.9 and
-MIG >= 0.5 targets are not reached (docs/protocol.md says why).
+`distinct_row_partners`); the prior p(z) at 0.15; lambda_indep 50. At these readings, over 3 seeds of the
+testbed: Î AUROC 0.85, MIG 0.46 (CATAL-ICR 0.27), DCI-D 0.90, every z_l dimension used; the AUROC >= 0.9 and
+MIG >= 0.5 targets are only nearly reached (docs/protocol.md).
 
 The ablations of Table 2 are this class with switches off (`CATALConfig.independence`, ``consistency``,
 ``remapping``), registered as ``catal-i``, ``catal-c``, ``catal-r`` and ``catal-icr`` in `benchmark.learning.registry`.
@@ -118,12 +118,13 @@ class CATALConfig:
     """Let delta carry the encoder's gradient. With it the encoder learns where raising Î pays (lower
     consistency cost, the decoder seeing z1 itself); the Bernoulli prior prices every raised Î, and raising a
     normalised delta needs a dimension that differs between tasks more than within one."""
-    lambda_kl: float = 0.2
+    lambda_kl: float = 0.15
     """Weight of KL(q(z|x,y) || N(0, I)), the prior p(z) the theorem assumes (q(z|x,y) ~ q(y|x,z) p(z)); not in
     Eq. 10. Without it nothing fixes the latent's scale or prices information, and z_g auto-encodes each
-    transition's (s', r) (within-task spread above the between-task spread). On the synthetic testbed 0.05
-    leaves that, 0.5 halves the latent's task spread, 0.2 makes z_l carry the factors (between / within
-    about 4 on every z_l dimension) and leaves z_g and z_s unused (docs/protocol.md)."""
+    transition's (s', r) (within-task spread above the between-task spread). On the synthetic testbed
+    (docs/protocol.md) the mechanism is bistable in it: at 0.05 z_g works per transition; at 0.1 all but one
+    z_l dimension collapse; 0.15 gave Î AUROC 0.79-0.90 and MIG 0.36-0.54 over 3 seeds (0.2: 0.65-0.81 and
+    0.20-0.41); at 0.3 and above the latent's task spread shrinks and MIG drops."""
     consistency_on: Literal["sample", "mean", "task"] = "sample"
     """What Eq. 7's z1, z2 are. ``sample``: latent samples of two paired transitions (Eq. 7 as written);
     ``mean``: their posterior means mu; ``task``: the two rows' task-level codes (the mean of each row's
