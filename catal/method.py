@@ -1,6 +1,6 @@
 """CATAL (Cong, Yu & Lan, AAAI-26): causally disentangled task representations for offline meta-RL.
 
-Paper: ../shared/paper/catal-paper.txt (DOI 10.1609/aaai.v40i25.39200); no code was released. The encoder
+Paper: Cong, Yu & Lan, AAAI-26 (DOI 10.1609/aaai.v40i25.39200); no code was released. The encoder
 maps each transition (s, a, r, s') to a Gaussian over z = (z_s, z_l, z_g) and is trained on
 
     L = lambda_indep L_indep + lambda_cons L_cons + lambda_recon L_recon  (Eq. 10)  + lambda_prior L_prior
@@ -11,10 +11,14 @@ transitions (`catal.losses`), L_recon the NLL of (s', r) decoded from (s, a, z~)
 not in the paper), plus lambda_kl KL(q(z|x,y) || N(0, I)), the prior p(z) the theorem assumes. The policy
 sees (z_l, z_g) only ("representation filtering"), except in CATAL-ICR, where nothing makes z_s shared.
 
-Readings where the paper is not explicit (docs/protocol.md, "CATAL's readings"; measured on the synthetic
-testbed `benchmark.pipeline.identifiability`): Î from the difference of task-level latent means, normalised by the
-within-task latent scale, with gradient (`catal.intervention`); pairs of distinct tasks (meta-batches of
-distinct tasks, rows paired by a random derangement, `distinct_row_partners`); the prior p(z) at 0.2.
+Readings where the paper is not explicit (docs/protocol.md, "CATAL's readings", with every measurement; on the
+synthetic testbed `benchmark.pipeline.identifiability`): Î from the difference of task-level latent means,
+normalised by the within-task latent scale, with gradient (`catal.intervention`); Eq. 7 and 8 on latent
+samples of paired transitions (``consistency_on``, ``remap_on``: on posterior means or task-level codes z_l
+collapses); pairs of distinct tasks (meta-batches of distinct tasks, rows paired by a random derangement,
+`distinct_row_partners`); the prior p(z) at 0.15; lambda_indep 50. At these readings, over 3 seeds of the
+testbed: Î AUROC 0.85, MIG 0.46 (CATAL-ICR 0.27), DCI-D 0.90, every z_l dimension used; the AUROC >= 0.9 and
+MIG >= 0.5 targets are only nearly reached (docs/protocol.md).
 
 The ablations of Table 2 are this class with switches off (`CATALConfig.independence`, ``consistency``,
 ``remapping``), registered as ``catal-i``, ``catal-c``, ``catal-r`` and ``catal-icr`` in `benchmark.learning.registry`.
@@ -50,11 +54,11 @@ class CATALConfig:
 
     shared_dim: int = 2
     """|z_s|: factors shared by all tasks; always consistent (Î = 0) and dropped from the policy's input.
-    DESIGN.md (paper: sizes NOT FOUND)."""
+    docs/protocol.md, "CATAL's fixed choices" (paper: sizes NOT FOUND)."""
     local_dim: int = 4
-    """|z_l|: locally varying factors; consistency and remapping gated by Î. DESIGN.md."""
+    """|z_l|: locally varying factors; consistency and remapping gated by Î. docs/protocol.md."""
     global_dim: int = 2
-    """|z_g|: globally varying factors; unconstrained (Î = 1). DESIGN.md."""
+    """|z_g|: globally varying factors; unconstrained (Î = 1). docs/protocol.md."""
     hidden_sizes: tuple[int, ...] = (200, 200, 200)
     """Encoder MLP widths. Not in the paper: 3 x 200 as in FOCAL, CSRO and PEARL, so the comparison with them
     is at equal encoder capacity."""
@@ -68,10 +72,14 @@ class CATALConfig:
     """Use L_cons (on z_s and z_l). False in CATAL-C and CATAL-ICR."""
     remapping: bool = True
     """Decode from the remapped z~1 (Eq. 8); False: from z1 itself. False in CATAL-R and CATAL-ICR."""
-    lambda_indep: float = 10.0
+    lambda_indep: float = 50.0
     """Weight of L_indep. Paper: "non-negative hyperparameters", values NOT FOUND. HSIC with the median-bandwidth
-    RBF kernel is small: ~0.08 for two identical dimensions at n = 256, ~5e-4 for independent ones, so 10
-    makes full dependence cost ~1, the order of the other terms at initialisation."""
+    RBF kernel is small: ~0.08 for two identical dimensions at n = 256, ~5e-4 for independent ones. 50,
+    measured on the synthetic testbed (docs/protocol.md): at 10 several z_l dimensions copy the same factor
+    (the reward factor in three of four), and since Î is monotone in |delta| its AUROC is that of the code;
+    50 raised Î AUROC on seeds 0 / 1 / 2 from 0.69 / 0.55 / 0.55 to 0.81 / 0.70 / 0.65 at equal MIG (0.41 /
+    0.15 / 0.31 against 0.41 / 0.20 / 0.30); 100-300 raised AUROC on seed 0 (0.79-0.83) but lowered MIG
+    (0.21-0.24)."""
     lambda_cons: float = 10.0
     """Weight of L_cons. Values NOT FOUND. 10, measured on the synthetic identifiability testbed
     (`benchmark.pipeline.identifiability`, docs/protocol.md): at 1 the consistency term is too weak against
@@ -88,7 +96,7 @@ class CATALConfig:
     """rho: prior probability that a factor is intervened on between the two transitions of a pair; Î sits
     near it where there is no evidence of a change (ours)."""
     indicator_temperature: float = 1.0
-    """C in Eq. 6. DESIGN.md: 1."""
+    """C in Eq. 6: 1, on a delta already normalised by ``indicator_scale`` (docs/protocol.md)."""
     indicator_init_offset: float = -2.0
     """Initial a; Î starts at sigmoid(-2) = 0.12 for equal means."""
     indicator_init_linear: float = 1.0
@@ -102,7 +110,7 @@ class CATALConfig:
     mu(x, y) over each row's transitions), the paper's "dimension-wise difference between two tasks";
     ``transition``: between the two paired transitions' means (the suite's first reading, under which
     per-transition noise swamps the task signal)."""
-    indicator_scale: Literal["within_task", "none"] = "within_task"
+    indicator_scale: Literal["within_task", "between_task", "none"] = "within_task"
     """How delta is normalised before Eq. 6. ``within_task``: divided per dimension by the batch's pooled
     within-task std of mu (a detached batch statistic), so Î reacts to a difference measured in units of the
     dimension's own per-transition noise whatever the latent's scale; ``none``: raw delta."""
@@ -110,14 +118,27 @@ class CATALConfig:
     """Let delta carry the encoder's gradient. With it the encoder learns where raising Î pays (lower
     consistency cost, the decoder seeing z1 itself); the Bernoulli prior prices every raised Î, and raising a
     normalised delta needs a dimension that differs between tasks more than within one."""
-    lambda_kl: float = 0.2
+    lambda_kl: float = 0.15
     """Weight of KL(q(z|x,y) || N(0, I)), the prior p(z) the theorem assumes (q(z|x,y) ~ q(y|x,z) p(z)); not in
     Eq. 10. Without it nothing fixes the latent's scale or prices information, and z_g auto-encodes each
-    transition's (s', r) (within-task spread above the between-task spread). On the synthetic testbed 0.05
-    leaves that, 0.5 halves the latent's task spread, 0.2 makes z_l carry the factors (between / within
-    about 4 on every z_l dimension) and leaves z_g and z_s unused (docs/protocol.md)."""
+    transition's (s', r) (within-task spread above the between-task spread). On the synthetic testbed
+    (docs/protocol.md) the mechanism is bistable in it: at 0.05 z_g works per transition; at 0.1 all but one
+    z_l dimension collapse; 0.15 gave Î AUROC 0.79-0.90 and MIG 0.36-0.54 over 3 seeds (0.2: 0.65-0.81 and
+    0.20-0.41); at 0.3 and above the latent's task spread shrinks and MIG drops."""
+    consistency_on: Literal["sample", "mean", "task"] = "sample"
+    """What Eq. 7's z1, z2 are. ``sample``: latent samples of two paired transitions (Eq. 7 as written);
+    ``mean``: their posterior means mu; ``task``: the two rows' task-level codes (the mean of each row's
+    samples), with Î per pair of tasks. Measured on the synthetic testbed (docs/protocol.md): ``mean`` and
+    ``task`` collapse z_l within 250 steps (between-task spread <= 0.002), because there the only evidence
+    that raises Î is the task-level difference, which is ~0 at initialisation; only ``sample`` keeps z_l."""
+    remap_on: Literal["sample", "task"] = "sample"
+    """What Eq. 8 remaps and the decoder sees. ``sample``: each transition's latent sample, mixed with its
+    partner's; ``task``: the row's task-level code, mixed with the partner row's (every transition of a row
+    decoded from its task code). ``task`` measured on the testbed: with ``consistency_on="sample"`` Î AUROC
+    0.64 against 0.69 (seed 0); with ``consistency_on="task"`` z_l collapses and z_g takes the factors."""
     hsic_max_samples: int = 256
-    """Latent samples per HSIC evaluation (random subset of the batch's T x N). DESIGN.md / measurements.md 4c."""
+    """Latent samples per HSIC evaluation (random subset of the batch's T x N). docs/protocol.md; docs/performance.md
+    times it (1024 made a 2000-step testbed run take 480 s instead of 30 s)."""
     learning_rate: float = 3e-4
     """Adam step size for encoder, decoder and indicator. Not in the paper; the baselines' common 3e-4."""
 
@@ -221,7 +242,7 @@ class CATAL(TaskEncoder):
         return self.config.consistency or self.config.remapping
 
     def encode(self, context: TransitionBatch, sample: bool = False) -> TaskCode:
-        """Per-transition q(z | x, y); z = mean of the per-transition means (DESIGN.md; the paper does not say
+        """Per-transition q(z | x, y); z = mean of the per-transition means (docs/protocol.md; the paper does not say
         how transitions are aggregated). z is deterministic, ``sample`` is ignored. ``z_std`` is the std of
         the average of the N per-transition Gaussians, sqrt(sum sigma^2) / N."""
         mean, std = self.encoder(context.transitions())
@@ -251,6 +272,8 @@ class CATAL(TaskEncoder):
             delta = local - pair_partners(local, partner_rows)
         if c.indicator_scale == "within_task":
             delta = delta / within_task_scale(local)
+        elif c.indicator_scale == "between_task":
+            delta = delta / local.detach().mean(dim=1).std(dim=0).clamp_min(1e-4)
         return self.indicator(delta)
 
     def pair_indicator(self, context: TransitionBatch, partner_rows: Tensor) -> Tensor:
@@ -292,9 +315,20 @@ class CATAL(TaskEncoder):
         else:
             # No z_l, or CATAL-ICR: the split alone fixes the indicator (0 on z_s, 1 on z_g).
             indicator = self.split.full_indicator(z1.new_zeros(*z1.shape[:-1], self.split.local_dim))
+        task1 = z1.mean(dim=1, keepdim=True)
+        task2 = task1[partners]
         if c.consistency:
-            losses["cons"] = consistency_loss(z1, z2, indicator)
-        decoder_code = remap(z1, z2, indicator) if c.remapping else z1
+            if c.consistency_on == "task":
+                losses["cons"] = consistency_loss(task1, task2, indicator.mean(dim=1, keepdim=True))
+            elif c.consistency_on == "mean":
+                losses["cons"] = consistency_loss(mean, pair_partners(mean, partners), indicator)
+            else:
+                losses["cons"] = consistency_loss(z1, z2, indicator)
+        if c.remap_on == "task":
+            code1 = task1.expand_as(z1)
+            decoder_code = remap(code1, task2.expand_as(z1), indicator) if c.remapping else code1
+        else:
+            decoder_code = remap(z1, z2, indicator) if c.remapping else z1
         losses["recon"] = reconstruction_loss(self.decoder, batch.obs, batch.actions, batch.rewards,
                                               batch.next_obs, decoder_code)
         if c.lambda_kl > 0:
