@@ -80,7 +80,7 @@ def test_smoke_pipeline_end_to_end(tmp_path):
     for figure in ("fig2", "fig3", "fig4", "fig5", "fig6"):
         for fmt in ("png", "pdf"):
             assert (project / "paper_figures" / "smoke" / f"{figure}.{fmt}").stat().st_size > 0
-    assert "## The figures' claims, measured" in report and "## Disentanglement of the task codes" in report
+    assert "## The figures' claims on task codes, measured" in report and "## Disentanglement of the task codes" in report
     signal = (results / "signal.csv").read_text().splitlines()
     assert signal[0] == "family,random,zero_action,data,task_blind,oracle,methods_mean,seed_std,spread_over_noise"
     assert len(signal) == 1 + 5 and (results / "zero_rollouts" / "ant-dir.csv").exists()
@@ -104,7 +104,8 @@ def test_two_runs_from_clean_are_byte_identical_and_reruns_are_granular(tmp_path
     params["profiles"]["smoke"]["method_configs"]["focal"]["z_loss_weight"] = 5.0
     (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     changed = json.loads(dvc(project, "status", "--json").stdout)
-    assert set(changed) - {"method-sources"} == {"cell@hopper-params"}, changed
+    # The cell, and the identifiability scores that pretrain the same methods' encoders.
+    assert set(changed) - {"method-sources"} == {"cell@hopper-params", "identifiability"}, changed
     runs = project / "results" / "smoke" / "runs" / "hopper-params"
     before = tree_hashes(runs)
     log = dvc(project, "repro", "cell@hopper-params").stdout

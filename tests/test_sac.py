@@ -130,8 +130,16 @@ def test_critic_target_bootstraps_through_truncation_not_termination():
 
 
 def test_replay_batches_carry_termination_not_truncation(monkeypatch):
-    # Hopper terminates often under random actions; a short horizon-bound run also truncates. Every sampled
-    # row is matched back to the dataset to check that the batch's `terminated` is the stored termination flag.
+    # Hopper with v5's healthy termination (the family itself never terminates: docs/protocol.md) terminates
+    # often under random actions; a short horizon-bound run also truncates. Every sampled row is matched back
+    # to the dataset to check that the batch's `terminated` is the stored termination flag.
+    import dataclasses
+
+    from benchmark.tasks import families
+
+    hopper = families.FAMILIES["hopper-params"]
+    monkeypatch.setitem(families.FAMILIES, "hopper-params",
+                        dataclasses.replace(hopper, env_kwargs={**hopper.env_kwargs, "terminate_when_unhealthy": True}))
     captured = []
     original = BatchedSAC.update
 

@@ -305,3 +305,23 @@ def test_disjoint_contexts_cover_every_trajectory_once():
     assert groups == [[0, 1], [2, 3, 4]]  # the short remainder joins the last group
     assert disjoint_contexts(np.array([10, 10]), 64) == [[0, 1]]
     assert sorted(i for g in disjoint_contexts(np.arange(1, 30), 50) for i in g) == list(range(29))
+
+
+def test_tensorboard_mirrors_the_loss_log_and_the_curve_without_changing_a_file(smoke_family, tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from benchmark.pipeline.tensorboard_log import TensorBoardLog
+
+    plain = trainer_for(smoke_family, tmp_path / "plain")
+    plain.train()
+    logged = trainer_for(smoke_family, tmp_path / "logged")
+    board = TensorBoardLog(tmp_path / "tb", logged)
+    logged.train(on_iteration=lambda _: board.update())
+    board.close()
+    assert run_files(tmp_path / "logged") == run_files(tmp_path / "plain")
+    events = EventAccumulator(str(tmp_path / "tb" / "hopper-params" / "catal" / "seed0"))
+    events.Reload()
+    tags = set(events.Tags()["scalars"])
+    assert {"return/id", "return/ood", "return/recombination"} <= tags
+    assert any(tag.startswith("loss/meta/") for tag in tags)
+    assert len(events.Scalars("return/id")) == len({row[0] for row in logged.curve_rows})

@@ -226,7 +226,8 @@ def cmd_run_cell(args: argparse.Namespace) -> int:
             raise ConfigError("--method", "not a method of the grid (params.yaml 'methods')", got=method,
                               allowed=params.methods)
     with executor_from_args(args, profile.workers, gpus_per_task=gpu_share(profile.metatrain.device)) as executor:
-        specs = cell_specs(params, name, args.family, methods, workers=getattr(executor, "workers", 1))
+        specs = cell_specs(params, name, args.family, methods, workers=getattr(executor, "workers", 1),
+                           tensorboard_dir=str(Path(args.tensorboard).resolve()) if args.tensorboard else None)
         for _index, outcome in progress(executor.imap_unordered(run_one, specs), total=len(specs),
                                         desc=f"{args.family} runs"):
             print(outcome)
@@ -662,6 +663,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_argument("--method", action="append",
                      help="only this method of params.yaml's 'methods' (repeatable; default: every method)")
     sub.add_argument("--family", type=_family_name, required=True, help=f"one of: {', '.join(FAMILIES)}")
+    sub.add_argument("--tensorboard", metavar="DIR",
+                     help="also log every run's losses and evaluations as TensorBoard events below DIR (off by "
+                          "default; never changes a result)")
     add_executor_arguments(sub)
     sub.set_defaults(run=cmd_run_cell)
 

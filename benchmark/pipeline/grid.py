@@ -39,6 +39,8 @@ class RunSpec:
     results_root: str
     bar_position: int = 1
     """The terminal line of the unit's per-iteration progress bar (one line per worker, under the cell's)."""
+    tensorboard_dir: str | None = None
+    """Where to mirror the runs' losses and evaluations as TensorBoard events (`TensorBoardLog`); None: off."""
 
 
 def results_dir(profile: str) -> Path:
@@ -56,6 +58,7 @@ def run_one(spec: RunSpec) -> str:
     from benchmark.learning.stacked_seeds import StackedSeedsTrainer
     from benchmark.pipeline.config import load_params
     from benchmark.pipeline.runs import build_trainer, evaluate_run, is_evaluated
+    from benchmark.pipeline.tensorboard_log import TensorBoardLog
 
     params = load_params(spec.params_path)
     profile = params.selected(spec.profile)
@@ -76,9 +79,18 @@ def run_one(spec: RunSpec) -> str:
     trainer.try_resume(log=notes.append)
     finished = trainer.iteration == trainer.total_iterations
     seeds = ",".join(str(s) for s in spec.seed_indices)
+    boards = [TensorBoardLog(spec.tensorboard_dir, run) for run in runs] if spec.tensorboard_dir else []
+
+    def on_iteration(iteration: int) -> None:
+        bar.update(iteration - bar.n)
+        for board in boards:
+            board.update()
+
     with progress_bar(total=trainer.total_iterations, initial=trainer.iteration, unit="it", leave=False,
                       desc=f"{spec.method} seed {seeds}", position=spec.bar_position) as bar:
-        trainer.train(on_iteration=lambda i: bar.update(i - bar.n))
+        trainer.train(on_iteration=on_iteration)
+    for board in boards:
+        board.close()
     for run in runs:
         evaluate_run(run, tasks, store)
     done = "re-evaluated from the final checkpoint" if finished else "trained and evaluated"
@@ -86,8 +98,8 @@ def run_one(spec: RunSpec) -> str:
     return "\n".join([*notes, f"{where}: {done}{stacked}"])
 
 
-def cell_specs(params: Params, profile_name: str, family: str, methods: Sequence[str], workers: int = 1
-               ) -> list[RunSpec]:
+def cell_specs(params: Params, profile_name: str, family: str, methods: Sequence[str], workers: int = 1,
+               tensorboard_dir: str | None = None) -> list[RunSpec]:
     """The units of ``methods`` on ``family``, method by method: every seed of the profile, in groups of
     ``metatrain.seed_batch`` consecutive seeds. ``workers`` spreads their progress bars over that many lines.
     """
@@ -97,7 +109,8 @@ def cell_specs(params: Params, profile_name: str, family: str, methods: Sequence
     units = [(method, group) for method in methods for group in groups]
     slots = max(1, workers)
     return [RunSpec(params.source, profile_name, family, method, group, str(results_dir(profile_name)),
-                    bar_position=1 + index % slots) for index, (method, group) in enumerate(units)]
+                    bar_position=1 + index % slots, tensorboard_dir=tensorboard_dir)
+            for index, (method, group) in enumerate(units)]
 
 
 def seed_groups(seeds: int, seed_batch: int) -> list[tuple[int, ...]]:
