@@ -1,14 +1,14 @@
 """Grid cells: what one cell's runs are, and how one run is done.
 
 A cell is one family: every method of the grid on it, every seed of the profile (one DVC stage per family).
-Its units are independent tasks for an executor (`benchmark.common.executors`: the local process pool, one torch
-thread per worker, or Ray), so both cores stay busy even when the profile has one seed. A unit is one run, or
-with ``metatrain.seed_batch`` = S > 1 up to S seeds of one method trained together with stacked weights
-(`benchmark.learning.stacked_seeds`). A run is identified by its method, config, sizes, tasks, seed and training code
-(`benchmark.pipeline.runs.build_trainer`):
+Its units are independent tasks for an executor (`benchmark.common.executors`: the local process pool, one
+torch thread per worker, Ray, or a Slurm array), so both cores stay busy even when the profile has one seed.
+A unit is one run, or with ``metatrain.seed_batch`` = S > 1 up to S seeds of one method trained together
+with stacked weights (`benchmark.learning.stacked_seeds`). A run is identified by its method, config, sizes,
+tasks, seed and training code (`benchmark.pipeline.runs.build_trainer`):
 
-- a run already evaluated under the same identity is skipped, so a changed method parameter retrains only
-  that method's runs although DVC reruns the family's stage;
+- a run already evaluated under the same identity, with intact files, is skipped, so a changed method
+  parameter retrains only that method's runs although DVC reruns the family's stage;
 - a run whose checkpoint has the same identity resumes from it, so a killed cell continues where it stopped
   and a unit whose worker died can simply run again;
 - anything else starts from scratch.
