@@ -209,6 +209,11 @@ TARGET_DIRECTION = FactorSpec(
     unit="rad",
 )
 
+FORWARD_PROGRESS_ONLY: dict[str, object] = {"healthy_reward": 0.0, "terminate_when_unhealthy": False}
+"""Hopper's and Walker's v5 reward without its alive bonus and early termination (CORRO's hopper): the return
+is forward progress minus the control cost. With v5's +1 per step, standing still outscored the offline data
+in the reference-policy pilot (hopper 152 against 77, walker 116 against 42; docs/protocol.md)."""
+
 FAMILIES: dict[str, FamilySpec] = {
     spec.name: spec
     for spec in (
@@ -237,10 +242,7 @@ FAMILIES: dict[str, FamilySpec] = {
             env_id="Hopper-v5",
             reward="environment",
             factors=(MASS, DAMPING, FRICTION, INERTIA),
-            # CORRO's hopper: no alive bonus and no early termination, so the return is forward progress
-            # minus the control cost. With v5's +1 per step, standing still (152) outscored the offline data
-            # (77) in the reference-policy pilot (docs/protocol.md, "Task families and factors").
-            env_kwargs={"healthy_reward": 0.0, "terminate_when_unhealthy": False},
+            env_kwargs=FORWARD_PROGRESS_ONLY,
             description="hop forward as fast as possible under varied physics",
         ),
         FamilySpec(
@@ -249,9 +251,7 @@ FAMILIES: dict[str, FamilySpec] = {
             env_id="Walker2d-v5",
             reward="environment",
             factors=(MASS, DAMPING, FRICTION, INERTIA),
-            # As hopper: no alive bonus and no early termination. With v5's +1 per step, standing still (116)
-            # outscored the offline data (42) in the reference-policy pilot (docs/protocol.md).
-            env_kwargs={"healthy_reward": 0.0, "terminate_when_unhealthy": False},
+            env_kwargs=FORWARD_PROGRESS_ONLY,
             description="walk forward as fast as possible under varied physics",
         ),
         FamilySpec(
