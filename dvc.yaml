@@ -313,16 +313,16 @@ stages:
     deps:
       - benchmark/analysis/claims.py
       - benchmark/analysis/report.py
+      - benchmark/analysis/signal.py
       - benchmark/analysis/verdicts.py
       - benchmark/analysis/paper_data/published_tables.csv
       - results/${profile}/scores.csv
-      - results/${profile}/random_rollouts
-      # for the offline data's returns (manifest.json of each family's store)
-      - results/${profile}/datasets
       - results/${profile}/tables
       - results/${profile}/statistics
       - results/${profile}/disentanglement.csv
       - results/${profile}/figure_claims.csv
+      - results/${profile}/signal.csv
+      - results/${profile}/identifiability.csv
       - paper_figures/${profile}
     params:
       # What the report prints about the profile's sizes (method configs reach it through the scores).

@@ -1,39 +1,65 @@
-"""The report's learning-signal check and claim rows, on hand-made scores."""
+"""The report's signal, identifiability and reading sections, on hand-made tables."""
 
 from __future__ import annotations
 
 import math
 
 import pandas as pd
-import pytest
 
-from benchmark.analysis.report import learning_signal_frame
-
-
-def test_the_signal_check_sets_the_methods_spread_against_seed_noise():
-    # Two methods x two seeds on one family; one setting each, so a run's score is its only row.
-    runs = pd.DataFrame({"method": ["catal", "catal", "focal", "focal"], "family": "hopper-params",
-                         "setting": "id", "seed": [0, 1, 0, 1], "score": [110.0, 130.0, 50.0, 54.0]})
-    frame = learning_signal_frame(runs, {"hopper-params": 12.0}, {"hopper-params": 80.0}, {"hopper-params": 10.0},
-                                  ["hopper-params"])
-    row = frame.iloc[0]
-    assert (row.random_train, row.data, row.random, row.methods_mean) == (12.0, 80.0, 10.0, 86.0)  # (120+52)/2
-    assert (row.worst_method, row.worst, row.best_method, row.best) == ("focal", 52.0, "catal", 120.0)
-    # seed std: catal sqrt(200) = 14.142, focal sqrt(8) = 2.828; median 8.485; spread 68 / 8.485 = 8.014
-    assert row.seed_std == pytest.approx(8.4853, abs=1e-4)
-    assert row.spread_over_noise == pytest.approx(8.0139, abs=1e-4)
+from benchmark.analysis.report import _identifiability_section, _reading_section, _sign_agreements, _signal_section
+from benchmark.analysis.signal import SIGNAL_COLUMNS
 
 
-def test_one_seed_has_no_noise_estimate():
-    runs = pd.DataFrame({"method": ["catal", "focal"], "family": "ant-dir", "setting": "ood", "seed": [0, 0],
-                         "score": [1.0, 2.0]})
-    row = learning_signal_frame(runs, {}, {}, {}, ["ant-dir"]).iloc[0]
-    assert math.isnan(row.seed_std) and math.isnan(row.spread_over_noise) and math.isnan(row.random)
+def _signal(rows):
+    return pd.DataFrame(rows, columns=list(SIGNAL_COLUMNS))
+
+
+def test_the_signal_section_flags_a_family_where_knowing_the_task_does_not_pay():
+    signal = _signal([
+        # data beats random and zero action by 2x noise, oracle beats task-blind by 3 noise units
+        ("hopper-params", 10.0, 20.0, 80.0, 100.0, 130.0, 115.0, 10.0, 2.5),
+        # oracle = task-blind: this family does not test task inference
+        ("ant-dir", 0.0, 0.0, 50.0, 40.0, 41.0, 40.5, 5.0, 0.3),
+    ])
+    text = "\n".join(_signal_section(signal))
+    assert "| hopper | 10.0 | 20.0 | 80.0 | 100.0 | 130.0 | 115.0 | 10.0 | 3.0 | 2.5 |" in text
+    assert "| ant | 0.0 | 0.0 | 50.0 | 40.0 | 41.0 | 40.5 | 5.0 | 0.2 | 0.3 |" in text
+    flag = next(line for line in text.splitlines() if "oracle does not beat task-blind" in line)
+    assert flag.startswith("- ant:")
+
+
+def test_the_identifiability_section_averages_seeds_and_leaves_out_methods_without_an_encoder_phase():
+    frame = pd.DataFrame({
+        "testbed": ["synthetic"] * 3 + ["hopper-params"],
+        "method": ["catal", "catal", "pearl", "catal"],
+        "seed": [0, 1, 0, 0],
+        "indicator_auroc": [0.8, 0.9, math.nan, math.nan],
+        "mig": [0.4, 0.6, math.nan, 0.1],
+        "dci_d": [0.5, 0.5, math.nan, 0.2],
+        "sap": [0.1, 0.3, math.nan, 0.05],
+        "zl_min_spread_ratio": [2.0, 4.0, math.nan, 0.5],
+    })
+    text = "\n".join(_identifiability_section(frame))
+    assert "| synthetic | CATAL | 0.85 [0.80, 0.90] | 0.50 [0.40, 0.60] | 0.50 | 0.20 [0.10, 0.30] | " \
+           "3.00 [2.00, 4.00] | 2 |" in text
+    assert "| hopper | CATAL | n/a | 0.10 | 0.20 | 0.05 | 0.50 | 1 |" in text
+    assert "Offline PEARL" not in text
+
+
+def test_the_reading_counts_decided_claims_on_families_that_do_not_test_task_inference():
+    signal = _signal([("hopper-params", 10.0, 20.0, 80.0, 100.0, 130.0, 115.0, 10.0, 2.5),
+                      ("ant-dir", 0.0, 0.0, 50.0, 40.0, 41.0, 40.5, 5.0, 0.3)])
+    claims = pd.DataFrame({"family": ["hopper-params", "ant-dir", "ant-dir"], "group": "Table 1",
+                           "verdict": ["held", "contradicted", "inconclusive"], "seeds_needed": [3, 4, 12]})
+    aggregate = pd.DataFrame({"setting": ["overall"], "other": ["focal"], "verdict": ["inconclusive"]})
+    text = "\n".join(_reading_section(claims, aggregate, signal))
+    assert "2 are decided (held or contradicted); 1 of them are on families where the oracle does not" in text
+    assert "knowing the task pays (oracle > task-blind by 2x the seed noise) on hopper." in text
+    assert "CATAL > FOCAL: inconclusive" in text
+    assert "median 12" in text
 
 
 def test_sign_agreement_counts_only_the_papers_claims():
-    from benchmark.analysis.report import _sign_agreements
-
     claims = pd.DataFrame({"source": ["paper", "paper", "paper", "beyond", "paper"],
                            "difference": [3.0, -1.0, 2.0, 5.0, math.nan]})
     assert _sign_agreements(claims) == "2 of 3 claims"

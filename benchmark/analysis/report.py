@@ -13,12 +13,12 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
 from benchmark.analysis.claims import BEYOND, PAPER, REFERENCE_POLICIES
+from benchmark.analysis.signal import NOISE_MULTIPLE, beats, signal_flags
 from benchmark.analysis.statistics import RULE_TEXT
 from benchmark.analysis.tables import (
     TABLE1,
@@ -30,7 +30,6 @@ from benchmark.analysis.tables import (
 )
 from benchmark.analysis.verdicts import MAX_SEEDS, VERDICTS
 from benchmark.tasks.families import FAMILIES
-from benchmark.tasks.manifest import TRAIN_SET
 
 CAVEAT_SIMULATOR = (
     "Our environments are gymnasium v5 on MuJoCo {mujoco}; the paper's baselines used mujoco-py 1.31/2.0 and "
@@ -136,89 +135,121 @@ def _paper_table_markdown(spec) -> str:
     return render_markdown(cells, spec, score_rule="as published (the paper does not state its score rule)")
 
 
-SIGNAL_SPREAD = 2.0
-"""Below this (best − worst method mean) / seed std, the report flags a family's method differences as noise."""
-
-
-def offline_data_returns(results_root: Path, families: Sequence[str]) -> dict[str, float]:
-    """Per family, the mean return of the training tasks' kept trajectories (from the store's manifest).
-
-    A family whose store is not at hand (a checkout with the committed results only) is left out, and the
-    report prints n/a for it rather than failing: the rest of the report does not depend on it."""
-    from benchmark.data.store import read_store_manifest
-
-    returns = {}
-    for family in families:
-        if not (results_root / "datasets" / family).exists():
-            continue
-        train = [e["mean_return"] for e in read_store_manifest(results_root / "datasets" / family)["tasks"].values()
-                 if e["set"] == TRAIN_SET]
-        returns[family] = sum(train) / len(train)
-    return returns
-
-
-def learning_signal_frame(run_scores: pd.DataFrame, random_train: Mapping[str, float],
-                          data_return: Mapping[str, float], random_test: Mapping[str, float],
-                          families: Sequence[str]) -> pd.DataFrame:
-    """Per family: is there something to learn, and did the methods learn it beyond seed noise?
-
-    ``data_return``: the mean return of the training tasks' offline trajectories, against ``random_train``, the
-    random policy's mean return on the same tasks; ``run_scores``: per-run scores on the test sets, against
-    ``random_test``, the random policy's on the test tasks (returns depend on the task, so each comparison
-    stays within one set of tasks). The methods' spread (best minus worst method mean) is set against the
-    median over methods of the seeds' standard deviation: a ratio well above 1 means the sizes let methods
-    differ beyond noise.
-    """
-    rows = []
-    for family in families:
-        row = {"family": family, "random_train": random_train.get(family, math.nan),
-               "data": data_return.get(family, math.nan), "random": random_test.get(family, math.nan),
-               "methods_mean": math.nan, "worst": math.nan, "worst_method": "", "best": math.nan,
-               "best_method": "", "seed_std": math.nan, "spread_over_noise": math.nan}
-        per_seed = run_scores[run_scores["family"] == family].groupby(["method", "seed"])["score"].mean()
-        if len(per_seed):  # a run's score here is its mean over the test sets
-            by_method = per_seed.groupby(level="method")
-            means = by_method.mean()
-            row.update(methods_mean=float(means.mean()), worst=float(means.min()), worst_method=means.idxmin(),
-                       best=float(means.max()), best_method=means.idxmax())
-            if len(per_seed) > len(means):  # some method has two seeds or more
-                row["seed_std"] = float(by_method.std(ddof=1).median())
-                if row["seed_std"] > 0:
-                    row["spread_over_noise"] = (row["best"] - row["worst"]) / row["seed_std"]
-        rows.append(row)
-    return pd.DataFrame(rows)
+COLLECTORS = {
+    "per-task": "one SAC agent per training task, as in the paper",
+    "shared": "one task-conditioned SAC agent per family, trained on all its tasks, each task's experience kept "
+              "apart and its trajectories drawn from it (docs/protocol.md, \"Offline data\", says why this profile "
+              "uses it)",
+}
+"""What the report says of each collector (`benchmark.data.collect`)."""
 
 
 def _signal_section(signal: pd.DataFrame) -> list[str]:
+    """The signal table (``signal.csv``, `benchmark.analysis.signal`) and its flags in words."""
     lines = ["## Do these sizes carry signal?", "",
-             "The offline data must carry behaviour (SAC's trajectories above the random policy), meta-training "
-             "must move returns away from the random policy's, and methods must differ by more than seed noise. "
-             "The first two columns are mean returns on the training tasks (the offline data: its kept "
-             "trajectories), the others on the recombination, ID and OOD test tasks; the last column is "
-             "(best − worst method mean) / the median over methods of the seeds' standard deviation.", "",
-             "| family | random policy, train | offline data, train | random policy, test | meta-trained, mean "
-             "over methods | worst method | best method | seed std | spread / noise |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "A family can say something about the methods only if its offline data carries behaviour (beats "
+             "both the random and the zero-action policy), if knowing the task pays (the oracle beats "
+             "task-blind), and if the methods differ by more than seed noise. Random, zero action and offline "
+             "data: mean returns on the training tasks; task-blind, oracle and the methods' mean: mean scores "
+             "on the recombination, ID and OOD test tasks. Seed noise: the median over grid entries of the "
+             "seeds' standard deviation; the last two columns are in units of it (signal.csv).", "",
+             "| family | random | zero action | offline data | task-blind | oracle | methods' mean | seed std | "
+             "(oracle − task-blind) / noise | spread / noise |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in signal.itertuples(index=False):
-        lines.append(f"| {family_short_name(r.family)} | {_fmt(r.random_train)} | {_fmt(r.data)} | {_fmt(r.random)} | "
-                     f"{_fmt(r.methods_mean)} | {method_label(r.worst_method) if r.worst_method else '—'} "
-                     f"{_fmt(r.worst)} | {method_label(r.best_method) if r.best_method else '—'} {_fmt(r.best)} | "
-                     f"{_fmt(r.seed_std)} | {_fmt(r.spread_over_noise)} |")
+        gap = (r.oracle - r.task_blind) / r.seed_std if r.seed_std and r.seed_std > 0 else math.nan
+        lines.append(f"| {family_short_name(r.family)} | {_fmt(r.random)} | {_fmt(r.zero_action)} | {_fmt(r.data)} | "
+                     f"{_fmt(r.task_blind)} | {_fmt(r.oracle)} | {_fmt(r.methods_mean)} | {_fmt(r.seed_std)} | "
+                     f"{_fmt(gap)} | {_fmt(r.spread_over_noise)} |")
     lines.append("")
-    no_behaviour = [family_short_name(r.family) for r in signal.itertuples(index=False)
-                    if r.data <= r.random_train]
-    no_learning = [family_short_name(r.family) for r in signal.itertuples(index=False)
-                   if not r.methods_mean > r.random]
-    no_spread = [family_short_name(r.family) for r in signal.itertuples(index=False)
-                 if not r.spread_over_noise >= SIGNAL_SPREAD]
-    for names, meaning in (
-            (no_behaviour, "the offline data does not beat the random policy: SAC had too few steps to learn"),
-            (no_learning, "meta-training does not beat the random policy"),
-            (no_spread, f"the methods' spread is below {SIGNAL_SPREAD:g}x the seed noise (or there is one seed): "
-                        "their differences there are not distinguishable from noise")):
-        if names:
-            lines.append(f"- {', '.join(names)}: {meaning}.")
+    flags = signal_flags(signal, {f: family_short_name(f) for f in signal["family"]})
+    lines += [f"- {line}" for line in flags] or [
+        f"- Every family passes every check by at least {NOISE_MULTIPLE:g}x the seed noise."]
     return lines + [""]
+
+
+IDENTIFIABILITY_METRICS = (("indicator_auroc", "Î AUROC"), ("mig", "MIG"), ("dci_d", "DCI-D"), ("sap", "SAP"),
+                           ("zl_min_spread_ratio", "min z_l between / within"))
+"""The identifiability table's columns the report prints (``identifiability.csv``), with their headers."""
+
+
+def _identifiability_section(identifiability: pd.DataFrame) -> list[str]:
+    """Per testbed and method, the mean over seeds of each identifiability metric (methods without an encoder
+    phase to score are left out)."""
+    lines = ["## Do the task codes recover known factors?", "",
+             "identifiability.csv: every method's encoder trained on the synthetic factored testbed (4 factors, "
+             "3 seeds), and pretrained on each family's offline data and scored on its probe tasks, whose factors "
+             "are known; the factors never enter training. Î AUROC: how well CATAL's soft intervention indicator "
+             "picks out the factors that differ between two tasks (n/a without an indicator); min z_l between / "
+             "within: the smallest ratio, over the z_l dimensions CATAL uses, of their spread between tasks to "
+             "their spread within a task (below 1: a collapsed or per-transition dimension). Means over seeds, "
+             "the range over seeds in brackets where seeds differ.", ""]
+    scored = identifiability[identifiability[["mig", "dci_d", "sap"]].notna().any(axis=1)]
+    if scored.empty:
+        return lines + ["No method has an encoder phase to score in this grid.", ""]
+    header = "| testbed | method | " + " | ".join(h for _, h in IDENTIFIABILITY_METRICS) + " | seeds |"
+    lines += [header, "|" + "---|" * (header.count("|") - 1)]
+    for (testbed, method), rows in scored.groupby(["testbed", "method"], sort=False):
+        cells = []
+        for column, _ in IDENTIFIABILITY_METRICS:
+            values = rows[column].dropna()
+            if values.empty:
+                cells.append("n/a")
+            elif len(values) == 1 or values.min() == values.max():
+                cells.append(_fmt(values.mean(), 2))
+            else:
+                cells.append(f"{_fmt(values.mean(), 2)} [{_fmt(values.min(), 2)}, {_fmt(values.max(), 2)}]")
+        name = family_short_name(testbed) if testbed in FAMILIES else testbed
+        lines.append(f"| {name} | {method_label(method)} | " + " | ".join(cells) + f" | {len(rows)} |")
+    return lines + [""]
+
+
+def _listing(items: Sequence[str]) -> str:
+    return ", ".join(items) if items else "none"
+
+
+def _reading_section(paper_claims: pd.DataFrame, aggregate: pd.DataFrame, signal: pd.DataFrame) -> list[str]:
+    """What the results say about the paper and what they cannot: sentences built from the verdicts, the
+    headline rows and the signal table, so that they stay true when the numbers change."""
+
+    testing = {r.family for r in signal.itertuples(index=False) if beats(r.oracle, r.task_blind, r.seed_std)}
+    behaviour = {r.family for r in signal.itertuples(index=False)
+                 if beats(r.data, r.random, r.seed_std) and beats(r.data, r.zero_action, r.seed_std)}
+    short = family_short_name
+    lines = ["## What these results say, and what they cannot", "",
+             f"- **The paper's claims.** Of {len(paper_claims)}: {_verdict_counts(paper_claims['verdict'])}."]
+    decided = paper_claims[paper_claims["verdict"].isin(["held", "contradicted"])]
+    if len(decided):
+        outside = decided[~decided["family"].isin(testing)]
+        lines.append(f"  {len(decided)} are decided (held or contradicted); {len(outside)} of them are on families "
+                     "where the oracle does not beat task-blind beyond noise, so a difference there need not come "
+                     "from task inference.")
+    lines.append(f"- **Which families can speak.** The offline data carries behaviour on "
+                 f"{_listing([short(f) for f in signal['family'] if f in behaviour])}; knowing the task pays "
+                 f"(oracle > task-blind by {NOISE_MULTIPLE:g}x the seed noise) on "
+                 f"{_listing([short(f) for f in signal['family'] if f in testing])}. Only there can a method's "
+                 "advantage be read as better task inference.")
+    overall = aggregate[(aggregate["setting"] == "overall")]
+    if len(overall):
+        verdicts = "; ".join(f"CATAL > {method_label(r.other)}: {r.verdict}" for r in overall.itertuples(index=False))
+        lines.append(f"- **The headline** (\"CATAL consistently outperforms the baselines\"), over all settings on "
+                     f"the normalised scale: {verdicts}.")
+    ablations = paper_claims[paper_claims["group"] == "Table 2"]
+    if len(ablations):
+        lines.append(f"- **The ablations** (Table 2, CATAL against CATAL-I, -C, -R, -ICR per family and setting): "
+                     f"{_verdict_counts(ablations['verdict'])}.")
+    open_claims = paper_claims[paper_claims["verdict"] == "inconclusive"]
+    needed = open_claims["seeds_needed"].dropna() if "seeds_needed" in open_claims else pd.Series(dtype=float)
+    if len(needed):
+        beyond_reach = int((needed >= MAX_SEEDS).sum())
+        lines.append(f"- **Power.** For the {len(open_claims)} inconclusive claims, the seeds per method needed for "
+                     f"80 % power at the paper's Δ have median {_count(float(needed.median()))}; {beyond_reach} "
+                     f"need {MAX_SEEDS} or more. An inconclusive claim is not refuted: at these seeds the "
+                     "test could not tell.")
+    lines += ["- **What they cannot say.** Verdicts are about this profile's sizes (tasks, data, steps) and our "
+              "readings of what the paper leaves open (docs/protocol.md); absolute returns are not the paper's; "
+              "a method that wins at these sizes may lose at the paper's, and the reverse.", ""]
+    return lines
 
 
 @dataclass(frozen=True)
@@ -240,9 +271,10 @@ class StatisticsOutputs:
 def report_markdown(profile_name: str, profile: Any, families: Sequence[str], methods: Sequence[str],
                     tables_markdown: Mapping[str, str], statistics: StatisticsOutputs, versions: Mapping[str, str],
                     score_rule: str, disentanglement: pd.DataFrame, figure_claims: pd.DataFrame,
-                    signal: pd.DataFrame) -> str:
+                    signal: pd.DataFrame, identifiability: pd.DataFrame) -> str:
     """The report's text. ``profile`` is the profile's `benchmark.pipeline.config.ProfileConfig` (not imported:
-    the analysis layer does not depend on the pipeline)."""
+    the analysis layer does not depend on the pipeline); ``signal`` is ``signal.csv``
+    (`benchmark.analysis.signal`) and ``identifiability`` is ``identifiability.csv``."""
     claims = statistics.claims
     paper, beyond = claims[claims["source"] == PAPER], claims[claims["source"] == BEYOND]
     splits, collect, meta = profile.splits, profile.collect, profile.metatrain
@@ -265,19 +297,22 @@ def report_markdown(profile_name: str, profile: Any, families: Sequence[str], me
         f"Direction alone, without any test: our mean difference has the paper's sign in "
         f"{_sign_agreements(claims)}.",
         "",
+        *_reading_section(paper, statistics.aggregate[statistics.aggregate["source"] == PAPER], signal),
         "## What was run",
         "",
         f"- families: {', '.join(families)}; methods: {', '.join(method_label(m) for m in methods)}; "
         f"seeds: {profile.seeds}",
         f"- tasks per family: train {splits.n_train}, recombination {splits.n_recombination}, "
         f"ID {splits.n_id}, OOD {splits.n_ood} (+ probe sets for the figures)",
-        f"- offline data per task: SAC for {collect.sac_steps} steps ({collect.warmup_steps} random), "
-        f"{collect.n_trajectories} trajectories kept; SAC networks {list(collect.sac.hidden_sizes)}",
+        f"- offline data: {COLLECTORS.get(collect.collector, collect.collector)}; SAC for {collect.sac_steps} "
+        f"steps per task ({collect.warmup_steps} random), {collect.n_trajectories} trajectories kept per task; "
+        f"SAC networks {list(collect.sac.hidden_sizes)}",
         f"- encoder pretraining {meta.pretrain_steps} steps, behaviour cloning {meta.behaviour_steps}, BRAC "
         f"{meta.meta_steps} steps (α = {meta.brac.alpha}, networks {list(meta.brac.hidden_sizes)}), meta-batch "
         f"{meta.meta_batch_tasks} tasks x {meta.batch_per_task} transitions, context {meta.context_size}",
-        f"- evaluation: {meta.eval_episodes} deterministic episode(s) per test task, each conditioned on one "
-        "trajectory of that task's offline data",
+        f"- evaluation: {meta.eval_episodes} deterministic episode(s) per test task, each conditioned on whole "
+        f"trajectories of that task's offline data joined to at least {meta.context_size} transitions (the "
+        "same rule for every method)",
         f"- score: {score_rule}",
         "- library versions: " + ", ".join(f"{k} {v}" for k, v in sorted(versions.items())),
         "",
@@ -296,6 +331,7 @@ def report_markdown(profile_name: str, profile: Any, families: Sequence[str], me
               "detectable: the smallest true Δ our seeds detect with 80 % power.", ""]
     lines += _claims_table(paper, with_paper=True)
     lines += ["", "Per-family statistics and effect sizes: [statistics/stats.md](statistics/stats.md).", ""]
+    lines += _identifiability_section(identifiability)
     lines += _figures_section(profile_name, disentanglement, figure_claims)
     lines += ["## Beyond the paper", "",
               "Comparisons the paper does not make (the source column says why), the aggregate rows it does not "

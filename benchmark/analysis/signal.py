@@ -94,7 +94,7 @@ def signal_frame(results_root: str | os.PathLike[str], families: Sequence[str], 
     return pd.DataFrame(rows, columns=list(SIGNAL_COLUMNS))
 
 
-def _beats(high: float, low: float, noise: float) -> bool:
+def beats(high: float, low: float, noise: float) -> bool:
     """``high`` exceeds ``low`` by at least `NOISE_MULTIPLE` seed standard deviations (False if unknown)."""
     return bool(high - low >= NOISE_MULTIPLE * noise) if not any(map(math.isnan, (high, low, noise))) else False
 
@@ -114,13 +114,13 @@ def signal_flags(signal: pd.DataFrame, short_names: Mapping[str, str] | None = N
         return (short_names or {}).get(family, family)
 
     checks = (
-        (lambda r: _beats(r.data, r.random, r.seed_std) and _beats(r.data, r.zero_action, r.seed_std),
+        (lambda r: beats(r.data, r.random, r.seed_std) and beats(r.data, r.zero_action, r.seed_std),
          f"the offline data does not beat both the random and the zero-action policy by {NOISE_MULTIPLE:g}x the "
          "seed noise: it carries little behaviour to learn from"),
-        (lambda r: _beats(r.oracle, r.task_blind, r.seed_std),
+        (lambda r: beats(r.oracle, r.task_blind, r.seed_std),
          f"the oracle does not beat task-blind by {NOISE_MULTIPLE:g}x the seed noise: the family does not test "
          "task inference at these sizes"),
-        (lambda r: _beats(r.methods_mean, r.task_blind, r.seed_std),
+        (lambda r: beats(r.methods_mean, r.task_blind, r.seed_std),
          f"the methods' mean does not beat task-blind by {NOISE_MULTIPLE:g}x the seed noise: no method shows "
          "task inference there on average"),
         (lambda r: not math.isnan(r.spread_over_noise) and r.spread_over_noise >= NOISE_MULTIPLE,

@@ -473,12 +473,7 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from benchmark.analysis.report import (
-        StatisticsOutputs,
-        learning_signal_frame,
-        offline_data_returns,
-        report_markdown,
-    )
+    from benchmark.analysis.report import StatisticsOutputs, report_markdown
     from benchmark.analysis.tables import SCORE_RULE
     from benchmark.common.provenance import library_versions
 
@@ -495,11 +490,10 @@ def cmd_report(args: argparse.Namespace) -> int:
     figure_claims = pd.read_csv(root / "figure_claims.csv", keep_default_na=False, na_values=["nan"])
     versions = pd.read_csv(root / "scores.csv", nrows=1).filter(like="_version").iloc[0]
     versions = {k.removesuffix("_version"): str(v) for k, v in versions.items()} or library_versions()
-    signal = learning_signal_frame(_run_scores(name), _random_policy_scores(name, params.families, [TRAIN_SET]),
-                                   offline_data_returns(root, params.families),
-                                   _random_policy_scores(name, params.families), params.families)
+    signal = pd.read_csv(root / "signal.csv", keep_default_na=False, na_values=["nan"])
+    identifiability = pd.read_csv(root / "identifiability.csv", keep_default_na=False, na_values=["nan", ""])
     text = report_markdown(name, profile, params.families, params.methods, tables, statistics, versions,
-                           SCORE_RULE, disentanglement, figure_claims, signal)
+                           SCORE_RULE, disentanglement, figure_claims, signal, identifiability)
     atomic_write_text(root / "REPORT.md", text)
     print(root / "REPORT.md")
     return 0
