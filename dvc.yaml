@@ -196,9 +196,10 @@ stages:
       - results/${profile}/figure_claims.csv:
           cache: false
 
-  # Does each method's task code recover known causal factors? The synthetic testbed (3 seeds, the profile's
-  # encoder-phase length capped at 2000 steps) and every family's probe tasks after encoder pretraining on the
-  # family's offline data at the profile's size (docs/protocol.md, "CATAL's readings").
+  # Does each method's task code recover known causal factors? The synthetic testbed (3 seeds,
+  # identifiability_steps encoder steps: 2000, its own size, except in smoke) and every family's probe tasks
+  # after encoder pretraining on the family's offline data at the profile's size (docs/protocol.md, "CATAL's
+  # readings").
   identifiability:
     cmd: python -m benchmark identifiability --profile ${profile}
     deps:
@@ -223,6 +224,7 @@ stages:
       - methods
       - profiles.${profile}.seed
       - profiles.${profile}.seeds
+      - profiles.${profile}.identifiability_steps
       - profiles.${profile}.metatrain
       - profiles.${profile}.method_configs
     outs:

@@ -47,6 +47,7 @@ profiles:
       sac: {hidden_sizes: [64, 64], batch_size: 64}
     seeds: 1
     curve_sets: [recombination, id, ood]
+    identifiability_steps: 20  # encoder steps on the synthetic testbed (2000, its own size, elsewhere)
     metatrain:
       pretrain_steps: 20
       behaviour_steps: 20
@@ -97,10 +98,11 @@ profiles:
       episodes_per_task: 2
     collect:
       # One task-conditioned SAC per family (docs/protocol.md, "Offline data"): per-task SAC at 6k steps did
-      # not beat the random policy on ant, halfcheetah and dm_control cheetah.
+      # not beat the random policy on ant, halfcheetah and dm_control cheetah. 12k steps: at 6k the shared
+      # agent's data still did not beat standing still on halfcheetah (-344 vs -350) and ant (-1.0 vs 1.5).
       collector: shared
       shared_updates_per_step: 8
-      sac_steps: 6000
+      sac_steps: 12000
       warmup_steps: 1000
       n_trajectories: 20
       batch_tasks: 8

@@ -167,9 +167,13 @@ def test_family_rows_pretrain_on_the_family_and_score_its_probe_tasks(params, ti
     assert pearl_row["note"] and math.isnan(pearl_row["mig"])
 
 
-def test_synthetic_sizes_follow_the_profile_capped() -> None:
+def test_the_synthetic_testbed_keeps_its_own_size_unless_the_profile_sets_one() -> None:
     from benchmark.learning.config import MetaTrainConfig
-    from benchmark.pipeline.config import ProfileConfig
+    from benchmark.pipeline.config import ProfileConfig, load_params
 
-    assert profile_training(ProfileConfig(metatrain=MetaTrainConfig(pretrain_steps=20))).steps == 20
-    assert profile_training(ProfileConfig(metatrain=MetaTrainConfig(pretrain_steps=10000))).steps == 2000
+    # Independent of the profile's pretraining length: the testbed is its own benchmark.
+    assert profile_training(ProfileConfig(metatrain=MetaTrainConfig(pretrain_steps=500))).steps == 2000
+    assert profile_training(ProfileConfig(identifiability_steps=20)).steps == 20
+    params = load_params("params.yaml")
+    assert {name: p.identifiability_steps for name, p in params.profiles.items()} == {
+        "smoke": 20, "mini": 2000, "paper": 2000}

@@ -48,6 +48,10 @@ class ProfileConfig:
     method without an entry runs with its registered defaults."""
     workers: int = 0
     """Parallel processes for the seeds of a grid cell; 0 = one per CPU core. Never changes a result."""
+    identifiability_steps: int = 2000
+    """Encoder steps on the synthetic identifiability testbed (`benchmark.pipeline.identifiability`): its
+    own size, the same in every profile but smoke, so a profile's table is the testbed's (docs/protocol.md,
+    "CATAL's readings")."""
 
 
 @dataclass(frozen=True)

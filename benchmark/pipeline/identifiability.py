@@ -584,10 +584,9 @@ def family_rows(family: str, methods: Sequence[str], tasks: Sequence[Task], stor
 
 
 def profile_training(profile: ProfileConfig) -> TestbedTraining:
-    """The synthetic testbed's sizes under a profile: the profile's encoder phase length
-    (``metatrain.pretrain_steps``), capped at `TestbedTraining.steps` (2000) so the testbed stays minutes on
-    one core; networks, meta-batches and contexts at the testbed's defaults."""
-    return TestbedTraining(steps=min(profile.metatrain.pretrain_steps, TestbedTraining.steps))
+    """The synthetic testbed's sizes under a profile: ``identifiability_steps`` encoder steps (2000, the
+    testbed's own size, except in smoke); networks, meta-batches and contexts at the testbed's defaults."""
+    return TestbedTraining(steps=profile.identifiability_steps)
 
 
 SYNTHETIC_SEEDS = 3
