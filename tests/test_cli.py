@@ -75,3 +75,17 @@ def test_use_profile_rewrites_only_the_profile_line(tmp_path):
     after = path.read_text()
     assert "profile: mini" in after
     assert after.replace("profile: mini", "profile: smoke", 1) == before
+
+
+def test_with_profile_publishes_the_lock_and_restores_the_params_file(tmp_path, monkeypatch) -> None:
+    """make replicate's form: the option after PROFILE, then -- and the command; the command sees PROFILE."""
+    shutil.copyfile(REPO / "params.yaml", tmp_path / "params.yaml")
+    original = (tmp_path / "params.yaml").read_text()
+    (tmp_path / "results" / "mini").mkdir(parents=True)
+    monkeypatch.chdir(tmp_path)
+    # The command writes the lock DVC would write, recording the profile it ran under.
+    record = "import re; open('dvc.lock', 'w').write(re.search('^profile: (.*)$', open('params.yaml').read(), re.M)[1])"
+    assert main(["with-profile", "mini", "--publish-lock", "--", sys.executable, "-c", record]) == 0
+    assert (tmp_path / "results" / "mini" / "dvc.lock").read_text() == "mini"
+    assert (tmp_path / "params.yaml").read_text() == original
+    assert main(["with-profile", "mini", "--publish", "--", sys.executable, "-c", "pass"]) == 2

@@ -525,7 +525,18 @@ def cmd_with_profile(args: argparse.Namespace) -> int:
     import signal
     import subprocess
 
-    if not args.command:
+    command = list(args.command)
+    if "--" in command:
+        # argparse.REMAINDER keeps the options written between PROFILE and "--" (make replicate writes
+        # `with-profile mini --publish-lock -- dvc repro`): read them here.
+        cut = command.index("--")
+        for option in command[:cut]:
+            if option != "--publish-lock":
+                raise UsageError(f"with-profile: unknown option {option!r} before --; allowed there: "
+                                 "--publish-lock (--params FILE goes before PROFILE)")
+            args.publish_lock = True
+        command = command[cut + 1:]
+    if not command:
         raise UsageError("with-profile: give the command to run after --, e.g. -- dvc repro")
     previous = load_params(args.params).profile
     path = Path(args.params)
@@ -537,7 +548,7 @@ def cmd_with_profile(args: argparse.Namespace) -> int:
     handler = signal.signal(signal.SIGTERM, stop)
     try:
         cmd_use_profile(argparse.Namespace(params=args.params, name=args.name))
-        code = subprocess.run(args.command, check=False).returncode
+        code = subprocess.run(command, check=False).returncode
         if code == 0 and args.publish_lock:
             target = Path(f"results/{args.name}/dvc.lock")
             shutil.copyfile("dvc.lock", target)
