@@ -30,6 +30,21 @@ def write_params(tmp_path: Path, mutate) -> Path:
     return path
 
 
+def test_every_param_a_dvc_stage_reads_is_in_every_profile():
+    """DVC refuses a stage whose params key is missing from params.yaml, even where the dataclass has a
+    default: every key dvc.yaml names under ``profiles.${profile}`` must be written out in each profile."""
+    stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
+    raw = yaml.safe_load((REPO / "params.yaml").read_text())
+    for name, stage in stages.items():
+        for key in stage.get("do", stage).get("params", []):
+            for profile in raw["profiles"]:
+                node = raw
+                for part in key.replace("${profile}", profile).split("."):
+                    assert isinstance(node, dict) and part in node, (
+                        f"dvc.yaml stage {name} reads {key}, which profile {profile} does not set")
+                    node = node[part]
+
+
 @pytest.mark.parametrize("mutate,message", [
     (lambda r: r["profiles"]["smoke"]["splits"].update(n_train="four"),
      r"profiles\.smoke\.splits\.n_train: must be an integer \(got 'four'\)"),
