@@ -112,6 +112,7 @@ profiles:
       sac: {hidden_sizes: [128, 128], batch_size: 128}
     seeds: 3
     curve_sets: [recombination, id, ood]
+    identifiability_steps: 2000
     metatrain:
       pretrain_steps: 500
       behaviour_steps: 500
@@ -171,6 +172,7 @@ profiles:
       sac: {hidden_sizes: [256, 256], batch_size: 256}
     seeds: 5
     curve_sets: [recombination, id, ood]
+    identifiability_steps: 2000
     metatrain:
       pretrain_steps: 10000
       behaviour_steps: 10000

@@ -50,13 +50,14 @@ def test_the_reading_counts_decided_claims_on_families_that_do_not_test_task_inf
     signal = _signal([("hopper-params", 10.0, 20.0, 80.0, 100.0, 130.0, 115.0, 10.0, 2.5),
                       ("ant-dir", 0.0, 0.0, 50.0, 40.0, 41.0, 40.5, 5.0, 0.3)])
     claims = pd.DataFrame({"family": ["hopper-params", "ant-dir", "ant-dir"], "group": "Table 1",
-                           "verdict": ["held", "contradicted", "inconclusive"], "seeds_needed": [3, 4, 12]})
+                           "verdict": ["held", "contradicted", "inconclusive"], "seeds_needed": [3, 4, 12],
+                           "seeds": 3})
     aggregate = pd.DataFrame({"setting": ["overall"], "other": ["focal"], "verdict": ["inconclusive"]})
     text = "\n".join(_reading_section(claims, aggregate, signal))
-    assert "2 are decided (held or contradicted); 1 of them are on families where the oracle does not" in text
+    assert "Decided (held or contradicted): 2, of which 1 on families where the oracle does not" in text
     assert "knowing the task pays (oracle > task-blind by 2x the seed noise) on hopper." in text
     assert "CATAL > FOCAL: inconclusive" in text
-    assert "median 12" in text
+    assert "median 12, and 0 need no more than the 3 run here" in text and "0 would need one seed more" in text
 
 
 def test_sign_agreement_counts_only_the_papers_claims():

@@ -391,6 +391,32 @@ def test_reference_policies_are_bounds_not_claims() -> None:
     assert normalised[C.TASK_BLIND] == pytest.approx(0.0) and normalised[C.ORACLE] == pytest.approx(1.0)
 
 
+def test_references_within_their_noise_bound_nothing() -> None:
+    """Where oracle − task-blind is below 2 pooled seed std, normalising by it would blow every difference
+    up: that (family, setting) falls back to the random policy's range, for the scale and the margin."""
+    cells = {("catal", "hopper-params", "id"): [100.0, 110.0, 120.0],
+             ("focal", "hopper-params", "id"): [90.0, 100.0, 110.0],
+             (C.TASK_BLIND, "hopper-params", "id"): [95.0, 105.0, 115.0],
+             (C.ORACLE, "hopper-params", "id"): [96.0, 106.0, 116.0],  # 1 above task-blind, std 10
+             ("catal", "halfcheetah-vel", "id"): [-100.0, -98.0, -96.0],
+             ("focal", "halfcheetah-vel", "id"): [-110.0, -108.0, -106.0],
+             (C.TASK_BLIND, "halfcheetah-vel", "id"): [-150.0, -148.0, -146.0],
+             (C.ORACLE, "halfcheetah-vel", "id"): [-90.0, -88.0, -86.0]}  # 60 above, std 2
+    frame = _frame(cells)
+    assert not S.references_separate(frame, "hopper-params", "id")
+    assert S.references_separate(frame, "halfcheetah-vel", "id")
+    normalisation = S.Normalisation(kind="reference-policies", random_policy={"hopper-params": 0.0})
+    scales = S.normalisation_references(frame, normalisation).set_index("family")
+    assert (scales.loc["hopper-params", "offset"], scales.loc["hopper-params", "scale"]) == (0.0, 120.0)
+    assert scales.loc["hopper-params", "kind"] == "min-max (references within noise)"
+    assert (scales.loc["halfcheetah-vel", "offset"], scales.loc["halfcheetah-vel", "scale"]) == (-148.0, 60.0)
+    config = S.StatisticsConfig(random_policy={("hopper-params", "id"): 0.0})
+    margins = S.practical_margins(frame, config).set_index("family")
+    assert margins.loc["hopper-params", "basis"] == S.MARGIN_BASIS_RANDOM
+    assert margins.loc["hopper-params", "margin"] == pytest.approx(0.05 * 110.0)  # best learner's mean
+    assert margins.loc["halfcheetah-vel", "margin"] == pytest.approx(0.05 * 60.0)
+
+
 def false_verdict_rates(n_simulations: int, alpha: float = 0.05, seed: int = 0) -> dict[str, float]:
     """Identical methods through `compare_to_reference`: the fraction of families of paper claims (one claim
     group on one family and setting) with at least one "held", and with at least one "contradicted"."""

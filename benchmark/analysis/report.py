@@ -221,9 +221,9 @@ def _reading_section(paper_claims: pd.DataFrame, aggregate: pd.DataFrame, signal
     decided = paper_claims[paper_claims["verdict"].isin(["held", "contradicted"])]
     if len(decided):
         outside = decided[~decided["family"].isin(testing)]
-        lines.append(f"  {len(decided)} are decided (held or contradicted); {len(outside)} of them are on families "
-                     "where the oracle does not beat task-blind beyond noise, so a difference there need not come "
-                     "from task inference.")
+        lines.append(f"  Decided (held or contradicted): {len(decided)}, of which {len(outside)} on families where the "
+                     "oracle does not beat task-blind beyond noise, where a difference need not come from task "
+                     "inference.")
     lines.append(f"- **Which families can speak.** The offline data carries behaviour on "
                  f"{_listing([short(f) for f in signal['family'] if f in behaviour])}; knowing the task pays "
                  f"(oracle > task-blind by {NOISE_MULTIPLE:g}x the seed noise) on "
@@ -241,11 +241,13 @@ def _reading_section(paper_claims: pd.DataFrame, aggregate: pd.DataFrame, signal
     open_claims = paper_claims[paper_claims["verdict"] == "inconclusive"]
     needed = open_claims["seeds_needed"].dropna() if "seeds_needed" in open_claims else pd.Series(dtype=float)
     if len(needed):
-        beyond_reach = int((needed >= MAX_SEEDS).sum())
-        lines.append(f"- **Power.** For the {len(open_claims)} inconclusive claims, the seeds per method needed for "
-                     f"80 % power at the paper's Δ have median {_count(float(needed.median()))}; {beyond_reach} "
-                     f"need {MAX_SEEDS} or more. An inconclusive claim is not refuted: at these seeds the "
-                     "test could not tell.")
+        seeds = int(paper_claims["seeds"].max())
+        lines.append(f"- **Power.** Of the {len(open_claims)} inconclusive claims, {len(needed)} have a paper Δ in "
+                     "return units; the seeds per method they need for 80 % power at that Δ have median "
+                     f"{_count(float(needed.median()))}, and {int((needed <= seeds).sum())} need no more than the "
+                     f"{seeds} run here, so there our differences, not too few seeds, are what keep them open; "
+                     f"{int((needed == seeds + 1).sum())} would need one seed more. An inconclusive claim is not "
+                     "refuted.")
     lines += ["- **What they cannot say.** Verdicts are about this profile's sizes (tasks, data, steps) and our "
               "readings of what the paper leaves open (docs/protocol.md); absolute returns are not the paper's; "
               "a method that wins at these sizes may lose at the paper's, and the reverse.", ""]

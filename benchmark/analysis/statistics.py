@@ -93,6 +93,10 @@ STATISTICS_FILES = ("stats.md", "claims.csv", "stats_seeds.csv", "stats_comparis
 
 NORMALISATION_KINDS = ("min-max", "z-score", "none", "reference-policies")
 
+REFERENCE_SEPARATION = 2.0
+"""The reference policies bound a (family, setting) only where the oracle's mean beats task-blind's by at least
+this many of their seeds' pooled standard deviations (the signal check's rule, docs/protocol.md)."""
+
 
 @dataclass(frozen=True)
 class Normalisation:
@@ -113,7 +117,8 @@ class Normalisation:
     - ``reference-policies``: per (family, setting), 0 = the task-blind policy's mean and 1 = the oracle's
       (`benchmark.analysis.claims.REFERENCE_POLICIES`): the fraction of what knowing the task is worth that a
       method recovers. Chosen by the statistics stage whenever both reference policies ran; it stays put when
-      methods are added.
+      methods are added. Where the two do not separate beyond their seed noise (`references_separate`), that
+      (family, setting) falls back to min-max from ``random_policy`` to the family's best run.
 
     A zero scale (every run of a family scored the same) is replaced by 1, so those runs normalise to
     ``score − offset`` (0 for observed bounds) instead of dividing by zero. Observed bounds and z-scores depend
@@ -129,6 +134,9 @@ class Normalisation:
     kind: Literal["min-max", "z-score", "none", "reference-policies"] = "min-max"
     low: Mapping[str, float] | None = None
     high: Mapping[str, float] | None = None
+    random_policy: Mapping[str, float] | None = None
+    """``reference-policies`` only: family -> the random policy's score, the 0 of the min-max fallback where
+    the references do not separate (`references_separate`)."""
 
     def __post_init__(self) -> None:
         if self.kind not in NORMALISATION_KINDS:
@@ -136,6 +144,8 @@ class Normalisation:
                               allowed=NORMALISATION_KINDS)
         if self.kind != "min-max" and (self.low or self.high):
             raise ConfigError("normalisation", f"low/high apply to min-max only, not to '{self.kind}'")
+        if self.kind != "reference-policies" and self.random_policy:
+            raise ConfigError("normalisation", f"random_policy applies to reference-policies only, not to '{self.kind}'")
 
     def describe(self) -> str:
         """One sentence for reports."""
@@ -143,7 +153,9 @@ class Normalisation:
             return "raw scores (no normalisation)"
         if self.kind == "reference-policies":
             return (f"per family and setting: 0 = the {TASK_BLIND} policy's mean, 1 = the {ORACLE} policy's "
-                    "mean (the reference policies)")
+                    f"mean (the reference policies), where the oracle beats {TASK_BLIND} by "
+                    f"{REFERENCE_SEPARATION:g} pooled seed std; elsewhere 0 = the random policy, 1 = the "
+                    "family's best run")
         if self.kind == "z-score":
             return "per-family z-score: (score − mean) / std over all runs of the family (ddof 0)"
         low = "the given low score (else the family's lowest run)" if self.low else "the family's lowest run"
@@ -385,12 +397,26 @@ def _cell_means(frame: pd.DataFrame) -> pd.Series:
     return frame.groupby(["family", "setting", "method"])["score"].mean()
 
 
+def references_separate(frame: pd.DataFrame, family: str, setting: str) -> bool:
+    """Whether the oracle beats task-blind on (family, setting) by `REFERENCE_SEPARATION` pooled seed
+    standard deviations of the two. Where it does not, oracle − task-blind is noise: a scale or margin built
+    on it would blow up every normalised difference and shrink the margin to nothing, so the callers fall
+    back to the random policy's range. Decided from the references' runs alone, never from the methods'."""
+    cell = frame[(frame["family"] == family) & (frame["setting"] == setting)]
+    blind = cell.loc[cell["method"] == TASK_BLIND, "score"]
+    oracle = cell.loc[cell["method"] == ORACLE, "score"]
+    if len(blind) < 2 or len(oracle) < 2:
+        return False
+    noise = math.sqrt((blind.var(ddof=1) + oracle.var(ddof=1)) / 2)
+    return bool(oracle.mean() - blind.mean() >= REFERENCE_SEPARATION * noise)
+
+
 def practical_margins(scores: pd.DataFrame, config: StatisticsConfig) -> pd.DataFrame:
     """Per (family, setting): the practical margin below which a difference is "equivalent", never
     "contradicted" (``family, setting, margin, basis``).
 
-    Where both reference policies ran, the margin is ``margin_fraction x |mean(oracle) − mean(task-blind)|``: a
-    fraction of what knowing the task is worth there. Otherwise it is ``margin_fraction x |best method's mean −
+    Where both reference policies ran and separate (`references_separate`), the margin is ``margin_fraction x
+    |mean(oracle) − mean(task-blind)|``: a fraction of what knowing the task is worth there. Otherwise it is ``margin_fraction x |best method's mean −
     the random policy's mean|``, a fraction of what learning gained over acting at random (the best mean moves
     when methods are added, so this fallback is only as stable as the grid). With neither, the margin is NaN
     and no claim there can be "equivalent" or "contradicted".
@@ -401,7 +427,7 @@ def practical_margins(scores: pd.DataFrame, config: StatisticsConfig) -> pd.Data
     rows = []
     for (family, setting), cell in means.groupby(level=["family", "setting"], sort=False):
         by_method = cell.droplevel(["family", "setting"])
-        if TASK_BLIND in by_method and ORACLE in by_method:
+        if TASK_BLIND in by_method and ORACLE in by_method and references_separate(frame, family, setting):
             margin = config.margin_fraction * abs(by_method[ORACLE] - by_method[TASK_BLIND])
             basis = MARGIN_BASIS_REFERENCE
         elif (family, setting) in random_policy:
@@ -521,9 +547,17 @@ def normalisation_references(scores: pd.DataFrame, normalisation: Normalisation)
             if TASK_BLIND not in by_method or ORACLE not in by_method:
                 raise ConfigError("normalisation.kind", f"reference-policies needs {TASK_BLIND} and {ORACLE} runs",
                                   got=f"{family}/{setting}")
-            scale = abs(by_method[ORACLE] - by_method[TASK_BLIND])
-            rows.append({"family": family, "setting": setting, "kind": normalisation.kind,
-                         "offset": float(by_method[TASK_BLIND]), "scale": float(scale) if scale > 0 else 1.0})
+            if references_separate(frame, family, setting):
+                offset, scale, kind = float(by_method[TASK_BLIND]), float(by_method[ORACLE] - by_method[TASK_BLIND]), \
+                    normalisation.kind
+            else:
+                # Knowing the task is worth nothing measurable here: 0 = the random policy (the family's lowest
+                # run without one), 1 = the family's best run, as min-max does.
+                values = frame.loc[frame["family"] == family, "score"]
+                offset = float((normalisation.random_policy or {}).get(family, values.min()))
+                scale, kind = abs(float(values.max()) - offset), "min-max (references within noise)"
+            rows.append({"family": family, "setting": setting, "kind": kind, "offset": offset,
+                         "scale": scale if scale > 0 else 1.0})
         return sort_frame(pd.DataFrame(rows, columns=list(NORMALISATION_COLUMNS)))
     for family in sort_families(frame["family"]):
         values = frame.loc[frame["family"] == family, "score"].to_numpy()

@@ -356,7 +356,8 @@ def cmd_statistics(args: argparse.Namespace) -> int:
                      for family, value in _random_policy_scores(name, params.families, [setting]).items()
                      if not pd.isna(value)}
     with_references = set(REFERENCE_POLICIES) <= set(scores["method"])
-    normalisation = (Normalisation(kind="reference-policies") if with_references
+    normalisation = (Normalisation(kind="reference-policies",
+                                   random_policy=_random_policy_scores(name, params.families)) if with_references
                      else Normalisation(low=_random_policy_scores(name, params.families)))
     config = StatisticsConfig(seed=profile.seed, normalisation=normalisation, random_policy=random_policy)
     result = compute_statistics(scores, config)
