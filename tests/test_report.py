@@ -6,7 +6,12 @@ import math
 
 import pandas as pd
 
-from benchmark.analysis.report import _identifiability_section, _reading_section, _sign_agreements, _signal_section
+from benchmark.analysis.report import (
+    _identifiability_section,
+    _reading_section,
+    _sign_agreements,
+    _signal_section,
+)
 from benchmark.analysis.signal import SIGNAL_COLUMNS
 
 

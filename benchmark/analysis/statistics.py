@@ -145,7 +145,8 @@ class Normalisation:
         if self.kind != "min-max" and (self.low or self.high):
             raise ConfigError("normalisation", f"low/high apply to min-max only, not to '{self.kind}'")
         if self.kind != "reference-policies" and self.random_policy:
-            raise ConfigError("normalisation", f"random_policy applies to reference-policies only, not to '{self.kind}'")
+            raise ConfigError("normalisation",
+                              f"random_policy applies to reference-policies only, not to '{self.kind}'")
 
     def describe(self) -> str:
         """One sentence for reports."""
@@ -416,9 +417,10 @@ def practical_margins(scores: pd.DataFrame, config: StatisticsConfig) -> pd.Data
     "contradicted" (``family, setting, margin, basis``).
 
     Where both reference policies ran and separate (`references_separate`), the margin is ``margin_fraction x
-    |mean(oracle) − mean(task-blind)|``: a fraction of what knowing the task is worth there. Otherwise it is ``margin_fraction x |best method's mean −
-    the random policy's mean|``, a fraction of what learning gained over acting at random (the best mean moves
-    when methods are added, so this fallback is only as stable as the grid). With neither, the margin is NaN
+    |mean(oracle) − mean(task-blind)|``: a fraction of what knowing the task is worth there. Otherwise it is
+    ``margin_fraction x |best method's mean − the random policy's mean|``, a fraction of what learning gained
+    over acting at random (the best mean moves when methods are added, so this fallback is only as stable as
+    the grid). With neither, the margin is NaN
     and no claim there can be "equivalent" or "contradicted".
     """
     frame = validate_run_scores(scores)
@@ -548,8 +550,8 @@ def normalisation_references(scores: pd.DataFrame, normalisation: Normalisation)
                 raise ConfigError("normalisation.kind", f"reference-policies needs {TASK_BLIND} and {ORACLE} runs",
                                   got=f"{family}/{setting}")
             if references_separate(frame, family, setting):
-                offset, scale, kind = float(by_method[TASK_BLIND]), float(by_method[ORACLE] - by_method[TASK_BLIND]), \
-                    normalisation.kind
+                offset = float(by_method[TASK_BLIND])
+                scale, kind = float(by_method[ORACLE]) - offset, normalisation.kind
             else:
                 # Knowing the task is worth nothing measurable here: 0 = the random policy (the family's lowest
                 # run without one), 1 = the family's best run, as min-max does.
