@@ -18,7 +18,12 @@ from typing import Any
 import pandas as pd
 
 from benchmark.analysis.claims import BEYOND, PAPER, REFERENCE_POLICIES
-from benchmark.analysis.signal import NOISE_MULTIPLE, beats, signal_flags
+from benchmark.analysis.signal import (
+    NOISE_MULTIPLE,
+    carries_behaviour,
+    signal_flags,
+    tests_task_inference,
+)
 from benchmark.analysis.statistics import RULE_TEXT
 from benchmark.analysis.tables import (
     TABLE1,
@@ -199,8 +204,7 @@ def _identifiability_section(identifiability: pd.DataFrame) -> list[str]:
                 cells.append(_fmt(values.mean(), 2))
             else:
                 cells.append(f"{_fmt(values.mean(), 2)} [{_fmt(values.min(), 2)}, {_fmt(values.max(), 2)}]")
-        name = family_short_name(testbed) if testbed in FAMILIES else testbed
-        lines.append(f"| {name} | {method_label(method)} | " + " | ".join(cells) + f" | {len(rows)} |")
+        lines.append(f"| {family_short_name(testbed)} | {method_label(method)} | " + " | ".join(cells) + f" | {len(rows)} |")
     return lines + [""]
 
 
@@ -211,10 +215,8 @@ def _listing(items: Sequence[str]) -> str:
 def _reading_section(paper_claims: pd.DataFrame, aggregate: pd.DataFrame, signal: pd.DataFrame) -> list[str]:
     """What the results say about the paper and what they cannot: sentences built from the verdicts, the
     headline rows and the signal table, so that they stay true when the numbers change."""
-
-    testing = {r.family for r in signal.itertuples(index=False) if beats(r.oracle, r.task_blind, r.seed_std)}
-    behaviour = {r.family for r in signal.itertuples(index=False)
-                 if beats(r.data, r.random, r.seed_std) and beats(r.data, r.zero_action, r.seed_std)}
+    testing = {r.family for r in signal.itertuples(index=False) if tests_task_inference(r)}
+    behaviour = {r.family for r in signal.itertuples(index=False) if carries_behaviour(r)}
     short = family_short_name
     lines = ["## What these results say, and what they cannot", "",
              f"- **The paper's claims.** Of {len(paper_claims)}: {_verdict_counts(paper_claims['verdict'])}."]
@@ -239,7 +241,7 @@ def _reading_section(paper_claims: pd.DataFrame, aggregate: pd.DataFrame, signal
         lines.append(f"- **The ablations** (Table 2, CATAL against CATAL-I, -C, -R, -ICR per family and setting): "
                      f"{_verdict_counts(ablations['verdict'])}.")
     open_claims = paper_claims[paper_claims["verdict"] == "inconclusive"]
-    needed = open_claims["seeds_needed"].dropna() if "seeds_needed" in open_claims else pd.Series(dtype=float)
+    needed = open_claims["seeds_needed"].dropna()
     if len(needed):
         seeds = int(paper_claims["seeds"].max())
         lines.append(f"- **Power.** Of the {len(open_claims)} inconclusive claims, {len(needed)} have a paper Δ in "

@@ -23,6 +23,7 @@ import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -94,9 +95,19 @@ def signal_frame(results_root: str | os.PathLike[str], families: Sequence[str], 
     return pd.DataFrame(rows, columns=list(SIGNAL_COLUMNS))
 
 
-def beats(high: float, low: float, noise: float) -> bool:
+def _beats(high: float, low: float, noise: float) -> bool:
     """``high`` exceeds ``low`` by at least `NOISE_MULTIPLE` seed standard deviations (False if unknown)."""
     return bool(high - low >= NOISE_MULTIPLE * noise) if not any(map(math.isnan, (high, low, noise))) else False
+
+
+def carries_behaviour(row: Any) -> bool:
+    """A `signal_frame` row's offline data beats both the random and the zero-action policy beyond noise."""
+    return _beats(row.data, row.random, row.seed_std) and _beats(row.data, row.zero_action, row.seed_std)
+
+
+def tests_task_inference(row: Any) -> bool:
+    """On a `signal_frame` row's family, the oracle beats task-blind beyond noise: knowing the task pays."""
+    return _beats(row.oracle, row.task_blind, row.seed_std)
 
 
 def signal_flags(signal: pd.DataFrame, short_names: Mapping[str, str] | None = None) -> list[str]:
@@ -114,13 +125,13 @@ def signal_flags(signal: pd.DataFrame, short_names: Mapping[str, str] | None = N
         return (short_names or {}).get(family, family)
 
     checks = (
-        (lambda r: beats(r.data, r.random, r.seed_std) and beats(r.data, r.zero_action, r.seed_std),
+        (carries_behaviour,
          f"the offline data does not beat both the random and the zero-action policy by {NOISE_MULTIPLE:g}x the "
          "seed noise: it carries little behaviour to learn from"),
-        (lambda r: beats(r.oracle, r.task_blind, r.seed_std),
+        (tests_task_inference,
          f"the oracle does not beat task-blind by {NOISE_MULTIPLE:g}x the seed noise: the family does not test "
          "task inference at these sizes"),
-        (lambda r: beats(r.methods_mean, r.task_blind, r.seed_std),
+        (lambda r: _beats(r.methods_mean, r.task_blind, r.seed_std),
          f"the methods' mean does not beat task-blind by {NOISE_MULTIPLE:g}x the seed noise: no method shows "
          "task inference there on average"),
         (lambda r: not math.isnan(r.spread_over_noise) and r.spread_over_noise >= NOISE_MULTIPLE,

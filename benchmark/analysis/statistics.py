@@ -95,7 +95,8 @@ NORMALISATION_KINDS = ("min-max", "z-score", "none", "reference-policies")
 
 REFERENCE_SEPARATION = 2.0
 """The reference policies bound a (family, setting) only where the oracle's mean beats task-blind's by at least
-this many of their seeds' pooled standard deviations (the signal check's rule, docs/protocol.md)."""
+this many of their seeds' pooled standard deviations: the signal check's multiple, with the two references' own
+noise on that setting (the signal check's noise pools every grid entry, methods included)."""
 
 
 @dataclass(frozen=True)
