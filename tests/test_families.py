@@ -64,9 +64,14 @@ def test_design_ranges():
     assert (mass.train.low, mass.train.high) == pytest.approx((1 / 2.25, 2.25))
     assert mass.ood[0].low == pytest.approx(1.5 ** -3) and mass.ood[1].high == pytest.approx(1.5 ** 3)
     assert 0.44 in mass.ood[0] and 0.45 not in mass.ood[0] and 2.3 in mass.ood[1] and 2.2 not in mass.ood[1]
+    # The physics-only families train on rand_param_envs' whole 1.5^[-3, 3] and are tested beyond it.
+    for name in ("hopper-params", "walker-params", "cheetah-run-params"):
+        wide_mass = get_family(name).factor("mass")
+        assert (wide_mass.train.low, wide_mass.train.high) == pytest.approx((1.5 ** -3, 1.5 ** 3))
+        assert wide_mass.ood[0].low == pytest.approx(1.5 ** -4) and wide_mass.ood[1].high == pytest.approx(1.5 ** 4)
     damping = get_family("hopper-params").factor("damping")
-    assert (damping.train.low, damping.train.high) == pytest.approx((1.3 ** -2, 1.3 ** 2))
-    assert damping.ood[1].high == pytest.approx(1.3 ** 3)
+    assert (damping.train.low, damping.train.high) == pytest.approx((1.3 ** -3, 1.3 ** 3))
+    assert damping.ood[1].high == pytest.approx(1.3 ** 4)
     assert mass.levels(3)[1] == 1.0 and mass.normalised(1.5 ** 3) == pytest.approx(1.5)
 
 

@@ -5,9 +5,10 @@ figures) reads it, so adding a family is one entry here plus, for a new kind of 
 `benchmark.tasks.envs.REWARDS`; adding a physics factor is one `FactorSpec` naming the MuJoCo model field it scales.
 
 Values follow docs/protocol.md: physics factors are multipliers of the default model values (the paper's "m * 1.2"),
-log-uniform as in the reference rand_param_envs: trained on 1.5^u with u in [-2, 2] (x0.44 to x2.25; damping
-1.3^u) and tested out of distribution on u in [-3, -2) U (2, 3]; their levels, draws and normalisation live in
-log space. Reward factors are absolute and linear (target velocity in m/s, direction in radians). The earlier
+log-uniform as in the reference rand_param_envs, 1.5^u (damping 1.3^u): trained on u in [-2, 2] (x0.44 to
+x2.25) and tested out of distribution on u in [-3, -2) U (2, 3] where the reward names the task
+(halfcheetah-vel, ant-dir); trained on rand_param_envs' whole u in [-3, 3] (x0.30 to x3.4) and tested on
+u in [-4, -3) U (3, 4] on the physics-only families. Their levels, draws and normalisation live in log space. Reward factors are absolute and linear (target velocity in m/s, direction in radians). The earlier
 x0.7-1.3 ranges were too narrow for anything to show that the tasks need task inference (docs/protocol.md).
 """
 
@@ -166,19 +167,25 @@ TRAIN_EXPONENT = 2.0
 OOD_EXPONENT = 3.0
 """... and u in [-OOD_EXPONENT, -TRAIN_EXPONENT) U (TRAIN_EXPONENT, OOD_EXPONENT] out of distribution
 (rand_param_envs draws u ~ U[-3, 3] for all of it)."""
+WIDE_TRAIN_EXPONENT = 3.0
+"""The physics-only families train on rand_param_envs' whole u in [-3, 3] ..."""
+WIDE_OOD_EXPONENT = 4.0
+"""... and are tested out of distribution beyond it, on u in [-4, -3) U (3, 4]. *Why* (docs/protocol.md,
+"Reference policies"): at u in [-2, 2] the oracle did not beat task-blind on any of them in the mini run."""
 
 
-def _multiplier(name: str, model_field: str, model_column: int | None = None, base: float = 1.5) -> FactorSpec:
+def _multiplier(name: str, model_field: str, model_column: int | None = None, base: float = 1.5,
+                train_exponent: float = TRAIN_EXPONENT, ood_exponent: float = OOD_EXPONENT) -> FactorSpec:
     """A physics factor with the protocol's log-uniform multiplier ranges, ``base^u`` (rand_param_envs' bases:
     1.5 for mass, friction and inertia, 1.3 for damping)."""
-    low, high = base ** -TRAIN_EXPONENT, base ** TRAIN_EXPONENT
+    low, high = base ** -train_exponent, base ** train_exponent
     return FactorSpec(
         name=name,
         kind="physics",
         default=1.0,
         train=Interval(low, high),
-        ood=(Interval(base ** -OOD_EXPONENT, low, closed_high=False),
-             Interval(high, base ** OOD_EXPONENT, closed_low=False)),
+        ood=(Interval(base ** -ood_exponent, low, closed_high=False),
+             Interval(high, base ** ood_exponent, closed_low=False)),
         model_field=model_field,
         model_column=model_column,
         unit="x",
@@ -186,11 +193,22 @@ def _multiplier(name: str, model_field: str, model_column: int | None = None, ba
     )
 
 
-MASS = _multiplier("mass", "body_mass")
-DAMPING = _multiplier("damping", "dof_damping", base=1.3)
-# Only the slide column: torsional and rolling friction are tiny and scaling them changes little.
-FRICTION = _multiplier("friction", "geom_friction", model_column=0)
-INERTIA = _multiplier("inertia", "body_inertia")
+def _physics_factors(train_exponent: float, ood_exponent: float) -> dict[str, FactorSpec]:
+    """Mass, damping, friction and inertia at one choice of exponents."""
+    ranges = {"train_exponent": train_exponent, "ood_exponent": ood_exponent}
+    return {
+        "mass": _multiplier("mass", "body_mass", **ranges),
+        "damping": _multiplier("damping", "dof_damping", base=1.3, **ranges),
+        # Only the slide column: torsional and rolling friction are tiny and scaling them changes little.
+        "friction": _multiplier("friction", "geom_friction", model_column=0, **ranges),
+        "inertia": _multiplier("inertia", "body_inertia", **ranges),
+    }
+
+
+PHYSICS = _physics_factors(TRAIN_EXPONENT, OOD_EXPONENT)
+"""The physics factors of the families whose reward names the task (halfcheetah-vel, ant-dir)."""
+WIDE_PHYSICS = _physics_factors(WIDE_TRAIN_EXPONENT, WIDE_OOD_EXPONENT)
+"""The physics factors of the physics-only families (hopper, walker, dm_control cheetah)."""
 
 TARGET_VELOCITY = FactorSpec(
     name="velocity",
@@ -222,7 +240,7 @@ FAMILIES: dict[str, FamilySpec] = {
             short_name="halfcheetah",
             env_id="HalfCheetah-v5",
             reward="target_velocity",
-            factors=(TARGET_VELOCITY, MASS, FRICTION),
+            factors=(TARGET_VELOCITY, PHYSICS["mass"], PHYSICS["friction"]),
             description="run at a target forward velocity",
         ),
         FamilySpec(
@@ -230,7 +248,7 @@ FAMILIES: dict[str, FamilySpec] = {
             short_name="ant",
             env_id="Ant-v5",
             reward="target_direction",
-            factors=(TARGET_DIRECTION, MASS, FRICTION),
+            factors=(TARGET_DIRECTION, PHYSICS["mass"], PHYSICS["friction"]),
             # 27-d observations: the 78 contact-force entries are noise for this task (docs/protocol.md). No early
             # termination: the reward is the directional velocity alone (benchmark.tasks.envs).
             env_kwargs={"include_cfrc_ext_in_observation": False, "terminate_when_unhealthy": False},
@@ -241,7 +259,7 @@ FAMILIES: dict[str, FamilySpec] = {
             short_name="hopper",
             env_id="Hopper-v5",
             reward="environment",
-            factors=(MASS, DAMPING, FRICTION, INERTIA),
+            factors=tuple(WIDE_PHYSICS[n] for n in ("mass", "damping", "friction", "inertia")),
             env_kwargs=FORWARD_PROGRESS_ONLY,
             description="hop forward as fast as possible under varied physics",
         ),
@@ -250,7 +268,7 @@ FAMILIES: dict[str, FamilySpec] = {
             short_name="walker",
             env_id="Walker2d-v5",
             reward="environment",
-            factors=(MASS, DAMPING, FRICTION, INERTIA),
+            factors=tuple(WIDE_PHYSICS[n] for n in ("mass", "damping", "friction", "inertia")),
             env_kwargs=FORWARD_PROGRESS_ONLY,
             description="walk forward as fast as possible under varied physics",
         ),
@@ -266,7 +284,7 @@ FAMILIES: dict[str, FamilySpec] = {
             # dm_control's for the control step (read after its 5 physics steps), not a sum over them.
             env_kwargs={"n_sub_steps": 5},
             reward="environment",
-            factors=(MASS, DAMPING, FRICTION),
+            factors=tuple(WIDE_PHYSICS[n] for n in ("mass", "damping", "friction")),
             description="DeepMind Control Suite cheetah-run under varied physics (beyond the paper)",
             backend="dm_control",
         ),
