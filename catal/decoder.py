@@ -37,7 +37,11 @@ class TransitionDecoder(nn.Module):
 
 def reconstruction_loss(decoder: TransitionDecoder, obs: Tensor, actions: Tensor, rewards: Tensor,
                         next_obs: Tensor, z: Tensor) -> Tensor:
-    """L_recon = -E[log q(y1 | x1, z~1)] (Eq. 9), y = (s', r); the Gaussian NLL averaged over transitions and
-    the obs_dim + 1 output dimensions (an average, not a sum, so its scale does not grow with obs_dim)."""
+    """L_recon = -E[log q(y1 | x1, z~1)] (Eq. 9), y = (s', r): the Gaussian NLL of y, summed over its
+    obs_dim + 1 output dimensions (it is y's log-likelihood) and averaged over transitions.
+
+    A sum, in nats per transition like the prior term it is traded against. Averaged over y's dimensions, a
+    nat of task information bought the decoder 1/18 of a nat on HalfCheetah, and every code collapsed onto
+    the prior on every real family (docs/protocol.md, "CATAL's readings")."""
     mean, std = decoder(obs, actions, z)
-    return gaussian_nll(mean, std, torch.cat([next_obs, rewards], dim=-1))
+    return gaussian_nll(mean, std, torch.cat([next_obs, rewards], dim=-1)) * (obs.shape[-1] + 1)

@@ -16,9 +16,11 @@ synthetic testbed `benchmark.pipeline.identifiability`): Î from the difference 
 normalised by the within-task latent scale, with gradient (`catal.intervention`); Eq. 7 and 8 on latent
 samples of paired transitions (``consistency_on``, ``remap_on``: on posterior means or task-level codes z_l
 collapses); pairs of distinct tasks (meta-batches of distinct tasks, rows paired by a random derangement,
-`distinct_row_partners`); the prior p(z) at 0.15; lambda_indep 50. At these readings, over 3 seeds of the
-testbed: Î AUROC 0.85, MIG 0.46 (CATAL-ICR 0.27), DCI-D 0.90, every z_l dimension used; the AUROC >= 0.9 and
-MIG >= 0.5 targets are only nearly reached (docs/protocol.md).
+`distinct_row_partners`); L_recon as y's log-likelihood, summed over its dimensions; the prior p(z) at 0.6;
+lambda_indep 200. At these readings, over 3 seeds of the testbed: Î AUROC 0.85, MIG 0.44 (CATAL-ICR 0.28),
+every z_l dimension used; the AUROC >= 0.9 and MIG >= 0.5 targets are met on seeds 0 and 2 only. On the real
+families' training tasks the code now carries the task (with L_recon averaged over y's dimensions it had
+collapsed onto the prior on every family).
 
 The ablations of Table 2 are this class with switches off (`CATALConfig.independence`, ``consistency``,
 ``remapping``), registered as ``catal-i``, ``catal-c``, ``catal-r`` and ``catal-icr`` in `benchmark.learning.registry`.
@@ -72,21 +74,21 @@ class CATALConfig:
     """Use L_cons (on z_s and z_l). False in CATAL-C and CATAL-ICR."""
     remapping: bool = True
     """Decode from the remapped z~1 (Eq. 8); False: from z1 itself. False in CATAL-R and CATAL-ICR."""
-    lambda_indep: float = 50.0
+    lambda_indep: float = 200.0
     """Weight of L_indep. Paper: "non-negative hyperparameters", values NOT FOUND. HSIC with the median-bandwidth
-    RBF kernel is small: ~0.08 for two identical dimensions at n = 256, ~5e-4 for independent ones. 50,
-    measured on the synthetic testbed (docs/protocol.md): at 10 several z_l dimensions copy the same factor
-    (the reward factor in three of four), and since Î is monotone in |delta| its AUROC is that of the code;
-    50 raised Î AUROC on seeds 0 / 1 / 2 from 0.69 / 0.55 / 0.55 to 0.81 / 0.70 / 0.65 at equal MIG (0.41 /
-    0.15 / 0.31 against 0.41 / 0.20 / 0.30); 100-300 raised AUROC on seed 0 (0.79-0.83) but lowered MIG
-    (0.21-0.24)."""
+    RBF kernel is small: ~0.08 for two identical dimensions at n = 256, ~5e-4 for independent ones. 200,
+    measured on the synthetic testbed with L_recon in nats per transition (docs/protocol.md): Î AUROC
+    0.90 and MIG 0.56 on seed 0 against 0.84 and 0.19 at 50, where several z_l dimensions copy the same
+    factor (Î is monotone in |delta|, so its AUROC is that of the code). On halfcheetah-vel's training tasks
+    it keeps all four z_l dimensions (between / within 1.4-1.7)."""
     lambda_cons: float = 10.0
     """Weight of L_cons. Values NOT FOUND. 10, measured on the synthetic identifiability testbed
     (`benchmark.pipeline.identifiability`, docs/protocol.md): at 1 the consistency term is too weak against
     reconstruction to keep unchanged factors out of a dimension (DCI-D 0.72, MIG 0.21 at 1000 steps against
     0.73 / 0.34 at 10)."""
     lambda_recon: float = 1.0
-    """Weight of L_recon. Values NOT FOUND; 1 (the NLL is averaged over output dimensions, so O(1))."""
+    """Weight of L_recon, the NLL of y summed over its dimensions (`catal.decoder.reconstruction_loss`). Values
+    NOT FOUND; 1: the other weights are measured against it."""
     lambda_indicator_prior: float = 0.3
     """Weight of the guard L_prior (ours), measured on the synthetic testbed (docs/protocol.md). The mechanism
     is bistable in it: at 1 (with lambda_cons = 10) Î stays at rho, consistency erases z_l and, with the
@@ -118,13 +120,14 @@ class CATALConfig:
     """Let delta carry the encoder's gradient. With it the encoder learns where raising Î pays (lower
     consistency cost, the decoder seeing z1 itself); the Bernoulli prior prices every raised Î, and raising a
     normalised delta needs a dimension that differs between tasks more than within one."""
-    lambda_kl: float = 0.15
+    lambda_kl: float = 0.6
     """Weight of KL(q(z|x,y) || N(0, I)), the prior p(z) the theorem assumes (q(z|x,y) ~ q(y|x,z) p(z)); not in
     Eq. 10. Without it nothing fixes the latent's scale or prices information, and z_g auto-encodes each
     transition's (s', r) (within-task spread above the between-task spread). On the synthetic testbed
-    (docs/protocol.md) the mechanism is bistable in it: at 0.05 z_g works per transition; at 0.1 all but one
-    z_l dimension collapse; 0.15 gave Î AUROC 0.79-0.90 and MIG 0.36-0.54 over 3 seeds (0.2: 0.65-0.81 and
-    0.20-0.41); at 0.3 and above the latent's task spread shrinks and MIG drops."""
+    (docs/protocol.md) the mechanism is bistable in it; measured when L_recon was averaged over the testbed's
+    4 output dimensions, 0.05 let z_g work per transition, 0.1 collapsed all but one z_l dimension and 0.15
+    was best (Î AUROC 0.79-0.90, MIG 0.36-0.54 over 3 seeds). 0.6 is that weight in nats per output
+    dimension summed, as L_recon now is (4 x 0.15)."""
     consistency_on: Literal["sample", "mean", "task"] = "sample"
     """What Eq. 7's z1, z2 are. ``sample``: latent samples of two paired transitions (Eq. 7 as written);
     ``mean``: their posterior means mu; ``task``: the two rows' task-level codes (the mean of each row's
