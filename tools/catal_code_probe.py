@@ -1,7 +1,7 @@
 """Does CATAL's pretrained code carry its training tasks? A diagnosis on the training tasks alone (issue 16).
 
 Pretrains a CATAL-family encoder exactly as a run of the profile does (`benchmark.pipeline.runs.build_trainer`,
-`benchmark.pipeline.identifiability.pretrain_encoder`), with config overrides given as JSON, then measures on
+`MetaTrainer.pretrain_only`), with config overrides given as JSON, then measures on
 the family's **training** tasks (never a test or probe set, so nothing here can tune the method to them):
 
 - per latent dimension, the spread of μ(x, y) between tasks and within a task, and the mean posterior std;
@@ -51,7 +51,7 @@ def probe(family: str, method: str, overrides: dict[str, object], seed: int, pro
     with tempfile.TemporaryDirectory() as run_dir:
         trainer = build_trainer(method, config, tasks, f"results/{profile_name}/datasets/{family}",
                                 profile.metatrain, profile.seed, seed, run_dir, ["id"])
-        encoder = identifiability.pretrain_encoder(trainer)
+        encoder = trainer.pretrain_only()
     data = trainer.train_data
     rng = seeding.rng(seed, "catal-code-probe")
     rows = np.arange(data.n_tasks)

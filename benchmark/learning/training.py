@@ -389,6 +389,19 @@ class MetaTrainer:
              "phases": [asdict(s) for s in self.schedule]}, indent=1, sort_keys=True) + "\n")
 
     # -------------------------------------------------------------------------------------------- the loop
+    def pretrain_only(self) -> TaskEncoder:
+        """Run only the pretraining phases (the generator objectives, then `Phase.ENCODER`) with this run's own
+        meta-batches, optimisers and noise, write nothing to the run directory, and return the encoder in eval
+        mode: how `benchmark.pipeline.identifiability` scores a method's code as its runs pretrain it."""
+        for span in self.schedule:
+            if not (span.name.startswith("generator:") or span.name == "encoder"):
+                break
+            self._set_trainable(span.name)
+            for _ in range(span.start, span.stop):
+                self._pretrain_step(span.name)
+        self.encoder.eval()
+        return self.encoder
+
     def train(self, on_iteration: Callable[[int], None] | None = None) -> None:
         """Run (or finish) every phase; checkpoint periodically and at each phase end."""
         meta = self.schedule[-1]

@@ -76,7 +76,6 @@ from benchmark.learning.noise import NoiseSource, drawing_from
 from benchmark.learning.optim import Adam
 from benchmark.learning.registry import build_encoder, method, parse_method_config
 from benchmark.learning.task_encoder import Objective, Phase, TaskEncoder, TransitionBatch
-from benchmark.learning.training import MetaTrainer
 from benchmark.pipeline.config import ProfileConfig
 from benchmark.pipeline.runs import build_trainer
 from benchmark.tasks.manifest import PROBE_PREFIX, Task
@@ -503,20 +502,6 @@ def identifiability_table(methods: Sequence[str], seeds: Sequence[int], training
 # ---------------------------------------------------------------------------------- the real families
 
 
-def pretrain_encoder(trainer: MetaTrainer) -> TaskEncoder:
-    """Run only the pretraining phases of a run (its generator objectives, then `Phase.ENCODER`) with the
-    trainer's own steps (`MetaTrainer._pretrain_step`: the same meta-batches, optimisers and noise as a full
-    run), and return the encoder in eval mode. Nothing is written to the run directory."""
-    for span in trainer.schedule:
-        if not (span.name.startswith("generator:") or span.name == "encoder"):
-            break
-        trainer._set_trainable(span.name)
-        for _ in range(span.start, span.stop):
-            trainer._pretrain_step(span.name)
-    trainer.encoder.eval()
-    return trainer.encoder
-
-
 def score_tasks(encoder: TaskEncoder, data: MultiTaskData, factor_names: Sequence[str], seed: int,
                 context_size: int, eval_contexts: int = 4, spread_transitions: int = 256,
                 scores_config: DisentanglementConfig | None = None) -> tuple[IdentifiabilityScores, list[str]]:
@@ -553,7 +538,7 @@ def family_rows(family: str, methods: Sequence[str], tasks: Sequence[Task], stor
                 profile: ProfileConfig, profile_name: str, params_source: str, seeds: Sequence[int],
                 progress: Callable[[str], None] | None = None) -> list[dict[str, object]]:
     """Rows for one real family: every method x seed pretrained on the family's training tasks exactly as the
-    profile's runs pretrain (`benchmark.pipeline.runs.build_trainer`, `pretrain_encoder`), then scored on all of
+    profile's runs pretrain (`benchmark.pipeline.runs.build_trainer`, `MetaTrainer.pretrain_only`), then scored on all of
     its probe tasks pooled (`score_tasks`)."""
     probe_sets = sorted({t.set for t in tasks if t.set.startswith(PROBE_PREFIX)})
     if not probe_sets:
@@ -571,7 +556,7 @@ def family_rows(family: str, methods: Sequence[str], tasks: Sequence[Task], stor
             with tempfile.TemporaryDirectory() as run_dir:
                 trainer = build_trainer(name, method_config, tasks, store, profile.metatrain, profile.seed, seed,
                                         run_dir, probe_sets)
-                encoder = pretrain_encoder(trainer)
+                encoder = trainer.pretrain_only()
                 scores, factor_names = score_tasks(encoder, trainer.curve_data, spec.factor_names,
                                                    seeding.int_seed(profile.seed, "identifiability", family, seed),
                                                    profile.metatrain.context_size)
