@@ -42,7 +42,8 @@ def test_references_are_registered_apart_from_the_methods():
 
 
 def test_only_factor_data_carries_the_factors_and_they_are_normalised():
-    low, high = 1.5 ** -2, 1.5 ** 2
+    mass = get_family("hopper-params").factor("mass")
+    low, high = mass.train.low, mass.train.high
     tasks = [hopper_task(0, mass=low), hopper_task(1, mass=1.0), hopper_task(2, mass=high)]
     datasets = [dataset(t, [5, 5]) for t in tasks]
     rng = np.random.default_rng(0)
