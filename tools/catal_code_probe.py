@@ -1,13 +1,13 @@
-"""Does CATAL's pretrained code carry its training tasks? A diagnosis on the training tasks alone (issue 16).
+"""Does CATAL's pretrained code carry its training tasks? Measured on the training tasks alone (issue 16).
 
 Pretrains a CATAL-family encoder exactly as a run of the profile does (`benchmark.pipeline.runs.build_trainer`,
-`MetaTrainer.pretrain_only`), with config overrides given as JSON, then measures on
-the family's **training** tasks (never a test or probe set, so nothing here can tune the method to them):
+`MetaTrainer.pretrain_only`), with config overrides given as JSON, then measures on the family's
+**training** tasks (never a test or probe set, so nothing here can tune the method to them):
 
-- per latent dimension, the spread of μ(x, y) between tasks and within a task, and the mean posterior std;
-- the context-predictive gain: the decoder's NLL (L_recon, nats per transition) of 256 transitions of a task decoded
-  from the code of a 64-transition context of *another* training task, minus that from a context of the
-  *same* task. It is what the code knows about the task that the decoder can use; 0 means it knows nothing.
+- per latent dimension, the spread of mu(x, y) between tasks and within a task, and the mean posterior std;
+- the context-predictive gain: L_recon (nats per transition) of 256 transitions of a task decoded from the
+  code of a 64-transition context of *another* training task, minus that from a context of the *same*
+  task. It is what the code knows about the task that the decoder can use; 0 means it knows nothing.
 
 One JSON line per (variant, seed). The data must have been collected (``results/<profile>/datasets``).
 
@@ -72,7 +72,8 @@ def probe(family: str, method: str, overrides: dict[str, object], seed: int, pro
             "pretrain_steps": profile.metatrain.pretrain_steps, "gain": round(other - own, 4),
             "nll_own": round(own, 4), "between": _rounded(between), "within": _rounded(within),
             "ratio": _rounded(between / within.clamp_min(1e-12), 2),
-            "posterior_std": _rounded(spread.std.mean(dim=(0, 1)), 3), "seconds": round(time.time() - started)}
+            "posterior_std": _rounded(spread.std.mean(dim=(0, 1)), 3),
+            "seconds": round(time.time() - started)}
 
 
 def main() -> None:
@@ -80,7 +81,8 @@ def main() -> None:
     parser.add_argument("family")
     parser.add_argument("--method", default="catal", help="a CATAL-family method (it needs CATAL's decoder)")
     parser.add_argument("--variant", action="append", type=json.loads, default=None, metavar="JSON",
-                        help="config overrides of one variant, e.g. '{\"lambda_kl\": 0}'; repeatable (default: {})")
+                        help="config overrides of one variant, e.g. '{\"lambda_kl\": 0}'; repeatable "
+                             "(default: {})")
     parser.add_argument("--seeds", type=int, default=1)
     parser.add_argument("--profile", default="mini")
     parser.add_argument("--pretrain-steps", type=int, default=None, help="default: the profile's")
@@ -88,8 +90,8 @@ def main() -> None:
     torch.set_num_threads(1)
     for overrides in args.variant or [{}]:
         for seed in range(args.seeds):
-            print(json.dumps(probe(args.family, args.method, overrides, seed, args.profile, args.pretrain_steps)),
-                  flush=True)
+            row = probe(args.family, args.method, overrides, seed, args.profile, args.pretrain_steps)
+            print(json.dumps(row), flush=True)
 
 
 if __name__ == "__main__":
