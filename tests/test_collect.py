@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -15,10 +16,10 @@ import pytest
 from repo_paths import REPO
 
 from benchmark.common.errors import ConfigError, DataIntegrityError
-from benchmark.data.collect import collect, plan_jobs, select_trajectories
+from benchmark.data.collect import collect, finished_tasks, plan_jobs, select_trajectories
 from benchmark.data.config import CollectConfig, SACConfig
 from benchmark.data.store import MANIFEST_NAME, load_task_dataset, read_store_manifest
-from benchmark.tasks.families import get_family
+from benchmark.tasks.families import FAMILIES, Interval, get_family
 from benchmark.tasks.manifest import make_task
 
 TINY = CollectConfig(sac_steps=300, warmup_steps=100, n_trajectories=1, batch_tasks=2, workers=1,
@@ -195,6 +196,24 @@ def test_the_shared_collector_keeps_each_tasks_experience_apart(reference_store,
     second = tmp_path_factory.mktemp("shared-again")
     collect(tasks, SHARED, seed=5, store=second, log=lambda _: None)
     assert store_bytes(second) == store_bytes(tmp_path)
+    # One agent learned from all three tasks, so none is reusable once a batch-mate changes.
+    assert finished_tasks(second, SHARED, tasks, seed=5) == {t.task_id for t in tasks}
+    moved = make_task("hopper-params", "train", 2, {**tasks[2].factors, "mass": 1.7})
+    assert finished_tasks(second, SHARED, [*tasks[:2], moved], seed=5) == set()
+
+
+def test_a_shared_batch_is_identified_by_its_tasks_and_their_normalised_input(monkeypatch):
+    tasks = hopper_tasks(2)
+    identity = plan_jobs(tasks, SHARED, 5, "unused")[0].batch_identity
+    assert plan_jobs(tasks, TINY, 5, "unused")[0].batch_identity is None  # per-task agents: no batch-mates
+    assert plan_jobs(tasks, SHARED, 5, "unused")[0].batch_identity == identity
+    assert plan_jobs(tasks[:1], SHARED, 5, "unused")[0].batch_identity != identity
+    # A wider training range moves every task's normalised input while its factor values stay the same.
+    spec = get_family("hopper-params")
+    wider = dataclasses.replace(spec.factor("mass"), train=Interval(0.1, 10.0))
+    monkeypatch.setitem(FAMILIES, "hopper-params", dataclasses.replace(
+        spec, factors=tuple(wider if f.name == "mass" else f for f in spec.factors)))
+    assert plan_jobs(tasks, SHARED, 5, "unused")[0].batch_identity != identity
 
 
 def test_an_unknown_collector_is_refused():

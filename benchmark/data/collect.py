@@ -9,7 +9,9 @@ family's tasks (`benchmark.data.sac_training.train_shared_sac`); the trajectorie
 from that task's own experience, and the store's format is the same.
 
 Resumable: each finished batch is written (files first, then the manifest, each atomically), and a new run
-skips every task whose file the manifest vouches for under the same collector config. A killed run loses at
+skips every task whose file the manifest vouches for under the same collector config and, for the shared
+collector, the same batch (`batch_identity`: one agent learns from every task of the batch, so a task's data
+depends on its batch-mates and on the ranges that normalise the agent's task input). A killed run loses at
 most the batches in flight. Batches are formed from the task order and ``batch_tasks`` alone, so a resumed
 run trains exactly the batches an uninterrupted run would have, and writes the same bytes.
 """
@@ -17,6 +19,7 @@ run trains exactly the batches an uninterrupted run would have, and writes the s
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
 from collections.abc import Callable, Mapping, Sequence
@@ -89,6 +92,17 @@ class CollectionJob:
     seed: int
     store: str
 
+    @property
+    def batch_identity(self) -> str | None:
+        """What a shared agent's data depends on beyond the collector config: every task of the batch with its
+        factor values and its normalised task input (which moves when a factor's training range does). None
+        for the per-task collector, whose agents learn from one task each."""
+        if self.config.collector != "shared":
+            return None
+        record = [[t.task_id, dict(t.factors), [f.normalised(t.factors[f.name]) for f in t.spec.factors]]
+                  for t in self.tasks]
+        return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
+
 
 def run_job(job: CollectionJob, position: int = 0) -> dict[str, dict[str, Any]]:
     """Train the batch, keep each task's trajectories, write each task's file; return manifest entries."""
@@ -113,10 +127,13 @@ def run_job(job: CollectionJob, position: int = 0) -> dict[str, dict[str, Any]]:
             experiences = train_sac(job.tasks, config.sac, config.sac_steps, config.warmup_steps, seeds,
                                     device=config.device, on_step=report)
     entries = {}
+    batch = job.batch_identity
     for task, experience in zip(job.tasks, experiences, strict=True):
         rng = seeding.rng(job.seed, "collect", task.task_id, "trajectories")
         arrays = select_trajectories(experience, job.config.n_trajectories, rng)
         entries[task.task_id] = write_task_dataset(job.store, TaskDataset(task=task, arrays=arrays))
+        if batch is not None:
+            entries[task.task_id]["batch"] = batch
     return entries
 
 
@@ -138,16 +155,20 @@ def plan_jobs(tasks: Sequence[Task], config: CollectConfig, seed: int, store: st
     return jobs
 
 
-def finished_tasks(store: str | os.PathLike[str], config: CollectConfig, tasks: Sequence[Task]) -> set[str]:
+def finished_tasks(store: str | os.PathLike[str], config: CollectConfig, tasks: Sequence[Task],
+                   seed: int) -> set[str]:
     """Tasks whose file exists, matches its checksum, has the task's factor values, and was made by an
-    identical collector config."""
+    identical collector config in an identical batch (`CollectionJob.batch_identity`)."""
     manifest = read_store_manifest(store)
     if manifest["collector"] != _identity(config):
         return set()
+    batches = {t.task_id: job.batch_identity
+               for job in plan_jobs(tasks, config, seed, str(store)) for t in job.tasks}
     done = set()
     for task in tasks:
         entry = manifest["tasks"].get(task.task_id)
-        if entry is None or entry["factors"] != dict(task.factors):
+        if (entry is None or entry["factors"] != dict(task.factors)
+                or entry.get("batch") != batches[task.task_id]):
             continue
         path = Path(store) / entry["file"]
         if path.exists() and sha256_of(path) == entry["sha256"]:
@@ -165,7 +186,7 @@ def collect(tasks: Sequence[Task], config: CollectConfig, seed: int, store: str 
     store = str(store)
     Path(store).mkdir(parents=True, exist_ok=True)
     manifest = read_store_manifest(store)
-    done = finished_tasks(store, config, tasks)
+    done = finished_tasks(store, config, tasks, seed)
     if manifest["collector"] not in (None, _identity(config)):
         log(f"{store}: the collector config changed; every task is collected again")
     manifest = {"format": manifest["format"], "collector": _identity(config), "versions": library_versions(),

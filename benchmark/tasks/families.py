@@ -8,8 +8,9 @@ Values follow docs/protocol.md: physics factors are multipliers of the default m
 log-uniform as in the reference rand_param_envs, 1.5^u (damping 1.3^u): trained on u in [-2, 2] (x0.44 to
 x2.25) and tested out of distribution on u in [-3, -2) U (2, 3] where the reward names the task
 (halfcheetah-vel, ant-dir); trained on rand_param_envs' whole u in [-3, 3] (x0.30 to x3.4) and tested on
-u in [-4, -3) U (3, 4] on the physics-only families. Their levels, draws and normalisation live in log space. Reward factors are absolute and linear (target velocity in m/s, direction in radians). The earlier
-x0.7-1.3 ranges were too narrow for anything to show that the tasks need task inference (docs/protocol.md).
+u in [-4, -3) U (3, 4] on the physics-only families. Their levels, draws and normalisation live in log space.
+Reward factors are absolute and linear (target velocity in m/s, direction in radians). The earlier x0.7-1.3
+ranges were too narrow for anything to show that the tasks need task inference (docs/protocol.md).
 """
 
 from __future__ import annotations
