@@ -18,7 +18,7 @@ samples of paired transitions (``consistency_on``, ``remap_on``: on posterior me
 collapses); pairs of distinct tasks (meta-batches of distinct tasks, rows paired by a random derangement,
 `distinct_row_partners`); L_recon as y's log-likelihood, summed over its dimensions; the prior p(z) at 0.6;
 lambda_indep 200. At these readings, over 3 seeds of the testbed: Î AUROC 0.85, MIG 0.44 (CATAL-ICR 0.28),
-every z_l dimension used; the AUROC >= 0.9 and MIG >= 0.5 targets are met on seeds 0 and 2 only. On the real
+every z_l dimension used; MIG >= 0.5 is met on seeds 0 and 2, AUROC >= 0.9 on seed 0 only. On the real
 families' training tasks the code now carries the task (with L_recon averaged over y's dimensions it had
 collapsed onto the prior on every family).
 

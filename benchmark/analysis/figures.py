@@ -587,7 +587,7 @@ def _dims_text(dims: Sequence[int], latent_dim: int) -> str:
 def build_figure4(spec: FrameworkSpec) -> Figure:
     """Fig. 4: the framework as the code implements it (``spec``, read off the implementation by
     `benchmark.learning.framework.describe_method`)."""
-    pre = [p for p in spec.phases if p.startswith("generator:") or p == "encoder"]
+    pre = [p for p in spec.phases if p.startswith("generator:") or p == "encoder"]  # `PhaseSpan.pretraining`
     post = [p for p in spec.phases if p not in pre]
     pre_objectives = [o for o in spec.objectives if o.phase in ("generator", "encoder")]
     meta_objectives = [o for o in spec.objectives if o.phase not in ("generator", "encoder")]

@@ -35,7 +35,7 @@ from benchmark.learning.brac import BRAC
 from benchmark.learning.noise import NoiseSource, drawing_from
 from benchmark.learning.optim import Adam
 from benchmark.learning.task_encoder import TaskEncoder
-from benchmark.learning.training import Inputs, LossFunction, MetaTrainer
+from benchmark.learning.training import Inputs, LossFunction, MetaTrainer, PhaseSpan
 
 _SEED_FIELDS = ("seed_index",)
 """Identity fields in which the runs of one stacked group may differ."""
@@ -125,7 +125,7 @@ class StackedSeedsTrainer(MetaTrainer):
     def _trained(self, parameters: Iterable[Tensor]) -> list[Tensor]:
         return [self.stacked_parameters[self._name_of[id(p)]] for p in parameters]
 
-    def _set_trainable(self, phase: str) -> None:
+    def _set_trainable(self, span: PhaseSpan) -> None:
         """Nothing to switch: `_minimise` passes every parameter that the step's optimisers do not train as
         detached, which is what switching gradients off does for a separate run."""
 

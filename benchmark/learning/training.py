@@ -60,6 +60,11 @@ class PhaseSpan:
     start: int
     stop: int
 
+    @property
+    def pretraining(self) -> bool:
+        """A generator objective's phase or the encoder's: the encoder trains, the critic does not exist yet."""
+        return self.name.startswith("generator:") or self.name == "encoder"
+
 
 def phase_schedule(encoder: TaskEncoder, config: MetaTrainConfig) -> list[PhaseSpan]:
     """The run's phases as consecutive iteration ranges."""
@@ -153,10 +158,10 @@ class MetaTrainer:
     def phase_at(self, iteration: int) -> PhaseSpan:
         return next(span for span in self.schedule if span.start <= iteration < span.stop)
 
-    def _set_trainable(self, phase: str) -> None:
+    def _set_trainable(self, span: PhaseSpan) -> None:
         """During pretraining the encoder trains; from then on only what the critic reaches (its optimiser's
         encoder group) keeps gradients, so a frozen encoder costs no backward pass."""
-        pretraining = phase.startswith("generator:") or phase == "encoder"
+        pretraining = span.pretraining
         if pretraining == self._pretraining_mode:
             return
         self._pretraining_mode = pretraining
@@ -394,9 +399,9 @@ class MetaTrainer:
         meta-batches, optimisers and noise, write nothing to the run directory, and return the encoder in eval
         mode: how `benchmark.pipeline.identifiability` scores a method's code as its runs pretrain it."""
         for span in self.schedule:
-            if not (span.name.startswith("generator:") or span.name == "encoder"):
+            if not span.pretraining:
                 break
-            self._set_trainable(span.name)
+            self._set_trainable(span)
             for _ in range(span.start, span.stop):
                 self._pretrain_step(span.name)
         self.encoder.eval()
@@ -407,7 +412,7 @@ class MetaTrainer:
         meta = self.schedule[-1]
         while self.iteration < self.total_iterations:
             span = self.phase_at(self.iteration)
-            self._set_trainable(span.name)
+            self._set_trainable(span)
             if span.name == "behaviour":
                 losses = self._behaviour_step()
             elif span.name == "meta":

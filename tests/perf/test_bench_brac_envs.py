@@ -86,7 +86,7 @@ def test_brac_update_with_context(benchmark, matmul_peak: float, profile_name: s
     torch.set_num_threads(1)
     trainer = catal_trainer(profile_name, synthetic_data(16, 2 * EPISODE), seed=0)
     config, encoder = trainer.config, trainer.encoder
-    trainer._set_trainable("meta")
+    trainer._set_trainable(trainer.schedule[-1])
     benchmark.group = "brac-update"
     benchmark.pedantic(trainer._meta_step, rounds=30 if profile_name == "paper" else 200, warmup_rounds=3)
     seconds = benchmark.stats.stats.median
@@ -107,7 +107,7 @@ def test_stacked_seeds_update(benchmark, matmul_peak: float, profile_name: str, 
     data = synthetic_data(16, 2 * EPISODE)
     members = [catal_trainer(profile_name, data, seed) for seed in range(max(seeds, 1))]
     trainer = members[0] if seeds == 0 else StackedSeedsTrainer(members)
-    trainer._set_trainable("meta")
+    trainer._set_trainable(trainer.schedule[-1])
     config = trainer.config
     benchmark.group = f"stacked-seeds-{profile_name}"
     benchmark.pedantic(trainer._meta_step, rounds=15 if profile_name == "paper" else 60, warmup_rounds=2)
