@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 import torch
+from repo_paths import REPO
 
 from benchmark.pipeline.identifiability import (
     TABLE_COLUMNS,
@@ -177,3 +180,16 @@ def test_the_synthetic_testbed_keeps_its_own_size_unless_the_profile_sets_one() 
     params = load_params("params.yaml")
     assert {name: p.identifiability_steps for name, p in params.profiles.items()} == {
         "smoke": 20, "mini": 2000, "paper": 2000}
+
+
+def test_the_sweep_tool_maps_every_latent_dimension_to_the_factors():
+    """`tools/testbed_sweep.py` (docs/protocol.md, "Where the shortfall comes from"), at 20 steps."""
+    out = subprocess.run([sys.executable, str(REPO / "tools" / "testbed_sweep.py"), "--seeds", "3", "--steps", "20",
+                          "--variant", '{"lambda_cons": 5}', "--factor-map"],
+                         capture_output=True, text=True, check=True, cwd=REPO).stdout
+    lines = out.splitlines()
+    assert lines[0].startswith('{"lambda_cons": 5} seed 3: auroc ')
+    assert len([line for line in lines if line.strip().split(" ")[0].isdigit()]) == 8  # one row per latent dim
+    per_factor = next(line for line in lines if "AUROC per factor" in line).split(":")[1].split()
+    assert len(per_factor) == 4 and all(0.0 <= float(a) <= 1.0 for a in per_factor)
+    assert lines[-1].startswith('mean {"lambda_cons": 5}: auroc ')

@@ -348,18 +348,9 @@ def indicator_scores(encoder: InterventionIndicating, context: TransitionBatch, 
     ``context`` has one row per task (row t = task t), ``factors [n_tasks, F]`` their true factors (only the
     varying ones), ``task_codes [M, L]`` codes of held-out contexts of task ``code_tasks[m]``, from which each
     factor is assigned a gated dimension. NaN where fewer than two tasks or one class of labels."""
-    n_tasks = factors.shape[0]
-    if n_tasks < 2 or factors.shape[1] == 0:
+    if factors.shape[0] < 2 or factors.shape[1] == 0:
         return math.nan, math.nan, math.nan
-    dims = encoder.indicated_dims
-    assignment = factor_assignment(task_codes[:, dims], factors[code_tasks])
-    first, second = torch.triu_indices(n_tasks, n_tasks, offset=1)
-    with torch.no_grad():
-        indicator = torch.cat([encoder.pair_indicator(context, partners.to(context.obs.device))
-                               for partners in _partner_sweeps(n_tasks)]).cpu()  # [sweeps * n_tasks, |dims|]
-    sweep_rows = _sweep_index(n_tasks)
-    values = indicator[sweep_rows[first, second]][:, assignment].numpy()  # [pairs, F]
-    changed = (factors[first.numpy()] != factors[second.numpy()])
+    values, changed, _ = pair_indicators(encoder, context, factors, task_codes, code_tasks)
     labels, scores = changed.reshape(-1), values.reshape(-1)
     auroc = float(roc_auc_score(labels, scores)) if 0 < labels.sum() < labels.size else math.nan
     changed_mean = float(scores[labels].mean()) if labels.any() else math.nan
@@ -367,11 +358,39 @@ def indicator_scores(encoder: InterventionIndicating, context: TransitionBatch, 
     return auroc, changed_mean, unchanged_mean
 
 
-def _indicator_scores(encoder: InterventionIndicating, testbed: SyntheticTestbed, task_codes: np.ndarray) -> tuple[float, float, float]:
-    """`indicator_scores` on the testbed: every task's held-out transitions, codes in task-major order."""
+def pair_indicators(encoder: InterventionIndicating, context: TransitionBatch, factors: np.ndarray,
+                    task_codes: np.ndarray, code_tasks: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Over every pair of distinct tasks (arguments as `indicator_scores`): Î on each factor's assigned gated
+    dimension ``[pairs, F]``, whether the factor changed within the pair ``[pairs, F]``, and the assignment
+    (for each factor, its position among the gated dimensions)."""
+    n_tasks = factors.shape[0]
+    assignment = factor_assignment(task_codes[:, encoder.indicated_dims], factors[code_tasks])
+    first, second = torch.triu_indices(n_tasks, n_tasks, offset=1)
+    with torch.no_grad():
+        indicator = torch.cat([encoder.pair_indicator(context, partners.to(context.obs.device))
+                               for partners in _partner_sweeps(n_tasks)]).cpu()  # [sweeps * n_tasks, |dims|]
+    values = indicator[_sweep_index(n_tasks)[first, second]][:, assignment].numpy()
+    changed = factors[first.numpy()] != factors[second.numpy()]
+    return values, changed, assignment
+
+
+def _on_testbed(testbed: SyntheticTestbed, task_codes: np.ndarray) -> tuple[TransitionBatch, np.ndarray, np.ndarray, np.ndarray]:
+    """The arguments of `indicator_scores` / `pair_indicators` after the encoder on the testbed: every task's
+    held-out transitions as its context, the factors, the codes (task-major) and each code's task."""
     context = testbed.held_out_contexts(testbed.held_out.n_transitions, 1)
     code_tasks = np.repeat(np.arange(testbed.n_tasks), len(task_codes) // testbed.n_tasks)
-    return indicator_scores(encoder, context, testbed.factors.numpy(), task_codes, code_tasks)
+    return context, testbed.factors.numpy(), task_codes, code_tasks
+
+
+def testbed_pair_indicators(encoder: InterventionIndicating, testbed: SyntheticTestbed,
+                            task_codes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`pair_indicators` on the testbed's held-out data (`_on_testbed`)."""
+    return pair_indicators(encoder, *_on_testbed(testbed, task_codes))
+
+
+def _indicator_scores(encoder: InterventionIndicating, testbed: SyntheticTestbed, task_codes: np.ndarray) -> tuple[float, float, float]:
+    """`indicator_scores` on the testbed's held-out data (`_on_testbed`)."""
+    return indicator_scores(encoder, *_on_testbed(testbed, task_codes))
 
 
 def _partner_sweeps(n_tasks: int) -> list[Tensor]:
