@@ -22,10 +22,12 @@ import torch
 from sklearn.metrics import roc_auc_score
 
 from benchmark.analysis.disentanglement import squared_correlations
+from benchmark.learning.task_encoder import TaskEncoder
 from benchmark.pipeline import identifiability as testbed_scores
 
 
-def factor_map(encoder: object, testbed: testbed_scores.SyntheticTestbed, scores: object) -> str:
+def factor_map(encoder: TaskEncoder, testbed: testbed_scores.SyntheticTestbed,
+               scores: testbed_scores.IdentifiabilityScores) -> str:
     """The per-dimension, per-factor table of one trained encoder (module docstring)."""
     codes, tasks = testbed_scores.held_out_codes(encoder, testbed)
     r2 = squared_correlations(codes, testbed.factors.numpy()[tasks])  # [latent dims, factors]
@@ -56,7 +58,18 @@ def main() -> None:
     training = testbed_scores.TestbedTraining(steps=args.steps, log_every=0)
     testbed = testbed_scores.SyntheticTestbed()
     base = testbed_scores.config_for_testbed(args.method, training)
-    for variant in args.variant or ["{}"]:
+    fields = sorted(f.name for f in dataclasses.fields(base))
+    variants = args.variant or ["{}"]
+    for variant in variants:  # refuse a bad variant before any training starts
+        try:
+            overrides = json.loads(variant)
+        except json.JSONDecodeError as exc:
+            parser.error(f"--variant {variant!r}: not JSON ({exc})")
+        unknown = sorted(set(overrides) - set(fields)) if isinstance(overrides, dict) else ["(not an object)"]
+        if unknown:
+            parser.error(f"--variant {variant!r}: unknown field(s) {', '.join(unknown)} of {args.method}'s "
+                         f"config; allowed: {', '.join(fields)}")
+    for variant in variants:
         config = dataclasses.replace(base, **json.loads(variant))
         rows = []
         for seed in seeds:
