@@ -22,6 +22,8 @@ import torch
 from sklearn.metrics import roc_auc_score
 
 from benchmark.analysis.disentanglement import squared_correlations
+from benchmark.common.errors import ConfigError
+from benchmark.learning import registry
 from benchmark.learning.task_encoder import TaskEncoder
 from benchmark.pipeline import identifiability as testbed_scores
 
@@ -48,7 +50,7 @@ def main() -> None:
     parser.add_argument("--method", default="catal")
     parser.add_argument("--seeds", default="10,11,12", help="comma-separated (default: seeds the pipeline does "
                                                                "not publish)")
-    parser.add_argument("--variant", action="append", default=None, metavar="JSON",
+    parser.add_argument("--variant", action="append", type=json.loads, default=None, metavar="JSON",
                         help="config overrides of one variant; repeatable (default: {})")
     parser.add_argument("--steps", type=int, default=testbed_scores.TestbedTraining.steps)
     parser.add_argument("--factor-map", action="store_true", help="print where each factor went")
@@ -58,19 +60,15 @@ def main() -> None:
     training = testbed_scores.TestbedTraining(steps=args.steps, log_every=0)
     testbed = testbed_scores.SyntheticTestbed()
     base = testbed_scores.config_for_testbed(args.method, training)
-    fields = sorted(f.name for f in dataclasses.fields(base))
-    variants = args.variant or ["{}"]
-    for variant in variants:  # refuse a bad variant before any training starts
-        try:
-            overrides = json.loads(variant)
-        except json.JSONDecodeError as exc:
-            parser.error(f"--variant {variant!r}: not JSON ({exc})")
-        unknown = sorted(set(overrides) - set(fields)) if isinstance(overrides, dict) else ["(not an object)"]
-        if unknown:
-            parser.error(f"--variant {variant!r}: unknown field(s) {', '.join(unknown)} of {args.method}'s "
-                         f"config; allowed: {', '.join(fields)}")
-    for variant in variants:
-        config = dataclasses.replace(base, **json.loads(variant))
+    configs = []
+    for overrides in args.variant or [{}]:  # every variant checked before any training starts
+        try:  # the suite's own config check: types, ranges, and the allowed fields named
+            parsed = registry.parse_method_config(args.method, overrides, where="--variant")
+        except ConfigError as exc:
+            parser.error(str(exc))
+        checked = {k: getattr(parsed, k) for k in overrides}
+        configs.append((json.dumps(overrides), dataclasses.replace(base, **checked)))
+    for variant, config in configs:
         rows = []
         for seed in seeds:
             started = time.time()
