@@ -2,9 +2,9 @@
 # `make replicate PROFILE=mini` switches it. Every size of every stage lives here.
 profile: smoke
 
-# The task families the pipeline runs (in every profile). cheetah-run-params (dm_control) is an extra beyond
+# The task families the pipeline runs (in every profile). dmc-cheetah-vel (dm_control) is an extra beyond
 # the paper's four; it appears as an extra column of the tables.
-families: [halfcheetah-vel, ant-dir, hopper-params, walker-params, cheetah-run-params]
+families: [halfcheetah-vel, ant-dir, hopper-params, walker-params, dmc-cheetah-vel]
 # The methods of the grid (registry names, benchmark/learning/registry.py): Table 1's five and Table 2's ablations,
 # then the two reference policies (bounds, not claims: docs/protocol.md "Reference policies"): task-blind (a constant
 # task code) and oracle (the true factors, normalised to the training ranges).

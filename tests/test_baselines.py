@@ -198,7 +198,7 @@ def test_reference_settings_per_family(name: str, family: str, expected: dict) -
     config = parse_method_config(name, None, family=family)
     assert {key: getattr(config, key) for key in expected} == expected
     assert parse_method_config(name, {"latent_dim": 7}, family=family).latent_dim == 7, "params win"
-    assert parse_method_config(name, None, family="cheetah-run-params") == parse_method_config(name, None)
+    assert parse_method_config(name, None, family="dmc-cheetah-vel") == parse_method_config(name, None)
 
 
 def test_csro_and_catal_draw_distinct_tasks_focal_repeats() -> None:

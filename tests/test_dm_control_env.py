@@ -18,7 +18,7 @@ from benchmark.tasks.envs import make_env
 from benchmark.tasks.families import HORIZON, get_family
 from benchmark.tasks.manifest import make_task
 
-FAMILY = "cheetah-run-params"
+FAMILY = "dmc-cheetah-vel"
 
 
 def env_with(**factors: float):
@@ -56,24 +56,28 @@ def test_action_spec_timestep_and_horizon():
     assert HORIZON * base.dt == pytest.approx(10.0)  # 200 env steps = the suite's 10 s cheetah-run episode
 
 
-def test_reward_is_dm_controls_and_x_velocity_is_its_speed():
-    env = env_with(mass=0.8, friction=1.2)
+def test_x_velocity_is_the_speed_dm_controls_reward_reads():
+    env = env_with(mass=0.8, friction=1.2, velocity=2.0)
     env.reset(seed=1)
     env.action_space.seed(1)
     rewards, speeds = [], []
     for _ in range(40):
-        _, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        action = env.action_space.sample()
+        _, reward, terminated, truncated, info = env.step(action)
         assert not terminated and not truncated
         assert info["x_velocity"] == env.unwrapped.physics.speed()
-        assert reward == info["env_reward"]
-        rewards.append(reward)
+        rewards.append(info["env_reward"])
         speeds.append(info["x_velocity"])
-    # cheetah-run: tolerance(speed, bounds=(10, inf), margin=10, linear) = clip(speed / 10, 0, 1).
+        # The family's reward: halfcheetah-vel's target velocity on that speed.
+        expected = -abs(info["x_velocity"] - 2.0) - 0.05 * float(np.sum(action.astype(np.float64) ** 2))
+        assert reward == pytest.approx(expected, rel=1e-12, abs=1e-12)
+    # dm_control's own cheetah-run reward, kept in info: tolerance(speed, bounds=(10, inf), margin=10, linear)
+    # = clip(speed / 10, 0, 1), so ``x_velocity`` is the very speed the suite rewards.
     np.testing.assert_allclose(rewards, np.clip(np.array(speeds) / 10.0, 0.0, 1.0), rtol=1e-12, atol=1e-12)
 
 
 def test_reset_seed_reseeds_the_task_in_place():
-    env = env_with(damping=0.9)
+    env = env_with(mass=0.9)
     random_state = env.unwrapped.task_random
     actions = np.random.default_rng(0).uniform(-1, 1, size=(30, 6))
 

@@ -167,7 +167,7 @@ def test_same_seed_and_actions_give_bit_identical_episodes(family):
 
 
 OBS_DIMS = {"halfcheetah-vel": 17, "ant-dir": 27, "hopper-params": 11, "walker-params": 17,
-            "cheetah-run-params": 17}  # dm_control cheetah: position 8 (qpos without x) + velocity 9
+            "dmc-cheetah-vel": 17}  # dm_control cheetah: position 8 (qpos without x) + velocity 9
 
 
 @pytest.mark.parametrize("family", FAMILY_NAMES)
@@ -188,7 +188,7 @@ def test_spaces_and_task_exposed(family):
     assert env.render_mode is None  # rendering is off by default
 
 
-@pytest.mark.parametrize("family", ["halfcheetah-vel", "cheetah-run-params"])
+@pytest.mark.parametrize("family", ["halfcheetah-vel", "dmc-cheetah-vel"])
 def test_episodes_are_cut_at_the_horizon(family):
     env = make_env(task_with(family))  # neither cheetah ever terminates, so truncation is the horizon
     env.reset(seed=0)

@@ -57,6 +57,8 @@ def test_design_ranges():
     assert (cheetah.factor("velocity").train.low, cheetah.factor("velocity").train.high) == (0.5, 2.5)
     ant = get_family("ant-dir")
     assert ant.factor("direction").train.high == pytest.approx(1.5 * math.pi)
+    # dm_control's cheetah takes halfcheetah-vel's task and factors, ranges included.
+    assert get_family("dmc-cheetah-vel").factors == cheetah.factors
     for name in ("hopper-params", "walker-params"):
         assert get_family(name).factor_names == ("mass", "damping", "friction", "inertia")
     mass = cheetah.factor("mass")
@@ -65,7 +67,7 @@ def test_design_ranges():
     assert mass.ood[0].low == pytest.approx(1.5 ** -3) and mass.ood[1].high == pytest.approx(1.5 ** 3)
     assert 0.44 in mass.ood[0] and 0.45 not in mass.ood[0] and 2.3 in mass.ood[1] and 2.2 not in mass.ood[1]
     # The physics-only families train on rand_param_envs' whole 1.5^[-3, 3] and are tested beyond it.
-    for name in ("hopper-params", "walker-params", "cheetah-run-params"):
+    for name in ("hopper-params", "walker-params"):
         wide_mass = get_family(name).factor("mass")
         assert (wide_mass.train.low, wide_mass.train.high) == pytest.approx((1.5 ** -3, 1.5 ** 3))
         assert wide_mass.ood[0].low == pytest.approx(1.5 ** -4) and wide_mass.ood[1].high == pytest.approx(1.5 ** 4)

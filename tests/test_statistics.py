@@ -339,7 +339,7 @@ def _paper_grid(rng: np.random.Generator, n_seeds: int = 3, shift: float = 0.0) 
     """The paper's grid and more: all nine methods, a plug-in, the four families and dm_control, the three
     settings and Fig. 3's probe sets; every method identical (plus ``shift`` for CATAL) up to a seed effect
     shared by all methods (what pairing by seed removes) and independent run noise."""
-    families = ("halfcheetah-vel", "ant-dir", "hopper-params", "walker-params", "cheetah-run-params")
+    families = ("halfcheetah-vel", "ant-dir", "hopper-params", "walker-params", "dmc-cheetah-vel")
     settings = ("recombination", "id", "ood", *C.FIG3_SETS)
     methods = (*C.BASELINES, "catal", *C.ABLATIONS, "plug-in")
     rows = []
@@ -373,7 +373,7 @@ def test_claims_csv_holds_exactly_the_papers_claims() -> None:
     assert keys == sorted(C.paper_claim_keys(sorted(set(scores["family"]))))
     assert len(keys) == 4 * (8 + 8 + 4) + 3
     beyond = claims[claims["source"] == C.BEYOND]
-    assert set(beyond["family"]) >= {"cheetah-run-params"} and "plug-in" in set(beyond["method"])
+    assert set(beyond["family"]) >= {"dmc-cheetah-vel"} and "plug-in" in set(beyond["method"])
     assert set(claims["verdict"]) <= set(V.VERDICTS)
 
 

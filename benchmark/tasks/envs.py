@@ -26,7 +26,7 @@ RewardFunction = Callable[[Mapping[str, float], np.ndarray, Mapping[str, Any], f
 
 def target_velocity_reward(factors: Mapping[str, float], action: np.ndarray, info: Mapping[str, Any],
                            env_reward: float) -> float:
-    """HalfCheetah-Vel: ``-|v_x - v_goal| - 0.05 * ||a||^2``."""
+    """HalfCheetah-Vel (and dm_control's cheetah at the same task): ``-|v_x - v_goal| - 0.05 * ||a||^2``."""
     return -abs(float(info["x_velocity"]) - factors["velocity"]) - 0.05 * float(np.dot(action, action))
 
 
@@ -47,7 +47,7 @@ def environment_reward(factors: Mapping[str, float], action: np.ndarray, info: M
                        env_reward: float) -> float:
     """The environment's reward unchanged.
 
-    Hopper / Walker v5: ``v_x + 1 (alive) - 1e-3 ||a||^2``; dm_control cheetah-run: ``min(max(v_x, 0) / 10, 1)``.
+    Hopper / Walker v5: ``v_x + 1 (alive) - 1e-3 ||a||^2`` (the families switch the alive bonus off).
     """
     return float(env_reward)
 

@@ -7,7 +7,7 @@ figures) reads it, so adding a family is one entry here plus, for a new kind of 
 Values follow docs/protocol.md: physics factors are multipliers of the default model values (the paper's "m * 1.2"),
 log-uniform as in the reference rand_param_envs, 1.5^u (damping 1.3^u): trained on u in [-2, 2] (x0.44 to
 x2.25) and tested out of distribution on u in [-3, -2) U (2, 3] where the reward names the task
-(halfcheetah-vel, ant-dir); trained on rand_param_envs' whole u in [-3, 3] (x0.30 to x3.4) and tested on
+(halfcheetah-vel, ant-dir, dmc-cheetah-vel); trained on rand_param_envs' whole u in [-3, 3] (x0.30 to x3.4) and tested on
 u in [-4, -3) U (3, 4] on the physics-only families. Their levels, draws and normalisation live in log space.
 Reward factors are absolute and linear (target velocity in m/s, direction in radians). The earlier x0.7-1.3
 ranges were too narrow for anything to show that the tasks need task inference (docs/protocol.md).
@@ -207,9 +207,9 @@ def _physics_factors(train_exponent: float, ood_exponent: float) -> dict[str, Fa
 
 
 PHYSICS = _physics_factors(TRAIN_EXPONENT, OOD_EXPONENT)
-"""The physics factors of the families whose reward names the task (halfcheetah-vel, ant-dir)."""
+"""The physics factors of the families whose reward names the task (halfcheetah-vel, ant-dir, dmc-cheetah-vel)."""
 WIDE_PHYSICS = _physics_factors(WIDE_TRAIN_EXPONENT, WIDE_OOD_EXPONENT)
-"""The physics factors of the physics-only families (hopper, walker, dm_control cheetah)."""
+"""The physics factors of the physics-only families (hopper, walker)."""
 
 TARGET_VELOCITY = FactorSpec(
     name="velocity",
@@ -274,19 +274,20 @@ FAMILIES: dict[str, FamilySpec] = {
             description="walk forward as fast as possible under varied physics",
         ),
         FamilySpec(
-            name="cheetah-run-params",
+            name="dmc-cheetah-vel",
             short_name="dmc-cheetah",
             env_id="cheetah:run",
-            # dm_control's cheetah-run: reward min(v / 10 m/s, 1) for the torso's forward (centre-of-mass) velocity,
-            # no termination. Its physics timestep and default control timestep are 0.01 s (1000 steps = the
-            # suite's 10 s episode). We hold each action for 5 physics steps (dm_control's own n_sub_steps, the
-            # counterpart of HalfCheetah-v5's frame_skip 5): one env step is 0.05 s, so HORIZON = 200 env steps
-            # is 10 s of simulated time, the suite's episode and HalfCheetah-v5's 200 steps alike. The reward is
-            # dm_control's for the control step (read after its 5 physics steps), not a sum over them.
+            # dm_control's cheetah at halfcheetah-vel's task: the target-velocity reward on the torso's forward
+            # (centre-of-mass) speed, no termination. Its physics timestep and default control timestep are 0.01 s.
+            # We hold each action for 5 physics steps (dm_control's own n_sub_steps, the counterpart of
+            # HalfCheetah-v5's frame_skip 5): one env step is 0.05 s, so HORIZON = 200 env steps is 10 s of
+            # simulated time, the suite's episode and HalfCheetah-v5's 200 steps alike. Under the suite's own
+            # run reward (min(v / 10, 1)) the oracle did not beat task-blind at any range tried: running as fast
+            # as possible is every task's best behaviour (docs/protocol.md, "Reference policies").
             env_kwargs={"n_sub_steps": 5},
-            reward="environment",
-            factors=tuple(WIDE_PHYSICS[n] for n in ("mass", "damping", "friction")),
-            description="DeepMind Control Suite cheetah-run under varied physics (beyond the paper)",
+            reward="target_velocity",
+            factors=(TARGET_VELOCITY, PHYSICS["mass"], PHYSICS["friction"]),
+            description="DeepMind Control Suite cheetah at a target forward velocity (beyond the paper)",
             backend="dm_control",
         ),
     )

@@ -27,7 +27,7 @@ CUSTOM_SET = "custom"
 
 
 NAMES = {"halfcheetah-vel": "HalfCheetahVel", "ant-dir": "AntDir", "hopper-params": "HopperParams",
-         "walker-params": "Walker2dParams", "cheetah-run-params": "CheetahRunParams"}
+         "walker-params": "Walker2dParams", "dmc-cheetah-vel": "DmcCheetahVel"}
 """The id's name per family, spelled after the environment it is built on; a family missing here gets its
 name in camel case."""
 
