@@ -215,6 +215,7 @@ stages:
       - benchmark/learning/task_encoder.py
       - benchmark/learning/training.py
       - benchmark/pipeline/identifiability.py
+      - benchmark/testbed
       - benchmark/pipeline/runs.py
       - catal
       - results/${profile}/tasks

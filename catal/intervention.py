@@ -26,7 +26,7 @@ Why not the other option (b, c >= 0 with a fixed offset a): with a fixed a, b ->
 still drives Î -> 1 for every delta != 0, and per-transition deltas are never exactly 0, so the collapse remains.
 
 Readings of Eq. 5-6 (docs/protocol.md, "CATAL's readings"), chosen by measurement on the synthetic testbed
-(`benchmark.pipeline.identifiability`), configured in `catal.method.CATALConfig`:
+(`benchmark.testbed`), configured in `catal.method.CATALConfig`:
 
 - delta is taken between the two *tasks'* latent means (the mean of mu(x, y) over each row's transitions),
   the paper's "dimension-wise difference between two tasks", not between two single transitions, whose

@@ -12,7 +12,7 @@ not in the paper), plus lambda_kl KL(q(z|x,y) || N(0, I)), the prior p(z) the th
 sees (z_l, z_g) only ("representation filtering"), except in CATAL-ICR, where nothing makes z_s shared.
 
 Readings where the paper is not explicit (docs/protocol.md, "CATAL's readings", with every measurement; on the
-synthetic testbed `benchmark.pipeline.identifiability`): Î from the difference of task-level latent means,
+synthetic testbed `benchmark.testbed`): Î from the difference of task-level latent means,
 normalised by the within-task latent scale, with gradient (`catal.intervention`); Eq. 7 and 8 on latent
 samples of paired transitions (``consistency_on``, ``remap_on``: on posterior means or task-level codes z_l
 collapses); pairs of distinct tasks (meta-batches of distinct tasks, rows paired by a random derangement,
@@ -83,7 +83,7 @@ class CATALConfig:
     it keeps all four z_l dimensions (between / within 1.4-1.7)."""
     lambda_cons: float = 10.0
     """Weight of L_cons. Values NOT FOUND. 10, measured on the synthetic identifiability testbed
-    (`benchmark.pipeline.identifiability`, docs/protocol.md): at 1 the consistency term is too weak against
+    (`benchmark.testbed`, docs/protocol.md): at 1 the consistency term is too weak against
     reconstruction to keep unchanged factors out of a dimension (DCI-D 0.72, MIG 0.21 at 1000 steps against
     0.73 / 0.34 at 10)."""
     lambda_recon: float = 1.0

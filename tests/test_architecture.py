@@ -18,6 +18,8 @@ ALLOWED = {
     "benchmark.learning": {"benchmark.common", "benchmark.tasks", "benchmark.data", "benchmark.learning"},
     # The analysis reads files: the store's manifest reader is its one use of the data layer.
     "benchmark.analysis": {"benchmark.common", "benchmark.tasks", "benchmark.data", "benchmark.analysis"},
+    # The synthetic testbed trains encoders (learning) and scores their codes (analysis); it reads no files.
+    "benchmark.testbed": {"benchmark.common", "benchmark.learning", "benchmark.analysis", "benchmark.testbed"},
     "benchmark.pipeline": {"benchmark"},
     "catal": {"benchmark.common", "benchmark.learning", "catal"},
     "baselines": {"benchmark.common", "benchmark.learning", "baselines"},
@@ -129,3 +131,28 @@ def test_light_commands_load_no_torch():
             "print(','.join(loaded))\n")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True)
     assert result.stdout.strip() == "", f"torch modules loaded: {result.stdout.strip()[:200]}"
+
+
+@pytest.mark.parametrize("module", sorted(m for m in MODULES if _package(m) == "benchmark.testbed"))
+def test_the_testbed_reads_and_writes_no_files(module):
+    """The testbed computes; its commands (`benchmark.pipeline.commands.testbed`) own the files."""
+    tree = ast.parse(MODULES[module].read_text(encoding="utf-8"))
+    for imported, line in _imports(MODULES[module]):
+        assert not imported.startswith(("benchmark.common.io", "benchmark.common.run_files",
+                                        "benchmark.tasks.manifest")), f"{module}:{line} imports {imported}"
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call):
+            name = node.func.attr if isinstance(node.func, ast.Attribute) else getattr(node.func, "id", "")
+            assert name not in {"open", "read_csv", "to_csv", "read_text", "write_text", "save", "load"}, \
+                f"{module}:{node.lineno} calls {name}"
+
+
+def test_the_command_line_module_only_dispatches():
+    """Every command lives in its group's module under `benchmark.pipeline.commands`, not in cli.py."""
+    tree = ast.parse(MODULES["benchmark.pipeline.cli"].read_text(encoding="utf-8"))
+    functions = sorted(node.name for node in tree.body if isinstance(node, ast.FunctionDef))
+    assert functions == ["build_parser", "main"], functions
+    groups = sorted(m.rsplit(".", 1)[1] for m in MODULES if m.startswith("benchmark.pipeline.commands.")
+                    and m.rsplit(".", 1)[1] != "common")
+    from benchmark.pipeline.commands import GROUPS
+    assert sorted(g.__name__.rsplit(".", 1)[1] for g in GROUPS) == groups, "a command module is not registered"

@@ -1,4 +1,4 @@
-"""MIG, DCI and SAP on synthetic codes (issue 7, "Tests"), and the per-run tables built from codes.npz files."""
+"""MIG, DCI and SAP on synthetic codes, and the per-run tables built from codes.npz files."""
 
 from __future__ import annotations
 

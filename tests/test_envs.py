@@ -118,7 +118,7 @@ def test_ant_direction_reward_formula(theta):
 
 @pytest.mark.parametrize("theta", [0.0, math.pi, 4.5])
 def test_ant_standing_still_scores_about_zero(theta):
-    """Issue 17: with Ant-v5's survive bonus a zero-action policy scored about 200, the paper's best method."""
+    """With Ant-v5's survive bonus a zero-action policy scored about 200, the paper's best method."""
     env = make_env(task_with("ant-dir", direction=theta))
     env.reset(seed=3)
     total, steps, done = 0.0, 0, False

@@ -8,24 +8,16 @@ import subprocess
 import sys
 
 import numpy as np
+import pandas as pd
 import pytest
 import torch
 from repo_paths import REPO
 
-from benchmark.pipeline.identifiability import (
-    TABLE_COLUMNS,
-    SyntheticTestbed,
-    SyntheticTestbedConfig,
-    TestbedTraining,
-    config_for_testbed,
-    evaluate_encoder,
-    factor_assignment,
-    family_rows,
-    identifiability_table,
-    latent_spreads,
-    profile_training,
-    train_encoder,
-)
+from benchmark.pipeline.identifiability import family_rows, profile_training
+from benchmark.testbed.mdp import SyntheticTestbed, SyntheticTestbedConfig
+from benchmark.testbed.scoring import evaluate_encoder, factor_assignment, latent_spreads
+from benchmark.testbed.table import TABLE_COLUMNS, identifiability_table
+from benchmark.testbed.training import TestbedTraining, config_for_testbed, train_encoder
 
 SMALL = TestbedTraining(steps=1000, hidden_sizes=(64, 64), log_every=0)
 """Small enough for about 20 s per training on one core; the curves in docs/protocol.md use 2000 steps."""
@@ -109,8 +101,8 @@ def test_catal_disentangles_more_than_its_base_framework(testbed: SyntheticTestb
 
 
 def test_the_first_reading_collapses_z_l(testbed: SyntheticTestbed) -> None:
-    """delta per pair of transitions, unnormalised and detached (main before issue 16): Î sits at its prior
-    and does not tell changed from unchanged factors, as the issue measured on HalfCheetah."""
+    """delta per pair of transitions, unnormalised and detached (the suite's first reading): Î sits at its
+    prior and does not tell changed from unchanged factors, as was measured on HalfCheetah."""
     config = dataclasses.replace(config_for_testbed("catal", SMALL), indicator_delta="transition",
                                  indicator_scale="none", indicator_gradient=False)
     scores = evaluate_encoder(train_encoder("catal", testbed, seed=0, training=SMALL, config=config), testbed)
@@ -182,14 +174,43 @@ def test_the_synthetic_testbed_keeps_its_own_size_unless_the_profile_sets_one() 
         "smoke": 20, "mini": 2000, "paper": 2000}
 
 
-def test_the_sweep_tool_maps_every_latent_dimension_to_the_factors():
-    """`tools/testbed_sweep.py` (docs/protocol.md, "Where the shortfall comes from"), at 20 steps."""
-    out = subprocess.run([sys.executable, str(REPO / "tools" / "testbed_sweep.py"), "--seeds", "3", "--steps", "20",
-                          "--variant", '{"lambda_cons": 5}', "--factor-map"],
-                         capture_output=True, text=True, check=True, cwd=REPO).stdout
-    lines = out.splitlines()
-    assert lines[0].startswith('{"lambda_cons": 5} seed 3: auroc ')
-    assert len([line for line in lines if line.strip().split(" ")[0].isdigit()]) == 8  # one row per latent dim
-    per_factor = next(line for line in lines if "AUROC per factor" in line).split(":")[1].split()
-    assert len(per_factor) == 4 and all(0.0 <= float(a) <= 1.0 for a in per_factor)
-    assert lines[-1].startswith('mean {"lambda_cons": 5}: auroc ')
+def test_the_sweep_command_scores_each_variant_and_maps_every_latent_dimension_to_the_factors(tmp_path):
+    """``testbed-sweep`` (docs/protocol.md, "CATAL's readings"), at 20 steps on a held-out instance."""
+    out = tmp_path / "sweep.csv"
+    result = subprocess.run([sys.executable, "-m", "benchmark", "testbed-sweep", "--seeds", "3", "--testbed-seeds",
+                             "1", "--steps", "20", "--variant", '{"lambda_cons": 5}', "--variant", "{}",
+                             "--factor-map", "--out", str(out)], capture_output=True, text=True, check=True, cwd=REPO)
+    assert str(out) in result.stdout
+    scores = pd.read_csv(out)
+    assert list(scores["variant"]) == ['{"lambda_cons": 5}', "{}"]
+    assert set(scores["testbed_seed"]) == {1} and set(scores["seed"]) == {3}
+    assert scores[["indicator_auroc", "mig", "dci_d"]].notna().all().all()
+    factor_map = pd.read_csv(tmp_path / "sweep-factor-map.csv")
+    one = factor_map[factor_map["variant"] == "{}"]
+    assert len(one) == 8 * 4  # every latent dimension x every factor
+    assigned = one[one["assigned"]]
+    assert sorted(assigned["factor"]) == ["theta0", "theta1", "theta2", "theta3"]  # one gated dimension each
+    assert assigned["factor_indicator_auroc"].between(0, 1).all()
+    assert one.loc[~one["assigned"], "factor_indicator_auroc"].isna().all()
+
+
+def test_testbed_instances_share_the_design_but_not_the_draws():
+    first, second = SyntheticTestbed(SyntheticTestbedConfig(seed=0)), SyntheticTestbed(SyntheticTestbedConfig(seed=1))
+    assert torch.equal(first.factors, second.factors)
+    assert not torch.equal(first.action_mixing, second.action_mixing)
+    assert not torch.equal(first.train.next_obs, second.train.next_obs)
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["--variant", '{"lambda_cons": -1}'], "lambda_cons"),
+    (["--variant", '{"no_such_field": 1}'], "no_such_field"),
+    (["--variant", "[1]"], "JSON object"),
+    (["--seeds", "1,x"], "seeds"),
+    (["--method", "nope"], "nope"),
+])
+def test_the_sweep_refuses_a_bad_variant_in_one_line_before_training(capsys, argv, message):
+    from benchmark.pipeline.cli import main
+
+    assert main(["testbed-sweep", "--steps", "1", *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1

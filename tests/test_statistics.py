@@ -1,4 +1,4 @@
-"""Statistics on fixed synthetic scores against hand-checked values and scipy (issue 6, "Tests")."""
+"""Statistics on fixed synthetic scores against hand-checked values and scipy."""
 
 from __future__ import annotations
 

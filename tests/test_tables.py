@@ -1,4 +1,4 @@
-"""Tables 1-2 on fixed synthetic scores, against strings written by hand (issue 6, "Tests")."""
+"""Tables 1-2 on fixed synthetic scores, against strings written by hand."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Disentanglement scores of task codes against the true task factors: MIG, DCI and SAP (issue 7).
+"""Disentanglement scores of task codes against the true task factors: MIG, DCI and SAP.
 
 The paper only shows pictures of its codes (Figs. 2 and 6); these numbers say how far each dimension of a
 method's task code z follows one causal factor (velocity, direction, mass, damping, friction, inertia). No

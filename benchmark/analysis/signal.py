@@ -1,7 +1,7 @@
 """Do these sizes carry signal? Per family, the reference returns beside the methods', from the stage files only.
 
-Issue 17: comparing learned returns with a random policy alone let trivial behaviour pass (a still Ant scored
-as much as the paper's best method). So each family is set against five references:
+Comparing learned returns with a random policy alone lets trivial behaviour pass (with Ant-v5's survive bonus a
+still Ant scored as much as the paper's best method; docs/decisions/ has the record). So each family is set against five references:
 
 - ``random`` and ``zero_action``: the mean return of uniform random actions and of the zero action
   (``random_rollouts/`` and ``zero_rollouts/``), on the **training** tasks;

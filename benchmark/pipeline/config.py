@@ -49,7 +49,7 @@ class ProfileConfig:
     workers: int = 0
     """Parallel processes for the seeds of a grid cell; 0 = one per CPU core. Never changes a result."""
     identifiability_steps: int = 2000
-    """Encoder steps on the synthetic identifiability testbed (`benchmark.pipeline.identifiability`): its
+    """Encoder steps on the synthetic identifiability testbed (`benchmark.testbed`): its
     own size, the same in every profile but smoke, so a profile's table is the testbed's (docs/protocol.md,
     "CATAL's readings")."""
 

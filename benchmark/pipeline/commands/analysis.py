@@ -1,0 +1,239 @@
+"""Commands of the analysis layer, each one profile-level stage: ``aggregate``, ``signal``, ``tables``,
+``statistics``, ``disentanglement``, ``figure`` and ``report``. None of them loads torch, except ``figure
+fig4``, which draws the framework from the code."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+from benchmark.common.errors import ConfigError
+from benchmark.common.io import atomic_write_text
+from benchmark.pipeline.commands.common import results_dir, selected_profile, with_profile
+from benchmark.tasks.manifest import TEST_SETS
+
+
+def _episode_scores(name: str):
+    """``scores.csv`` of profile ``name``: every evaluation episode of every run."""
+    import pandas as pd
+
+    path = results_dir(name) / "scores.csv"
+    if not path.exists():
+        raise ConfigError("scores", "not found; run the aggregate stage first", source=str(path))
+    return pd.read_csv(path)
+
+
+def _test_run_scores(name: str):
+    """One score per run and test setting (`benchmark.analysis.tables.run_scores`)."""
+    from benchmark.analysis.tables import run_scores
+
+    episodes = _episode_scores(name)
+    return run_scores(episodes[episodes["setting"].isin(TEST_SETS)], source=str(results_dir(name) / "scores.csv"))
+
+
+def _random_policy_scores(name: str, families: Iterable[str],
+                          task_sets: Sequence[str] = TEST_SETS) -> dict[str, float]:
+    """Per family, the random policy's mean return over its tasks of ``task_sets`` (over the test tasks: the 0
+    of min-max normalisation)."""
+    import pandas as pd
+
+    low = {}
+    for family in families:
+        frame = pd.read_csv(results_dir(name) / "random_rollouts" / f"{family}.csv")
+        sets = frame["task_id"].str.split("/").str[1]
+        low[family] = float(frame.loc[sets.isin(task_sets), "return"].mean())
+    return low
+
+
+def _run_codes(params, name: str, profile):
+    """Every run's evaluation codes (``codes.npz``), keyed by (method, family, seed)."""
+    from benchmark.analysis.disentanglement import load_codes
+    from benchmark.common.run_files import CODES_NAME, run_directory
+
+    runs = results_dir(name) / "runs"
+    return load_codes({(method, family, seed): run_directory(runs, family, method, seed) / CODES_NAME
+                       for method in params.methods for family in params.families
+                       for seed in range(profile.seeds)})
+
+
+def cmd_aggregate(args: argparse.Namespace) -> int:
+    from benchmark.analysis.aggregate import write_aggregates
+
+    params, name, profile = selected_profile(args)
+    root = results_dir(name)
+    for path in write_aggregates(root / "runs", root, params.families, params.methods, profile.seeds):
+        print(path)
+    return 0
+
+
+def cmd_signal(args: argparse.Namespace) -> int:
+    from benchmark.analysis.signal import signal_flags, write_signal
+    from benchmark.learning.registry import method
+
+    params, name, _ = selected_profile(args)
+    # A grid without the reference policies gets empty task_blind / oracle columns, and flags saying so.
+    methods = [m for m in params.methods if not method(m).reference]
+    path, signal = write_signal(results_dir(name), params.families, methods)
+    print(path)
+    for line in signal_flags(signal):
+        print(f"- {line}")
+    return 0
+
+
+def cmd_tables(args: argparse.Namespace) -> int:
+    from benchmark.analysis.tables import SCORE_RULE, TABLES, build_table, write_table
+    from benchmark.learning.registry import method, reference_names
+
+    params, name, _ = selected_profile(args)
+    scores = _test_run_scores(name)
+    labels = {m: method(m).label for m in params.methods}
+    for spec in TABLES.values():
+        table = build_table(scores, spec.extended(params.methods, reference_names()), SCORE_RULE, labels=labels)
+        for path in write_table(table, results_dir(name) / "tables"):
+            print(path)
+    return 0
+
+
+def cmd_statistics(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from benchmark.analysis.claims import FIG3_SETS, REFERENCE_POLICIES
+    from benchmark.analysis.statistics import (
+        Normalisation,
+        StatisticsConfig,
+        compute_statistics,
+        iqm_metrics,
+        write_statistics,
+    )
+    from benchmark.analysis.tables import run_scores
+
+    params, name, profile = selected_profile(args)
+    root = results_dir(name)
+    episodes = _episode_scores(name)
+    # The test settings, plus Fig. 3's probe sets: its claims are return comparisons like the tables'.
+    scores = run_scores(episodes[episodes["setting"].isin((*TEST_SETS, *FIG3_SETS))],
+                        source=str(root / "scores.csv"))
+    settings = sorted(set(scores["setting"]))
+    random_policy = {(family, setting): value for setting in settings
+                     for family, value in _random_policy_scores(name, params.families, [setting]).items()
+                     if not pd.isna(value)}
+    with_references = set(REFERENCE_POLICIES) <= set(scores["method"])
+    normalisation = (Normalisation(kind="reference-policies",
+                                   random_policy=_random_policy_scores(name, params.families)) if with_references
+                     else Normalisation(low=_random_policy_scores(name, params.families)))
+    config = StatisticsConfig(seed=profile.seed, normalisation=normalisation, random_policy=random_policy)
+    result = compute_statistics(scores, config)
+    for path in write_statistics(result, root / "statistics"):
+        print(path)
+    metrics = root / "aggregate_metrics.json"
+    atomic_write_text(metrics, json.dumps(iqm_metrics(result), indent=1, sort_keys=True) + "\n")
+    print(metrics)
+    return 0
+
+
+def cmd_disentanglement(args: argparse.Namespace) -> int:
+    from benchmark.analysis.disentanglement import (
+        DisentanglementConfig,
+        disentanglement_scores,
+        write_disentanglement,
+    )
+    from benchmark.analysis.figure_claims import figure_claims, judge_figure_claims
+    from benchmark.analysis.statistics import frame_csv
+
+    params, name, profile = selected_profile(args)
+    codes = _run_codes(params, name, profile)
+    root = results_dir(name)
+    write_disentanglement(disentanglement_scores(codes, DisentanglementConfig(seed=profile.seed)),
+                          root / "disentanglement.csv")
+    claims = judge_figure_claims(figure_claims(codes, params.families))
+    atomic_write_text(root / "figure_claims.csv", frame_csv(claims))
+    print(root / "disentanglement.csv")
+    print(root / "figure_claims.csv")
+    return 0
+
+
+FIGURES = ("fig2", "fig3", "fig4", "fig5", "fig6", "aggregate")
+
+
+def cmd_figure(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from benchmark.analysis import figures
+
+    params, name, profile = selected_profile(args)
+    root = results_dir(name)
+    out = Path("paper_figures") / name
+    if args.name == "fig2":
+        paths = figures.figure2(_run_codes(params, name, profile), out)
+    elif args.name == "fig3":
+        paths = figures.figure3(_episode_scores(name), out)
+    elif args.name == "fig4":
+        from benchmark.learning.framework import (
+            describe_method,  # drawn from the code: the one figure with torch
+        )
+
+        paths = figures.figure4(figures.FrameworkSpec.from_dict(describe_method("catal")), out)
+    elif args.name == "fig5":
+        curves = pd.read_csv(root / "curves.csv").rename(columns={"setting": "set"})
+        paths = figures.figure5(curves, out)
+    elif args.name == "aggregate":
+        statistics = root / "statistics"
+        paths = figures.figure_aggregate(pd.read_csv(statistics / "stats_iqm.csv"),
+                                         pd.read_csv(statistics / "stats_normalised_runs.csv"), out)
+    else:
+        paths = figures.figure6(_run_codes(params, name, profile), out)
+    for path in paths:
+        print(path)
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from benchmark.analysis.report import StatisticsOutputs, report_markdown
+    from benchmark.analysis.tables import SCORE_RULE
+    from benchmark.common.provenance import library_versions
+
+    params, name, profile = selected_profile(args)
+    root = results_dir(name)
+    tables = {spec: (root / "tables" / f"{spec}.md").read_text(encoding="utf-8") for spec in ("table1", "table2")}
+
+    def read(file: str | Path, na_values: Sequence[str] = ("nan",)) -> pd.DataFrame:
+        return pd.read_csv(root / file, keep_default_na=False, na_values=list(na_values))
+
+    statistics = StatisticsOutputs(claims=read("statistics/claims.csv"),
+                                   aggregate=read("statistics/stats_aggregate.csv"),
+                                   improvement=read("statistics/stats_improvement.csv"),
+                                   iqm=read("statistics/stats_iqm.csv"), seeds=read("statistics/stats_seeds.csv"))
+    versions = pd.read_csv(root / "scores.csv", nrows=1).filter(like="_version").iloc[0]
+    versions = {k.removesuffix("_version"): str(v) for k, v in versions.items()} or library_versions()
+    text = report_markdown(name, profile, params.families, params.methods, tables, statistics, versions,
+                           SCORE_RULE, read("disentanglement.csv"), read("figure_claims.csv"), read("signal.csv"),
+                           read("identifiability.csv", na_values=("nan", "")))
+    atomic_write_text(root / "REPORT.md", text)
+    print(root / "REPORT.md")
+    return 0
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    for command, function, text in (
+            ("aggregate", cmd_aggregate, "gather every run into results/<profile>/scores.csv and curves.csv"),
+            ("signal", cmd_signal, "write results/<profile>/signal.csv: per family the random, zero-action, "
+                                   "data, task-blind and oracle returns beside the methods' and the seed noise"),
+            ("tables", cmd_tables, "write Tables 1-2 (Markdown, LaTeX, CSV) to results/<profile>/tables/"),
+            ("statistics", cmd_statistics, "write stats.md and its CSVs to results/<profile>/statistics/"),
+            ("disentanglement", cmd_disentanglement,
+             "write results/<profile>/disentanglement.csv (MIG, DCI, SAP) and figure_claims.csv"),
+            ("report", cmd_report, "write results/<profile>/REPORT.md: the paper beside ours, claim by claim")):
+        sub = with_profile(commands.add_parser(command, help=text, description=text[0].upper() + text[1:] + "."))
+        sub.set_defaults(run=function)
+
+    sub = with_profile(commands.add_parser(
+        "figure", help="draw one of the paper's figures into paper_figures/<profile>/ (PNG and PDF)",
+        description="Draw Fig. 2 (task-code embeddings), 3 (returns vs number of varying factors), 4 (the "
+                    "framework, from the code), 5 (recombination learning curves), 6 (t-SNE by mass) or the "
+                    "aggregate IQM figure."))
+    sub.add_argument("name", choices=FIGURES, help="which figure")
+    sub.set_defaults(run=cmd_figure)

@@ -1,0 +1,86 @@
+"""What every command group shares: the argument parser class, ``--params`` / ``--profile``, the family type,
+and the default locations of a profile's files."""
+
+from __future__ import annotations
+
+import argparse
+import typing
+from collections.abc import Sequence
+from pathlib import Path
+
+from benchmark.common.errors import ConfigError, UsageError
+from benchmark.pipeline.config import Params, ProfileConfig, load_params
+from benchmark.tasks.families import FAMILIES
+from benchmark.tasks.manifest import PROBE_PREFIX, TEST_SETS, TRAIN_SET, Task
+
+DEFAULT_PARAMS = "params.yaml"
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with a usage mistake as one line (``error: <command>: <what>; see --help``), not a usage block.
+
+    Subcommand parsers inherit the class, so every command behaves the same."""
+
+    def error(self, message: str) -> typing.NoReturn:
+        raise UsageError(f"{self.prog}: {message}; see {self.prog} --help")
+
+
+def family_name(value: str) -> str:
+    """``--family``'s type: a known family, checked while parsing, so every command refuses an unknown one
+    the same way (argparse lets a `ConfigError` through; it would swallow a ValueError into a usage block)."""
+    if value not in FAMILIES:
+        raise ConfigError("--family", "unknown family", got=value, allowed=sorted(FAMILIES))
+    return value
+
+
+def with_profile(sub: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add ``--params`` and ``--profile`` to a command that reads the params file."""
+    sub.add_argument("--params", default=DEFAULT_PARAMS, help="params file (default: %(default)s)")
+    sub.add_argument("--profile", help="profile to use (default: the params file's 'profile')")
+    return sub
+
+
+def add_families_argument(sub: argparse.ArgumentParser, default: str = "every family in params.yaml") -> None:
+    sub.add_argument("--family", type=family_name, action="append",
+                     help=f"only this family (repeatable; default: {default})")
+
+
+def selected_profile(args: argparse.Namespace) -> tuple[Params, str, ProfileConfig]:
+    """The params file, the profile's name (``--profile`` or the file's ``profile``) and its config."""
+    params = load_params(args.params)
+    name = args.profile or params.profile
+    return params, name, params.selected(name)
+
+
+def results_dir(profile_name: str) -> Path:
+    """Where a profile's outputs live."""
+    return Path("results") / profile_name
+
+
+def manifest_path(directory: str | Path, family: str) -> Path:
+    return Path(directory) / f"{family}.csv"
+
+
+def tasks_dir(args: argparse.Namespace, profile_name: str) -> Path:
+    """``--tasks-dir``, or the profile's task manifests."""
+    return Path(args.tasks_dir or results_dir(profile_name) / "tasks")
+
+
+def store_dir(args: argparse.Namespace, profile_name: str) -> Path:
+    """``--store-dir``, or the profile's dataset root (one store per family below it)."""
+    return Path(args.store_dir or results_dir(profile_name) / "datasets")
+
+
+def set_order(tasks: Sequence[Task]) -> list[str]:
+    """The sets present in ``tasks``: training, the test sets, then the probe sets by name."""
+    present = {t.set for t in tasks}
+    ordered = [s for s in (TRAIN_SET, *TEST_SETS) if s in present]
+    return ordered + sorted(s for s in present if s.startswith(PROBE_PREFIX))
+
+
+GPU_SHARE = 0.25
+"""The share of a GPU a Ray unit reserves by default when the profile trains on one: the suite's networks
+are small, so four units share a device (``--gpus-per-task`` overrides it)."""
+
+
+def gpu_share(device: str) -> float:
+    return GPU_SHARE if device.startswith("cuda") else 0.0

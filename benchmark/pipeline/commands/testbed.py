@@ -1,0 +1,153 @@
+"""Commands of the synthetic identifiability testbed: ``identifiability`` (the pipeline's stage) and
+``testbed-sweep`` (config variants on chosen testbed instances and seeds)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from benchmark.common.errors import ConfigError, UsageError
+from benchmark.common.io import atomic_write_text
+from benchmark.pipeline.commands.common import (
+    add_families_argument,
+    manifest_path,
+    results_dir,
+    selected_profile,
+    store_dir,
+    tasks_dir,
+    with_profile,
+)
+from benchmark.tasks.manifest import read_manifest
+
+SWEEP_DIR = Path("results/pilots/testbed-sweep")
+"""Where ``testbed-sweep`` writes by default: ``<method>.csv`` and, with ``--factor-map``,
+``<method>-factor-map.csv``."""
+
+
+def _progress(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def _seed_list(text: str) -> list[int]:
+    """``--seeds`` / ``--testbed-seeds``: comma-separated non-negative integers."""
+    try:
+        seeds = [int(part) for part in text.split(",")]
+    except ValueError:
+        seeds = []
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise ConfigError("seeds", "comma-separated distinct non-negative integers, e.g. 10,11,12", got=text)
+    return seeds
+
+
+def cmd_identifiability(args: argparse.Namespace) -> int:
+    import pandas as pd
+    import torch
+
+    from benchmark.analysis.statistics import frame_csv
+    from benchmark.learning.registry import method
+    from benchmark.pipeline.identifiability import family_rows, profile_training
+    from benchmark.testbed.table import SYNTHETIC_SEEDS, TABLE_COLUMNS, identifiability_table
+
+    params, name, profile = selected_profile(args)
+    methods = args.method or list(params.methods)
+    for method_name in methods:
+        method(method_name)  # an unknown name fails before any training
+    torch.set_num_threads(profile.metatrain.torch_threads)
+    frames = [] if args.no_synthetic else [identifiability_table(
+        methods, range(SYNTHETIC_SEEDS), profile_training(profile), progress=_progress)]
+    for family in args.family or list(params.families):
+        rows = family_rows(family, methods, read_manifest(manifest_path(tasks_dir(args, name), family)),
+                           store_dir(args, name) / family, profile, name, params.source, range(profile.seeds),
+                           _progress)
+        frames.append(pd.DataFrame(rows, columns=list(TABLE_COLUMNS)))
+    out = Path(args.out or results_dir(name) / "identifiability.csv")
+    atomic_write_text(out, frame_csv(pd.concat(frames, ignore_index=True)))
+    print(out)
+    return 0
+
+
+def cmd_testbed_sweep(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    import torch
+
+    from benchmark.analysis.statistics import frame_csv
+    from benchmark.common.console import format_table
+    from benchmark.learning.registry import method, parse_method_config
+    from benchmark.testbed.sweep import Variant, sweep, variant_means
+    from benchmark.testbed.training import TestbedTraining, config_for_testbed
+
+    method(args.method)  # an unknown name fails before any training
+    if args.steps < 1:
+        raise ConfigError("--steps", "must be at least 1", got=args.steps)
+    training = TestbedTraining(steps=args.steps, log_every=0)
+    base = config_for_testbed(args.method, training)
+    variants = []
+    for text in args.variant or ["{}"]:  # every variant checked before any training starts
+        try:
+            overrides = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise UsageError(f"testbed-sweep: --variant {text!r} is not JSON ({exc.msg})") from None
+        if not isinstance(overrides, dict):
+            raise UsageError(f"testbed-sweep: --variant {text!r} must be a JSON object of config fields")
+        parsed = parse_method_config(args.method, overrides, where="--variant")  # types, ranges, allowed fields
+        config = dataclasses.replace(base, **{k: getattr(parsed, k) for k in overrides})
+        variants.append(Variant(json.dumps(overrides, sort_keys=True), config))
+    torch.set_num_threads(1)
+    scores, factor_map = sweep(args.method, variants, _seed_list(args.testbed_seeds), _seed_list(args.seeds),
+                               training, factor_map=args.factor_map, progress=_progress)
+    out = Path(args.out or SWEEP_DIR / f"{args.method}.csv")
+    atomic_write_text(out, frame_csv(scores))
+    print(out)
+    if args.factor_map:
+        map_out = out.with_name(f"{out.stem}-factor-map.csv")
+        atomic_write_text(map_out, frame_csv(factor_map))
+        print(map_out)
+    means = variant_means(scores)
+    print(format_table(list(means.columns), means.round(3).values.tolist()), end="")
+    return 0
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    sub = with_profile(commands.add_parser(
+        "identifiability",
+        help="write results/<profile>/identifiability.csv: do the task codes recover known factors?",
+        description="Train every method's encoder on the synthetic identifiability testbed (3 seeds, the "
+                    "profile's identifiability_steps encoder steps, 64 x 64 networks) and pretrain it on "
+                    "each family's offline data at the profile's size (encoder phase only), then score Î's "
+                    "AUROC, MIG, DCI and SAP against the true factors (the testbed's, and the probe tasks' from "
+                    "the manifest) and every latent dimension's spread between and within tasks. Methods "
+                    "trained through the critic (Offline PEARL) get a row marked n/a."))
+    sub.add_argument("--method", action="append",
+                     help="only this method (repeatable; default: params.yaml's 'methods')")
+    add_families_argument(sub)
+    sub.add_argument("--no-synthetic", action="store_true", help="leave out the synthetic testbed's rows")
+    sub.add_argument("--tasks-dir", help="task manifests (default: results/<profile>/tasks)")
+    sub.add_argument("--store-dir", help="dataset stores (default: results/<profile>/datasets)")
+    sub.add_argument("--out", help="output CSV (default: results/<profile>/identifiability.csv)")
+    sub.set_defaults(run=cmd_identifiability)
+
+    sub = commands.add_parser(
+        "testbed-sweep", help="train one method's config variants on the synthetic testbed and score each",
+        description="Train METHOD under each --variant (JSON config overrides, checked as params.yaml's "
+                    "method_configs are) on every testbed instance of --testbed-seeds and every seed of "
+                    "--seeds, and score it as the identifiability stage does (Î AUROC, MIG, DCI, SAP, the "
+                    "smallest z_l spread ratio). The pipeline publishes instance 0 and seeds 0-2, so choose on "
+                    "others. --factor-map also writes each latent dimension's squared correlation with each "
+                    "true factor and Î's AUROC per factor.")
+    sub.add_argument("--method", default="catal", help="the method to sweep (default: %(default)s)")
+    sub.add_argument("--variant", action="append", metavar="JSON",
+                     help="config overrides of one variant, e.g. '{\"lambda_cons\": 20}' (repeatable; default: "
+                          "the method's defaults, '{}')")
+    sub.add_argument("--seeds", default="10,11,12",
+                     help="method seeds, comma-separated (default: %(default)s, which the pipeline does not "
+                          "publish)")
+    sub.add_argument("--testbed-seeds", default="0",
+                     help="testbed instances (the data seed of the same design), comma-separated; the pipeline "
+                          "publishes 0 (default: %(default)s)")
+    sub.add_argument("--steps", type=int, default=2000, help="encoder steps (default: %(default)s)")
+    sub.add_argument("--factor-map", action="store_true", help="also write where each factor went")
+    sub.add_argument("--out", help=f"output CSV (default: {SWEEP_DIR}/<method>.csv)")
+    sub.set_defaults(run=cmd_testbed_sweep)

@@ -1,0 +1,160 @@
+"""Commands of the training layer: ``train`` and ``evaluate`` one run, ``run-cell`` a whole grid cell, and
+``method-sources``, the cell stage's record of each method's own files."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from benchmark.common.errors import ConfigError
+from benchmark.common.executors import add_executor_arguments
+from benchmark.pipeline.commands.common import (
+    family_name,
+    gpu_share,
+    manifest_path,
+    results_dir,
+    selected_profile,
+    store_dir,
+    tasks_dir,
+    with_profile,
+)
+from benchmark.pipeline.config import check_method_configs
+from benchmark.tasks.families import FAMILIES, get_family
+from benchmark.tasks.manifest import PROBE_PREFIX, read_manifest
+
+
+def _trainers(args: argparse.Namespace, with_group: bool = False):
+    """The `MetaTrainer` of the run the arguments name (shared by `train` and `evaluate`); ``with_group``: of
+    every run of its stacked group (``metatrain.seed_batch``), which is trained as one."""
+    from benchmark.common.run_files import run_directory
+    from benchmark.learning.registry import parse_method_config
+    from benchmark.pipeline.grid import seed_groups
+    from benchmark.pipeline.runs import build_trainer
+
+    params, name, profile = selected_profile(args)
+    family = get_family(args.family, where="--family").name
+    if not 0 <= args.seed < profile.seeds:
+        raise ConfigError("--seed", f"profile '{name}' has seeds 0..{profile.seeds - 1}", got=args.seed)
+    method_config = parse_method_config(args.method, profile.method_configs.get(args.method),
+                                        where=f"profiles.{name}.method_configs.{args.method}",
+                                        source=params.source, family=family)
+    tasks = read_manifest(manifest_path(tasks_dir(args, name), family))
+    store = store_dir(args, name) / family
+    group = next(g for g in seed_groups(profile.seeds, profile.metatrain.seed_batch) if args.seed in g)
+    runs_root = args.runs_dir or results_dir(name) / "runs"
+    trainers = [build_trainer(args.method, method_config, tasks, store, profile.metatrain, profile.seed, seed,
+                              run_directory(runs_root, family, args.method, seed), profile.curve_sets)
+                for seed in (group if with_group else (args.seed,))]
+    return trainers, tasks, store
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from benchmark.common.progress import progress_bar
+    from benchmark.learning.stacked_seeds import StackedSeedsTrainer
+
+    runs, _, _ = _trainers(args, with_group=True)
+    trainer = runs[0] if len(runs) == 1 else StackedSeedsTrainer(runs)
+    trainer.try_resume()
+    seeds = [run.identity["seed_index"] for run in runs]
+    label = f"{args.method} {args.family} seed{args.seed}" if len(runs) == 1 else \
+        f"{args.method} {args.family} seeds {seeds[0]}-{seeds[-1]} (stacked)"
+    with progress_bar(total=trainer.total_iterations, initial=trainer.iteration, desc=label, unit="it") as bar:
+        trainer.train(on_iteration=lambda i: bar.update(i - bar.n))
+    for run in runs:
+        print(f"{run.run_dir}: trained ({trainer.total_iterations} iterations)")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from benchmark.pipeline.runs import evaluate_run, load_trained
+
+    (trainer,), tasks, store = _trainers(args)
+    load_trained(trainer, log=lambda _: None)
+    scores = evaluate_run(trainer, tasks, store)
+    summary = ", ".join(f"{s} {v['last']:.1f}" for s, v in scores.items() if not s.startswith(PROBE_PREFIX))
+    print(f"{trainer.run_dir}: {summary}")
+    return 0
+
+
+def cmd_run_cell(args: argparse.Namespace) -> int:
+    from benchmark.common.executors import executor_from_args
+    from benchmark.common.progress import progress
+    from benchmark.pipeline.grid import cell_specs, run_one
+
+    params, name, profile = selected_profile(args)
+    check_method_configs(params)
+    methods = args.method or params.methods
+    for method in methods:
+        if method not in params.methods:
+            raise ConfigError("--method", "not a method of the grid (params.yaml 'methods')", got=method,
+                              allowed=params.methods)
+    with executor_from_args(args, profile.workers, gpus_per_task=gpu_share(profile.metatrain.device)) as executor:
+        specs = cell_specs(params, name, args.family, methods, workers=getattr(executor, "workers", 1),
+                           tensorboard_dir=str(Path(args.tensorboard).resolve()) if args.tensorboard else None)
+        for _index, outcome in progress(executor.imap_unordered(run_one, specs), total=len(specs),
+                                        desc=f"{args.family} runs"):
+            print(outcome)
+    return 0
+
+
+def cmd_method_sources(args: argparse.Namespace) -> int:
+    from benchmark.pipeline.method_sources import write_method_sources
+
+    params, name, _ = selected_profile(args)
+    print(write_method_sources(results_dir(name) / "method_sources.json", params.methods))
+    return 0
+
+
+def _with_run(sub: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The arguments that name one run: method, family, seed, and where its inputs and outputs lie."""
+    from benchmark.learning.registry import METHODS
+
+    with_profile(sub)
+    sub.add_argument("--method", required=True, choices=list(METHODS), metavar="METHOD",
+                     help=f"one of: {', '.join(METHODS)}")
+    sub.add_argument("--family", type=family_name, required=True, help=f"one of: {', '.join(FAMILIES)}")
+    sub.add_argument("--seed", type=int, default=0,
+                     help="seed index, 0..seeds-1; with metatrain.seed_batch > 1, `train` trains the seed's "
+                          "whole stacked group (default: %(default)s)")
+    sub.add_argument("--tasks-dir", help="manifest directory (default: results/<profile>/tasks)")
+    sub.add_argument("--store-dir", help="dataset root (default: results/<profile>/datasets)")
+    sub.add_argument("--runs-dir", help="runs root (default: results/<profile>/runs)")
+    return sub
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    sub = _with_run(commands.add_parser(
+        "train", help="pretrain a method's encoder, then meta-train BRAC (resumes from a checkpoint)",
+        description="Train one method on one family with one seed: encoder pretraining (the method's own "
+                    "losses), behaviour cloning, then BRAC meta-training with a periodic evaluation on the test "
+                    "sets (the learning curve). Writes checkpoint.pt, losses.csv and curve.csv in "
+                    "<runs-dir>/<family>/<method>/seed<k>/ and resumes a killed run from its last checkpoint."))
+    sub.set_defaults(run=cmd_train)
+
+    sub = _with_run(commands.add_parser(
+        "evaluate", help="meta-test a trained run on every test and probe set",
+        description="Evaluate a trained run: deterministic episodes on every non-training task, each "
+                    "conditioned on a trajectory of that task's offline data. Writes returns.csv, codes.npz "
+                    "and score.json next to the checkpoint."))
+    sub.set_defaults(run=cmd_evaluate)
+
+    sub = with_profile(commands.add_parser(
+        "run-cell", help="train and evaluate every run of one grid cell (every method and seed on a family)",
+        description="The grid's unit of work (one DVC stage per family): pretrain, meta-train and evaluate "
+                    "every method of the grid on one family for every seed of the profile, runs in parallel "
+                    "processes. Runs already evaluated under the same method, config, sizes and code are "
+                    "skipped; killed runs resume from their checkpoints."))
+    sub.add_argument("--method", action="append",
+                     help="only this method of params.yaml's 'methods' (repeatable; default: every method)")
+    sub.add_argument("--family", type=family_name, required=True, help=f"one of: {', '.join(FAMILIES)}")
+    sub.add_argument("--tensorboard", metavar="DIR",
+                     help="also log every run's losses and evaluations as TensorBoard events below DIR (off by "
+                          "default; never changes a result)")
+    add_executor_arguments(sub)
+    sub.set_defaults(run=cmd_run_cell)
+
+    text = ("write results/<profile>/method_sources.json: each method's own source files and their digest (the "
+            "cell stage's plug-in dep)")
+    sub = with_profile(commands.add_parser("method-sources", help=text,
+                                           description=text[0].upper() + text[1:] + "."))
+    sub.set_defaults(run=cmd_method_sources)

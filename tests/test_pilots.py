@@ -1,0 +1,49 @@
+"""The reference-policy pilot: a command of the suite, resumable and deterministic, at a tiny size."""
+
+from __future__ import annotations
+
+import math
+
+import pandas as pd
+import pytest
+
+from benchmark.pipeline.cli import main
+from benchmark.pipeline.reference_pilot import candidate_family, overrides_label
+from benchmark.tasks.families import FAMILIES
+
+TINY = ["--sac-steps", "250", "--updates-per-step", "1", "--meta-steps", "2", "--seeds", "2", "--trajectories", "1",
+        "--behaviour-steps", "2", "--eval-episodes", "1"]
+
+
+def test_the_pilot_writes_every_reference_and_resumes_to_the_same_file(tmp_path, capsys):
+    assert main(["reference-pilot", "hopper-params", *TINY, "--out-dir", str(tmp_path)]) == 0
+    out = tmp_path / "hopper-params-default.csv"
+    assert str(out) in capsys.readouterr().out
+    frame = pd.read_csv(out, keep_default_na=False, na_values=["nan"])
+    assert list(frame["policy"]) == ["data", "random", "zero-action", "task-blind", "task-blind", "oracle", "oracle"]
+    assert list(frame["tasks"]) == ["train"] * 3 + ["test"] * 4
+    assert all(math.isfinite(v) for v in frame["return"])
+    first = out.read_bytes()
+    # A second call finds the store and the trained runs in work/ and only re-evaluates them.
+    assert main(["reference-pilot", "hopper-params", *TINY, "--out-dir", str(tmp_path)]) == 0
+    assert out.read_bytes() == first
+
+
+def test_a_candidate_protocol_changes_the_family_only_inside_the_pilot():
+    before = FAMILIES["hopper-params"]
+    with candidate_family("hopper-params", {"healthy_reward": 0.5}) as spec:
+        assert FAMILIES["hopper-params"] is spec and spec.env_kwargs["healthy_reward"] == 0.5
+    assert FAMILIES["hopper-params"] is before
+    assert overrides_label({"b": False, "a": 0}) == "a=0-b=false" and overrides_label({}) == "default"
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["hopper-params", "--env-kwargs", "healthy_reward"], "--env-kwargs: each item is KEY=VALUE"),
+    (["hopper-params", "--seeds", "1"], "--seeds: at least 2"),
+    (["hopper-params", "--meta-steps", "0"], "meta_steps must be at least 1"),
+    (["no-such-family"], "invalid choice"),
+])
+def test_bad_pilot_arguments_are_refused_in_one_line(capsys, argv, message):
+    assert main(["reference-pilot", *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1
