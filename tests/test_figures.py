@@ -1,5 +1,6 @@
-"""Figures 2-6 from small synthetic inputs: each builds, its PNG and PDF bytes are stable across two builds, missing
-pieces give "no runs" panels instead of errors, and Fig. 4 is drawn from CATAL's own names (issue 7, "Tests")."""
+"""Figures 2-6 and the aggregate figure from synthetic inputs: each builds, its PNG and PDF bytes are stable across
+two builds, missing pieces give "no runs" panels instead of errors, Fig. 4 is drawn from CATAL's own names, no two
+texts of a figure overlap, and every grid entry has its own colour, the reference policies drawn as bounds."""
 
 from __future__ import annotations
 
@@ -9,12 +10,18 @@ import matplotlib as mpl
 import numpy as np
 import pandas as pd
 import pytest
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.artist import Artist
 from matplotlib.collections import PolyCollection
+from matplotlib.lines import Line2D
+from matplotlib.patches import Rectangle
 from matplotlib.text import Text
+from matplotlib.transforms import Bbox
 from scipy import stats
 
 from benchmark.analysis import figures as F
 from benchmark.analysis.disentanglement import RunCodes, load_codes
+from benchmark.analysis.tables import method_label
 from benchmark.data.store import npz_bytes
 from benchmark.learning.config import MetaTrainConfig
 from benchmark.learning.framework import describe_method
@@ -22,6 +29,8 @@ from benchmark.learning.registry import build_encoder
 from benchmark.learning.training import phase_schedule
 
 FACTORS = {"halfcheetah-vel": ("velocity", "mass", "friction"), "ant-dir": ("direction", "mass", "friction")}
+OTHER_FACTORS = {"hopper-params": ("mass", "damping", "friction"), "walker-params": ("mass", "damping", "friction"),
+                 "dmc-cheetah-vel": ("velocity", "mass", "friction")}
 PROBES = {"probe-mass-friction": ("mass", "friction"), "probe-velocity-only": ("velocity",),
           "probe-mass-only": ("mass",), "probe-velocity-mass": ("velocity", "mass"),
           "probe-velocity-mass-friction": ("velocity", "mass", "friction")}
@@ -30,7 +39,7 @@ PROBES = {"probe-mass-friction": ("mass", "friction"), "probe-velocity-only": ("
 def _codes_arrays(family: str, seed: int, n_tasks: int = 4, episodes: int = 2) -> dict[str, np.ndarray]:
     """A codes.npz's arrays: test sets, the mass-scale probe and (halfcheetah) the factor probes."""
     rng = np.random.default_rng([seed, len(family)])
-    names = FACTORS[family]
+    names = {**FACTORS, **OTHER_FACTORS}[family]
     sets = {"recombination": names, "id": names, "probe-mass-scale": ("mass",)}
     if family == "halfcheetah-vel":
         sets.update(PROBES)
@@ -198,8 +207,9 @@ def test_figure5_bands_and_single_seed():
     fig = F.build_figure5(_curves())
     panels = [ax for ax in fig.axes if ax.get_visible()]
     # Baselines and ablations in separate rows, CATAL in both.
-    assert [ax.get_title() for ax in panels] == ["halfcheetah: CATAL vs baselines", "ant: CATAL vs baselines",
-                                                 "halfcheetah: CATAL vs ablations", "ant: CATAL vs ablations"]
+    assert [ax.get_title() for ax in panels] == ["halfcheetah", "ant", "", ""]
+    assert [ax.get_legend().get_title().get_text() for ax in panels if ax.get_legend()] == [
+        "CATAL vs baselines", "CATAL vs ablations"]
     # A band per method with more than one seed (Offline PEARL has one): CORRO + CATAL, CATAL + CATAL-I.
     assert all(len([c for c in ax.collections if isinstance(c, PolyCollection)]) == 2 for ax in panels)
     # One seed everywhere: lines without bands; a requested family without runs says so.
@@ -277,3 +287,219 @@ def test_aggregate_figure_is_byte_identical_and_profiles_fall():
     assert first == F.figure_bytes(F.build_aggregate_figure(iqm, runs), "png")
     profile = F.performance_profile(np.array([0.7, 0.8, 0.9]), np.array([0.0, 0.75, 0.95]))
     assert profile.tolist() == pytest.approx([1.0, 2 / 3, 0.0])
+
+
+# ---------------------------------------------------------------------------------------------------- layout
+
+FAMILIES = ("halfcheetah-vel", "ant-dir", "hopper-params", "walker-params", "dmc-cheetah-vel")
+GRID = ("pearl", "focal", "corro", "csro", "catal", "catal-icr", "catal-c", "catal-i", "catal-r", "task-blind",
+        "oracle")
+"""The mini profile's grid: five families, nine methods and the two reference policies."""
+
+
+def _wide_curves() -> pd.DataFrame:
+    rows = []
+    for m, method in enumerate(GRID):
+        for f, family in enumerate(FAMILIES):
+            for seed in range(3):
+                rng = np.random.default_rng([m, f, seed])
+                for step in (500, 1000, 1500, 2000, 2500):
+                    for task in range(2):
+                        rows.append({"method": method, "family": family, "seed": seed, "step": step,
+                                     "set": "recombination", "task_id": f"{family}/recombination/{task}",
+                                     "episode": 0, "return": -400.0 * f + step / 20 + 15 * m + 30 * rng.normal()})
+    return pd.DataFrame(rows)
+
+
+def _wide_statistics() -> tuple[pd.DataFrame, pd.DataFrame]:
+    rng = np.random.default_rng(3)
+    iqm, runs = [], []
+    for setting in ("recombination", "id", "ood", "overall"):
+        for m, method in enumerate(GRID):
+            centre = 0.8 if method == "oracle" else -0.5 if method == "task-blind" else 0.05 * m - 0.3
+            iqm.append({"method": method, "setting": setting, "n_families": 5, "n_runs": 15,
+                        "min_runs_per_family": 3, "iqm": centre, "ci_low": centre - 0.2, "ci_high": centre + 0.25})
+            for family in FAMILIES:
+                for seed in range(3):
+                    runs.append({"setting": setting, "method": method, "family": family, "seed": seed,
+                                 "normalised": centre + 0.8 * rng.normal()})
+    return pd.DataFrame(iqm), pd.DataFrame(runs)
+
+
+@pytest.fixture(scope="module")
+def wide_codes(tmp_path_factory) -> list[RunCodes]:
+    """CATAL's codes on all five families (Fig. 6 draws a panel per family)."""
+    root = tmp_path_factory.mktemp("wide-codes")
+    paths = {}
+    for family in FAMILIES:
+        path = root / f"catal-{family}.npz"
+        path.write_bytes(npz_bytes(_codes_arrays(family, len(family), n_tasks=6)))
+        paths[("catal", family, 0)] = path
+    return load_codes(paths)
+
+
+def _build(name: str, codes, wide_codes):
+    if name == "fig2":
+        return F.build_figure2(codes)
+    if name == "fig3":
+        return F.build_figure3(_episodes(methods=("corro", "catal", "task-blind", "oracle")))
+    if name == "fig4":
+        return F.build_figure4(F.FrameworkSpec.from_dict(describe_method("catal")))
+    if name == "fig5":
+        return F.build_figure5(_wide_curves())
+    if name == "fig6":
+        return F.build_figure6(wide_codes)
+    return F.build_aggregate_figure(*_wide_statistics())
+
+
+def _drawn(fig):
+    """``fig`` drawn in the figures' style (ticks are made at draw time) and the renderer that drew it."""
+    canvas = FigureCanvasAgg(fig)
+    with F.figure_style():
+        canvas.draw()
+    return canvas.get_renderer()
+
+
+def _shown(text: Text) -> bool:
+    return text.get_visible() and bool(text.get_text().strip())
+
+
+def _one_line(text: Text) -> str:
+    return " ".join(text.get_text().split())
+
+
+def _tick_labels(ax, which: str) -> list[Text]:
+    """The tick labels of ``ax``'s ``which`` axis that are drawn: non-empty, at a tick inside the view."""
+    axis = ax.xaxis if which == "x" else ax.yaxis
+    locs = axis.get_majorticklocs()
+    low, high = sorted(axis.get_view_interval())
+    span = (high - low) or 1.0
+    return [tick.label1 for tick, loc in zip(axis.get_major_ticks(len(locs)), locs)
+            if low - 1e-9 * span <= loc <= high + 1e-9 * span and _shown(tick.label1)]
+
+
+def _text_elements(fig, renderer) -> list[tuple[str, Bbox]]:
+    """(name, window extent) of every text a reader reads: suptitles, axes titles, axis labels, tick labels,
+    free texts and legends (one box each)."""
+    found: list[tuple[str, Bbox]] = []
+    for number, ax in enumerate(a for a in fig.axes if a.get_visible()):
+        where = f"axes {number}"
+        for loc in ("left", "center", "right"):
+            if ax.get_title(loc=loc):
+                where = f"axes {number} ('{ax.get_title(loc=loc)}')"
+                break
+        for loc, title in (("left", ax._left_title), ("center", ax.title), ("right", ax._right_title)):
+            if _shown(title):
+                found.append((f"{where} title", title.get_window_extent(renderer)))
+        if ax.axison:
+            for which, axis in (("x", ax.xaxis), ("y", ax.yaxis)):
+                if axis.get_visible() and _shown(axis.label):
+                    found.append((f"{where} {which} label '{axis.label.get_text()}'",
+                                  axis.label.get_window_extent(renderer)))
+                for label in _tick_labels(ax, which):
+                    found.append((f"{where} {which} tick label '{label.get_text()}'",
+                                  label.get_window_extent(renderer)))
+        for text in ax.texts:
+            if _shown(text):
+                found.append((f"{where} text '{_one_line(text)}'", text.get_window_extent(renderer)))
+        legend = ax.get_legend()
+        if legend is not None and legend.get_visible():
+            found.append((f"{where} legend", legend.get_window_extent(renderer)))
+    for sub in (fig, *fig.subfigs):
+        if sub._suptitle is not None and _shown(sub._suptitle):
+            found.append((f"suptitle '{sub._suptitle.get_text()}'", sub._suptitle.get_window_extent(renderer)))
+        for text in sub.texts:
+            if _shown(text) and text is not sub._suptitle:
+                found.append((f"figure text '{_one_line(text)}'", text.get_window_extent(renderer)))
+        for k, legend in enumerate(sub.legends):
+            found.append((f"figure legend {k}", legend.get_window_extent(renderer)))
+    return found
+
+
+def _overlap(a: Bbox, b: Bbox, tolerance: float = 0.5) -> bool:
+    return (min(a.x1, b.x1) - max(a.x0, b.x0) > tolerance) and (min(a.y1, b.y1) - max(a.y0, b.y0) > tolerance)
+
+
+@pytest.mark.parametrize("name", F.FIGURE_NAMES)
+def test_no_text_overlaps_and_all_text_lies_in_the_figure(name, codes, wide_codes):
+    fig = _build(name, codes, wide_codes)
+    renderer = _drawn(fig)
+    elements = _text_elements(fig, renderer)
+    assert len(elements) > 3
+    page = fig.bbox
+    problems = [f"{first} overlaps {second}" for i, (first, a) in enumerate(elements)
+                for second, b in elements[i + 1:] if _overlap(a, b)]
+    problems += [f"{label} lies outside the figure" for label, box in elements
+                 if box.x0 < page.x0 - 1 or box.y0 < page.y0 - 1 or box.x1 > page.x1 + 1 or box.y1 > page.y1 + 1]
+    assert not problems, f"{name}: " + "; ".join(problems[:8]) + (f" (and {len(problems) - 8} more)"
+                                                                 if len(problems) > 8 else "")
+
+
+def _marks(fig) -> dict[str, list]:
+    """The artists of each grid entry (their ``gid``), over all axes."""
+    marks: dict[str, list] = {}
+    for ax in fig.axes:
+        for artist in (*ax.lines, *ax.patches, *ax.collections):
+            if artist.get_gid() in GRID:
+                marks.setdefault(artist.get_gid(), []).append(artist)
+    return marks
+
+
+def _colour(artist) -> tuple[float, ...]:
+    if isinstance(artist, Line2D):
+        return mpl.colors.to_rgb(artist.get_color())
+    if isinstance(artist, Rectangle):
+        return mpl.colors.to_rgb(artist.get_facecolor() if artist.get_fill() else artist.get_edgecolor())
+    return mpl.colors.to_rgb(artist.get_facecolor()[0])
+
+
+def _legend_entries(fig) -> dict[str, Artist]:
+    legends = [*fig.legends, *(ax.get_legend() for ax in fig.axes if ax.get_legend() is not None)]
+    return {text.get_text(): handle for legend in legends
+            for text, handle in zip(legend.get_texts(), legend.legend_handles)}
+
+
+@pytest.mark.parametrize("name", ["fig3", "fig5", "aggregate"])
+def test_every_grid_entry_has_its_own_colour_and_references_are_dashed(name, codes, wide_codes):
+    fig = _build(name, codes, wide_codes)
+    marks = _marks(fig)
+    expected = {"fig3": {"corro", "catal", "task-blind", "oracle"}}.get(name, set(GRID))
+    assert set(marks) == expected
+    colours = {}
+    for entry, artists in marks.items():
+        seen = {_colour(a) for a in artists}
+        assert len(seen) == 1, f"{name}: {entry} is drawn in {len(seen)} colours"
+        colours[entry] = seen.pop()
+        assert colours[entry] == F.method_colours([entry])[entry]
+        lines = [a for a in artists if isinstance(a, (Line2D, Rectangle))]
+        styles = {a.get_linestyle() for a in lines if not (isinstance(a, Rectangle) and a.get_fill())}
+        if F.is_reference(entry):
+            assert lines and styles == {"--"}, f"{name}: {entry} is drawn {styles}, not dashed"
+        else:
+            assert styles <= {"-"}, f"{name}: {entry} is drawn {styles}"
+    same = [(a, b) for a in colours for b in colours if a < b and np.allclose(colours[a], colours[b], atol=0.02)]
+    assert not same, f"{name}: these entries share a colour: {same}"
+    assert colours["task-blind"] == mpl.colors.to_rgb("#808080") and colours["oracle"] == (0.0, 0.0, 0.0)
+    # The legend shows each entry as it is drawn.
+    legend = _legend_entries(fig)
+    for entry, colour in colours.items():
+        handle = legend[method_label(entry)]
+        shown = mpl.colors.to_rgb(handle.get_color() if isinstance(handle, Line2D) else handle.get_facecolor())
+        assert shown == colour, f"{name}: the legend shows {entry} in another colour"
+        if isinstance(handle, Line2D):
+            assert handle.get_linestyle() == ("--" if F.is_reference(entry) else "-"), entry
+
+
+def test_colours_are_fixed_distinct_and_references_grey_and_black():
+    grid = F.method_colours(GRID)
+    assert len(set(grid.values())) == len(GRID)
+    assert set(F.REFERENCE_POLICIES) <= set(F.REFERENCE_STYLES)
+    # The same entry has the same colour whatever else the figure shows.
+    assert F.method_colours(["catal", "oracle"]) == {m: grid[m] for m in ("catal", "oracle")}
+    # Methods the suite does not know get colours of their own, none a reference's or a method's.
+    extra = F.method_colours([*GRID, "mine", "yours"])
+    assert len(set(extra.values())) == len(GRID) + 2
+    # No method is grey: grey and black are the references'.
+    for method in GRID[:-2]:
+        r, g, b = grid[method]
+        assert max(r, g, b) - min(r, g, b) > 0.15, f"{method} is a grey"

@@ -1,4 +1,4 @@
-"""Figures 2-6 of the paper, regenerated from our runs (issue 7).
+"""Figures 2-6 of the paper, regenerated from our runs.
 
 Every figure has a ``build_figureN(...) -> Figure`` that draws it from data and a ``figureN(..., out_dir)``
 that draws it and writes ``figN.png`` and ``figN.pdf`` into ``out_dir`` (`save_figure`). Inputs:
@@ -16,12 +16,13 @@ What each figure shows:
   friction tercile), (c) CORRO under velocity-only and (d) under mass-only variation.
 - Fig. 3 (`build_figure3`): CATAL and CORRO returns on halfcheetah as the number of simultaneously varying
   factors grows (``probe-velocity-only`` = 1, ``probe-velocity-mass`` = 2, ``probe-velocity-mass-friction``
-  = 3).
+  = 3), with the reference policies' means as bounds where they have runs.
 - Fig. 4 (`build_figure4`): the framework diagram, drawn from the implementation itself (`framework_spec`):
   stages from `benchmark.learning.training.phase_schedule`, modules from the encoder's sub-modules, loss terms and
   weights from its `Objective` list, the policy's input from ``policy_input``; nothing is typed in by hand
   but one-line glosses of known names (`LOSS_GLOSSES`, `PHASE_GLOSSES`).
-- Fig. 5 (`build_figure5`): recombination learning curves, a panel per family, every method.
+- Fig. 5 (`build_figure5`): recombination learning curves, a panel per family, every method; the reference
+  policies in every row.
 - Fig. 6 (`build_figure6`): t-SNE of task codes for mass 0.5x / 1.0x / 1.5x (``probe-mass-scale``), a
   panel per family, CATAL by default.
 
@@ -37,9 +38,18 @@ Rules shared by all figures:
   seeds live in different spaces), run with one BLAS/OpenMP thread; PCA when there are fewer than 5 points.
 - Missing data never raises: a panel without runs says "no runs".
 - Style: seaborn ``whitegrid`` / ``paper`` context at 7-8 pt in DejaVu Sans (bundled with matplotlib, so the
-  same glyphs on every machine), widths `COLUMN_WIDTH` (3.3 in) or `TEXT_WIDTH` (7 in), `DPI` 300; one colour
-  per method across figures (`method_colours`). No global matplotlib state is changed (`figure_style` is a
-  context; figures are `matplotlib.figure.Figure` objects, not pyplot's).
+  same glyphs on every machine), widths `COLUMN_WIDTH` (3.3 in) or `TEXT_WIDTH` (7 in), `DPI` 300. No global
+  matplotlib state is changed (`figure_style` is a context; figures are `matplotlib.figure.Figure` objects, not
+  pyplot's). No two texts (titles, axis labels, tick labels, legends) overlap, and all lie inside the figure;
+  the tests check every figure's boxes.
+- Colours: one fixed colour per grid entry, the same in every figure (`method_colours`). The paper's methods
+  take `METHOD_COLOURS`, nine distinct colours of seaborn's ``colorblind`` palette (its grey left out, its
+  yellow darkened to read on white), in the grid's order; a method the suite does not know takes the next of
+  `EXTRA_COLOURS`, in name order. The reference policies (`REFERENCE_STYLES`: task-blind, oracle, and a random
+  policy where one is drawn) are bounds, not competitors, and look like it: dashed, in grey (task-blind, random)
+  or black (oracle), outlined rather than filled where a method's mark is a filled bar, with no confidence band
+  of their own in Fig. 5. Every mark of a grid entry carries the entry's id as its ``gid``, so that a test can
+  find it.
 - Bytes: PNG without the ``Software`` chunk, PDF (TrueType/Type 42 fonts, as AAAI asks; no Type 3) without
   ``Creator``, ``Producer`` and ``CreationDate``;
   identical inputs give identical files on one installation (the tests build each figure twice).
@@ -51,6 +61,7 @@ import contextlib
 import io
 import math
 import os
+import textwrap
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -60,12 +71,14 @@ import matplotlib as mpl
 import numpy as np
 import pandas as pd
 import seaborn as sns
+from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
+from matplotlib.patches import FancyArrowPatch, FancyBboxPatch, Patch
 from scipy import stats
 
+from benchmark.analysis.claims import ORACLE, REFERENCE_POLICIES, TASK_BLIND
 from benchmark.analysis.disentanglement import RunCodes
 from benchmark.analysis.tables import (
     SETTING_LABELS,
@@ -113,9 +126,41 @@ FIG3_SETS = (
 )
 """(set, number of varying factors, tick label) of Fig. 3's x axis."""
 
-_METHOD_COLOUR_INDEX = {"corro": 0, "focal": 1, "csro": 2, "catal": 3, "pearl": 4, "catal-icr": 5, "catal-c": 6,
-                        "catal-i": 7, "catal-r": 9}
-"""Index into seaborn's ``colorblind`` palette per method (CATAL vermilion, CORRO blue in every figure)."""
+METHOD_COLOURS: dict[str, str] = {
+    "pearl": "#cc78bc",
+    "focal": "#de8f05",
+    "corro": "#0173b2",
+    "csro": "#029e73",
+    "catal": "#d55e00",
+    "catal-icr": "#ca9161",
+    "catal-c": "#fbafe4",
+    "catal-i": "#b8a300",
+    "catal-r": "#56b4e9",
+}
+"""The colour of each of the paper's methods, in the grid's order: seaborn's ``colorblind`` palette without its
+grey (grey is a reference's colour), its yellow darkened; CATAL vermilion and CORRO blue as in every figure
+before."""
+EXTRA_COLOURS = ("#7b3294", "#1b7837", "#8c510a", "#c51b7d", "#2166ac", "#b2182b", "#35978f", "#e08214")
+"""Colours of methods that `METHOD_COLOURS` does not name (a plug-in), taken in name order; none is a grey, and
+none repeats one of `METHOD_COLOURS`."""
+
+RANDOM = "random"
+
+
+@dataclass(frozen=True)
+class ReferenceStyle:
+    colour: str
+    linestyle: str
+
+
+REFERENCE_STYLES: dict[str, ReferenceStyle] = {
+    TASK_BLIND: ReferenceStyle("#808080", "--"),
+    ORACLE: ReferenceStyle("#000000", "--"),
+    RANDOM: ReferenceStyle("#b3b3b3", ":"),
+}
+"""How a reference policy is drawn: the lower bound grey, the upper bound black, both dashed; a random policy,
+where one is drawn, light grey and dotted."""
+
 _MARKERS = ("o", "s", "^")
 
 
@@ -162,21 +207,29 @@ def _new_figure(width: float, height: float) -> Figure:
     return Figure(figsize=(width, height), dpi=DPI, layout="constrained")
 
 
+def is_reference(method: str) -> bool:
+    """Whether ``method`` is a reference policy, drawn as a bound (`REFERENCE_STYLES`)."""
+    return method in REFERENCE_STYLES
+
+
 def method_colours(methods: Iterable[str]) -> dict[str, tuple[float, float, float]]:
-    """A fixed colour per method: the paper's methods always get the same one; others follow in name order."""
-    palette = sns.color_palette("colorblind", 10)
-    colours = {}
-    spare = [i for i in range(10) if i not in _METHOD_COLOUR_INDEX.values()] or list(range(10))
-    for k, method in enumerate(sorted(m for m in set(methods) if m not in _METHOD_COLOUR_INDEX)):
-        colours[method] = palette[spare[k % len(spare)]]
-    for method in set(methods) & set(_METHOD_COLOUR_INDEX):
-        colours[method] = palette[_METHOD_COLOUR_INDEX[method]]
-    return colours
+    """The fixed colour (RGB) of each of ``methods``: `METHOD_COLOURS`, then `REFERENCE_STYLES`; other methods
+    take `EXTRA_COLOURS` in name order (cycling only past eight unknown methods)."""
+    methods = set(methods)
+    known = {**METHOD_COLOURS, **{name: style.colour for name, style in REFERENCE_STYLES.items()}}
+    colours = {m: known[m] for m in methods if m in known}
+    for k, method in enumerate(sorted(methods - set(known))):
+        colours[method] = EXTRA_COLOURS[k % len(EXTRA_COLOURS)]
+    return {m: tuple(float(c) for c in mpl.colors.to_rgb(colour)) for m, colour in colours.items()}
 
 
-def _linestyle(method: str) -> str:
-    # CATAL's ablations dashed, so that nine curves stay apart.
-    return "--" if method.startswith("catal-") else "-"
+def linestyle(method: str) -> str:
+    """A method's lines are solid; a reference's dashed (`REFERENCE_STYLES`)."""
+    return REFERENCE_STYLES[method].linestyle if is_reference(method) else "-"
+
+
+def _linewidth(method: str, base: float = 1.0) -> float:
+    return base * 1.4 if method == "catal" else base
 
 
 def figure_bytes(fig: Figure, fmt: str) -> bytes:
@@ -415,18 +468,22 @@ def factor_count_scores(episodes: pd.DataFrame, family: str = HALFCHEETAH,
 
 
 def build_figure3(episodes: pd.DataFrame, family: str = HALFCHEETAH, methods: Sequence[str] = ("corro", "catal"),
-                  sets: Sequence[tuple[str, int, str]] = FIG3_SETS) -> Figure:
+                  sets: Sequence[tuple[str, int, str]] = FIG3_SETS,
+                  references: Sequence[str] = REFERENCE_POLICIES) -> Figure:
     """Fig. 3: mean return over seeds (bars, 95 % t interval as error bars, seeds as dots) per number of varying
-    factors, one bar per method."""
+    factors, one bar per method; each of ``references`` that has runs as a dashed line across the group at its
+    mean over seeds (a bound: no bar, no interval). The legend sits above the axes, off the data."""
     scores = factor_count_scores(episodes, family, sets)
-    colours = method_colours(methods)
+    references = [r for r in references if r not in methods and (scores["method"] == r).any()]
+    colours = method_colours([*methods, *references])
     with figure_style():
-        fig = _new_figure(COLUMN_WIDTH, 2.3)
+        fig = _new_figure(COLUMN_WIDTH, 2.5)
         ax = fig.subplots()
         if scores.empty:
             _no_data(ax)
             return fig
         width = 0.8 / max(1, len(methods))
+        handles: list[Artist] = []
         for i, method in enumerate(methods):
             offset = (i - (len(methods) - 1) / 2) * width
             rows = scores[scores["method"] == method]
@@ -443,14 +500,26 @@ def build_figure3(episodes: pd.DataFrame, family: str = HALFCHEETAH, methods: Se
                 errors[1].append(0.0 if math.isnan(high) else high - mean)
                 ax.scatter(np.full(values.size, n_factors + offset), np.sort(values), s=5, color="0.15", zorder=3,
                            linewidths=0)
-            ax.bar(xs, means, width=width * 0.92, color=colours[method], label=label, zorder=2)
+            ax.bar(xs, means, width=width * 0.92, color=colours[method], zorder=2, gid=method)
+            handles.append(Patch(facecolor=colours[method], label=label))
             if xs:
                 ax.errorbar(xs, means, yerr=errors, fmt="none", ecolor="0.15", elinewidth=0.8, capsize=2, zorder=4)
+        for reference in references:
+            rows = scores[scores["method"] == reference]
+            for _, n_factors, _ in sets:
+                values = rows.loc[rows["n_factors"] == n_factors, "score"].to_numpy()
+                if values.size:
+                    mean = float(values.mean())
+                    ax.plot([n_factors - 0.45, n_factors + 0.45], [mean, mean], color=colours[reference],
+                            linestyle=linestyle(reference), linewidth=1.1, zorder=5, gid=reference)
+            handles.append(Line2D([], [], color=colours[reference], linestyle=linestyle(reference), linewidth=1.1,
+                                  label=method_label(reference)))
         ax.set_xticks([n for _, n, _ in sets], [f"{n}\n{tick}" for _, n, tick in sets])
         ax.set_xlabel("varying factors")
         ax.set_ylabel("return")
         ax.axhline(0.0, color="0.5", linewidth=0.6, zorder=1)
-        ax.legend(frameon=False, loc="best")
+        fig.legend(handles=handles, loc="outside upper center", ncols=min(len(handles), 4), frameon=False,
+                   handlelength=1.8, columnspacing=1.2)
     return fig
 
 
@@ -566,6 +635,13 @@ def _stage(ax: Axes, x: float, w: float, title: str, phases: Sequence[str]) -> N
                 family="monospace", color="0.3")
 
 
+def _wrap(text: str, width: float, size: float) -> str:
+    """``text`` broken into lines that fit ``width`` (a fraction of `TEXT_WIDTH`) at ``size`` points, reckoning
+    0.6 em a character (DejaVu Sans averages less), so that no text runs out of its box."""
+    chars = max(6, int(width * TEXT_WIDTH * 72 / (0.6 * size)))
+    return "\n".join(textwrap.wrap(text, chars, break_on_hyphens=False)) if text else text
+
+
 def _weight(value: float) -> str:
     return f"{value:g}"
 
@@ -617,23 +693,24 @@ def build_figure4(spec: FrameworkSpec) -> Figure:
 
         # Stage 1, middle row: the other modules
         others = modules[1:]
-        mid_y, mid_h = 0.43, 0.13
+        mid_y, mid_h = 0.45, 0.13
         if others:
             width = (w1 - 0.024 - 0.01 * (len(others) - 1)) / len(others)
             for i, (name, cls) in enumerate(others):
                 _box(ax, x1 + 0.012 + i * (width + 0.01), mid_y, width, mid_h, name, cls, colour="#eef6ee")
         if spec.switches:
-            ax.text(x1 + 0.012, mid_y - 0.025, "switches: " + ", ".join(f"{n} {'on' if v else 'off'}"
-                                                                         for n, v in spec.switches),
+            ax.text(x1 + 0.012, mid_y - 0.025, _wrap("switches: " + ", ".join(f"{n} {'on' if v else 'off'}"
+                                                                               for n, v in spec.switches),
+                                                     w1 - 0.024, 5.6),
                     ha="left", va="top", fontsize=5.6, color="0.3")
 
         # Stage 1, bottom row: every loss term of the pretraining objectives
         terms = [(o.name, term, weight) for o in pre_objectives for term, weight in o.terms]
-        low_y, low_h = 0.1, 0.19
+        low_y, low_h = 0.07, 0.22
         if terms:
             width = (w1 - 0.024 - 0.008 * (len(terms) - 1)) / len(terms)
             for i, (objective, term, weight) in enumerate(terms):
-                gloss = LOSS_GLOSSES.get(term, "")
+                gloss = _wrap(LOSS_GLOSSES.get(term, ""), width, 5.6)
                 body = (gloss + "\n" if gloss else "") + f"λ = {_weight(weight)}"
                 _box(ax, x1 + 0.012 + i * (width + 0.008), low_y, width, low_h, term, body, colour="#fdecea",
                      title_size=6.2 if len(term) < 12 else 5.4)
@@ -691,23 +768,29 @@ def _panel_grid(fig: Figure, n: int, max_cols: int = 4) -> list[Axes]:
 FIG5_PANEL_GROUPS = (("CATAL vs baselines", ("catal", "pearl", "focal", "corro", "csro")),
                      ("CATAL vs ablations", ("catal", "catal-icr", "catal-c", "catal-i", "catal-r")))
 """Fig. 5's rows: nine curves in one panel are unreadable, so the baselines and the ablations each get a row of
-panels, CATAL in both; a method in neither group (a plug-in) is drawn in the first row."""
+panels, CATAL in both; a method in neither group (a plug-in) is drawn in the first row. The reference policies
+are drawn in every row, as the bounds of both comparisons."""
 
 
 def build_figure5(curves: pd.DataFrame, setting: str = "recombination", methods: Sequence[str] | None = None,
                   families: Sequence[str] | None = None) -> Figure:
     """Fig. 5: learning curves on ``setting``, a column per family (those in ``curves`` unless given), a row per
     `FIG5_PANEL_GROUPS` group that has a method other than CATAL, a line per method (all in ``curves`` unless
-    given), mean over seeds with a 95 % t band (`CI_RULE`)."""
+    given), mean over seeds with a 95 % t band (`CI_RULE`); the reference policies as dashed lines without a
+    band. The family names the column (the top row's titles); the group names the row (its legend's title), so
+    that no title has to be wider than its panel."""
     summary = curve_summary(curves, setting)
     methods = list(methods) if methods is not None else sort_methods(summary["method"])
     families = list(families) if families is not None else sort_families(summary["family"])
+    references = [m for m in methods if is_reference(m)]
+    methods = [m for m in methods if not is_reference(m)]
     grouped = {m for _, members in FIG5_PANEL_GROUPS[1:] for m in members if m != "catal"}
     rows_of_methods = [(FIG5_PANEL_GROUPS[0][0], [m for m in methods if m not in grouped])]
     rows_of_methods += [(title, [m for m in methods if m in members]) for title, members in FIG5_PANEL_GROUPS[1:]]
     rows_of_methods = [(t, ms) for t, ms in rows_of_methods if any(m != "catal" for m in ms)] or \
         [(FIG5_PANEL_GROUPS[0][0], methods)]
-    colours = method_colours(methods)
+    rows_of_methods = [(t, ms + references) for t, ms in rows_of_methods]
+    colours = method_colours([*methods, *references])
     n_cols = max(1, len(families))
     with figure_style():
         fig = _new_figure(TEXT_WIDTH, 1.75 * len(rows_of_methods) + 0.6)
@@ -719,7 +802,8 @@ def build_figure5(curves: pd.DataFrame, setting: str = "recombination", methods:
             drawn: set[str] = set()
             for column, family in enumerate(families):
                 ax = grid[row][column]
-                ax.set_title(f"{family_short_name(family)}: {title}")
+                if row == 0:
+                    ax.set_title(family_short_name(family))
                 rows = summary[summary["family"] == family]
                 if rows.empty or not rows["method"].isin(row_methods).any():
                     _no_data(ax)
@@ -730,19 +814,21 @@ def build_figure5(curves: pd.DataFrame, setting: str = "recombination", methods:
                         continue
                     drawn.add(method)
                     ax.plot(line["step"].to_numpy(dtype=float), line["mean"].to_numpy(), color=colours[method],
-                            linewidth=1.4 if method == "catal" else 1.0,
-                            marker="o" if len(line) == 1 else None, markersize=2.5)
+                            linestyle=linestyle(method), linewidth=_linewidth(method),
+                            marker="o" if len(line) == 1 else None, markersize=2.5, gid=method,
+                            zorder=1.9 if is_reference(method) else 2.0)
                     band = line[line["n"] >= 2]
-                    if not band.empty:
+                    if not band.empty and not is_reference(method):
                         ax.fill_between(band["step"].to_numpy(dtype=float), band["low"].to_numpy(),
-                                        band["high"].to_numpy(), color=colours[method], alpha=0.15, linewidth=0)
+                                        band["high"].to_numpy(), color=colours[method], alpha=0.15, linewidth=0,
+                                        gid=method)
                 ax.set_xlabel("BRAC iteration")
                 ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 4))
             grid[row][0].set_ylabel("return")
-            handles = [Line2D([], [], color=colours[m], linewidth=1.2,
+            handles = [Line2D([], [], color=colours[m], linestyle=linestyle(m), linewidth=_linewidth(m, 1.2),
                               label=method_label(m) + ("" if m in drawn else f" ({NO_RUNS})")) for m in row_methods]
-            grid[row][-1].legend(handles=handles, loc="center left", bbox_to_anchor=(1.02, 0.5), frameon=False,
-                                 handlelength=1.5)
+            grid[row][-1].legend(handles=handles, title=title, loc="center left", bbox_to_anchor=(1.04, 0.5),
+                                 frameon=False, handlelength=1.8, alignment="left")
     return fig
 
 
@@ -767,9 +853,13 @@ def performance_profile(values: np.ndarray, thresholds: np.ndarray) -> np.ndarra
 def build_aggregate_figure(iqm: pd.DataFrame, normalised: pd.DataFrame) -> Figure:
     """Interval estimates (IQM with its stratified-bootstrap CI, a row per method) and performance profiles (a
     curve per method), one column per setting of `AGGREGATE_SETTINGS_SHOWN`. Written here because rliable does
-    not import with pandas 3; ``iqm`` is ``stats_iqm.csv``, ``normalised`` ``stats_normalised_runs.csv``."""
+    not import with pandas 3; ``iqm`` is ``stats_iqm.csv``, ``normalised`` ``stats_normalised_runs.csv``.
+
+    A method's interval is a filled bar; a reference policy's an outlined, dashed one, its name in italics, and
+    its profile dashed (`REFERENCE_STYLES`)."""
     settings = [s for s in AGGREGATE_SETTINGS_SHOWN if s in set(iqm["setting"])]
     methods = sort_methods(iqm["method"])
+    methods = [m for m in methods if not is_reference(m)] + [m for m in methods if is_reference(m)]
     colours = method_colours(methods)
     with figure_style():
         fig = _new_figure(TEXT_WIDTH, 1.2 + 0.16 * len(methods) + 1.7)
@@ -787,11 +877,26 @@ def build_aggregate_figure(iqm: pd.DataFrame, normalised: pd.DataFrame) -> Figur
                     continue
                 r = rows.loc[method]
                 if np.isfinite(r["ci_low"]) and np.isfinite(r["ci_high"]):
-                    top.plot([r["ci_low"], r["ci_high"]], [position, position], color=colours[method], linewidth=3.0,
-                             alpha=0.6, solid_capstyle="butt")
+                    if is_reference(method):
+                        bars = top.barh(position, r["ci_high"] - r["ci_low"], left=r["ci_low"], height=0.5,
+                                        fill=False, edgecolor=colours[method], linestyle=linestyle(method),
+                                        linewidth=0.9, gid=method)
+                        for bar in bars:  # an interval has no base: the axis keeps its margins
+                            bar.sticky_edges.x.clear()
+                    else:
+                        top.plot([r["ci_low"], r["ci_high"]], [position, position], color=colours[method],
+                                 linewidth=3.0, alpha=0.6, solid_capstyle="butt", gid=method)
                 top.plot([r["iqm"]], [position], marker="|", color="black", markersize=6)
             top.set_yticks(range(len(methods)))
-            top.set_yticklabels([method_label(m) for m in reversed(methods)] if column == 0 else [])
+            top.margins(x=0.08)
+            if column == 0:
+                top.set_yticklabels([method_label(m) for m in reversed(methods)])
+                for label, method in zip(top.get_yticklabels(), reversed(methods)):
+                    if is_reference(method):
+                        label.set_fontstyle("italic")
+            else:
+                top.set_yticklabels([])
+                top.tick_params(axis="y", length=0)
             top.set_title(SETTING_LABELS.get(setting, setting))
             top.set_xlabel("IQM (normalised)")
             runs = normalised[normalised["setting"] == setting]
@@ -799,11 +904,15 @@ def build_aggregate_figure(iqm: pd.DataFrame, normalised: pd.DataFrame) -> Figur
                 method_runs = runs.loc[runs["method"] == method, "normalised"].to_numpy(dtype=float)
                 if len(method_runs):
                     bottom.plot(thresholds, performance_profile(method_runs, thresholds), color=colours[method],
-                                linewidth=1.4 if method == "catal" else 0.9, label=method_label(method))
+                                linestyle=linestyle(method), linewidth=_linewidth(method, 0.9),
+                                label=method_label(method), gid=method)
             bottom.set_xlabel("normalised score τ")
             if column == 0:
                 bottom.set_ylabel("fraction of runs > τ")
-        grid[1][-1].legend(loc="center left", bbox_to_anchor=(1.02, 0.5), frameon=False, handlelength=1.5)
+        handles = [Line2D([], [], color=colours[m], linestyle=linestyle(m), linewidth=_linewidth(m, 1.2),
+                          label=method_label(m)) for m in methods]
+        grid[1][-1].legend(handles=handles, loc="center left", bbox_to_anchor=(1.04, 0.5), frameon=False,
+                           handlelength=1.8)
     return fig
 
 

@@ -75,7 +75,8 @@ class MetaTrainConfig:
     meta_steps: int = 10000
     """BRAC iterations."""
     meta_batch_tasks: int = 16
-    """Tasks per meta-batch, drawn with replacement from the training tasks (CORRO: 16)."""
+    """Tasks per meta-batch, drawn from the training tasks, with replacement unless the method asks for distinct
+    tasks (`TaskEncoder.meta_batch_with_replacement`; CORRO: 16)."""
     context_size: int = 64
     """Transitions in a task's training context (docs/protocol.md, "Context": 64)."""
     batch_per_task: int = 16

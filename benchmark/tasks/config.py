@@ -1,6 +1,6 @@
 """The task layer's configuration: split sizes, probe sets and the random-policy rollout.
 
-The protocol behind the defaults is in docs/protocol.md ("Tasks and splits").
+The protocol behind the defaults is in docs/protocol.md ("Splits").
 """
 
 from __future__ import annotations

@@ -172,7 +172,8 @@ WIDE_TRAIN_EXPONENT = 3.0
 """The physics-only families train on rand_param_envs' whole u in [-3, 3] ..."""
 WIDE_OOD_EXPONENT = 4.0
 """... and are tested out of distribution beyond it, on u in [-4, -3) U (3, 4]. *Why* (docs/protocol.md,
-"Reference policies"): at u in [-2, 2] the oracle did not beat task-blind on any of them in the mini run."""
+"Task families and factors"; docs/decisions/0004-physics-ranges.md): at u in [-2, 2] the oracle did not beat
+task-blind on any of them in the mini run."""
 
 
 def _multiplier(name: str, model_field: str, model_column: int | None = None, base: float = 1.5,
@@ -283,7 +284,7 @@ FAMILIES: dict[str, FamilySpec] = {
             # HalfCheetah-v5's frame_skip 5): one env step is 0.05 s, so HORIZON = 200 env steps is 10 s of
             # simulated time, the suite's episode and HalfCheetah-v5's 200 steps alike. Under the suite's own
             # run reward (min(v / 10, 1)) the oracle did not beat task-blind at any range tried: running as fast
-            # as possible is every task's best behaviour (docs/protocol.md, "Reference policies").
+            # as possible is every task's best behaviour (docs/protocol.md, "Task families and factors").
             env_kwargs={"n_sub_steps": 5},
             reward="target_velocity",
             factors=(TARGET_VELOCITY, PHYSICS["mass"], PHYSICS["friction"]),
