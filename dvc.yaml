@@ -218,6 +218,8 @@ stages:
       - benchmark/testbed
       - benchmark/pipeline/runs.py
       - catal
+      # a plug-in method's own files, which no fixed path above can name
+      - results/${profile}/method_sources.json
       - results/${profile}/tasks
       - results/${profile}/datasets
     params:

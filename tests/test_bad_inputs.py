@@ -84,6 +84,38 @@ PARAMS_CASES = [
      ["run-cell", "--family", "ant-dir"], "method_configs.catal.lambda_cons: must be a finite number"),
     ("method-config-fixed-switch", _edited(_set("method_configs.catal-i", {"independence": True})),
      ["run-cell", "--family", "ant-dir"], "method_configs.catal-i.independence: is fixed"),
+    # Every list of names refuses a repeat (a repeated family doubled every row of scores.csv).
+    ("duplicate-family", _edited(lambda d: d["families"].append(d["families"][0])), ["tables"],
+     f"families[{len(yaml.safe_load(PARAMS_TEXT)['families'])}]: is listed twice"),
+    ("duplicate-method", _edited(lambda d: d["methods"].append("focal")), ["tables"],
+     f"methods[{len(yaml.safe_load(PARAMS_TEXT)['methods'])}]: is listed twice"),
+    ("duplicate-plugin", _edited(lambda d: d.update(plugins=["a.b", "a.b"])), ["tables"], "plugins[1]: is listed twice"),
+    ("duplicate-curve-set", _edited(_set("curve_sets", ["id", "id"])), ["tables"], "curve_sets[1]: is listed twice"),
+    ("duplicate-probe-family", _edited(_set("splits.probes.velocity-only.families",
+                                            ["halfcheetah-vel", "halfcheetah-vel"])), ["tables"],
+     "velocity-only.families[1]: is listed twice"),
+    ("duplicate-probe-value", _edited(_set("splits.probes.mass-scale.values", {"mass": [0.5, 0.5]})), ["tables"],
+     "mass-scale.values.mass[1]: is listed twice"),
+    # Every factor name is checked against its families (a misspelt one made the probe set vanish).
+    ("probe-misspelt-value-factor", _edited(_set("splits.probes.mass-scale.values", {"masss": [0.5, 1.0]})),
+     ["tables"], "mass-scale.values.masss: unknown factor of the probe's families"),
+    ("probe-misspelt-vary-factor", _edited(_set("splits.probes.velocity-only.vary", ["velocty"])), ["tables"],
+     "velocity-only.vary.velocty: unknown factor"),
+    ("probe-empty-values", _edited(_set("splits.probes.mass-scale.values", {"mass": []})), ["tables"],
+     "mass-scale.values.mass: must list at least one value"),
+    # Every profile states its sections (an empty or missing one ran at the paper's sizes, 80 tasks a family).
+    ("empty-profile", _edited(lambda d: d["profiles"].update(smoke={})), ["tables"],
+     "profiles.smoke: must be a mapping that states"),
+    ("missing-profile-section", _edited(lambda d: _smoke(d).pop("splits")), ["tables"],
+     "profiles.smoke.splits: is required"),
+    ("empty-profile-section", _edited(_set("metatrain", None)), ["tables"],
+     "profiles.smoke.metatrain: must not be empty"),
+    ("empty-collect-section", _edited(_set("collect", {})), ["tables"], "profiles.smoke.collect: must not be empty"),
+    ("negative-root-seed", _edited(_set("seed", -1)), ["tables"], "profiles.smoke.seed: must be a non-negative"),
+    ("empty-curve-sets", _edited(_set("curve_sets", [])), ["tables"], "curve_sets: must list at least one"),
+    ("empty-test-set", _edited(_set("splits.n_id", 0)), ["tables"], "splits.n_id: must be at least 1"),
+    ("negative-reward-scale", _edited(_set("metatrain.brac.reward_scale", -1.0)), ["tables"],
+     "brac.reward_scale: must be positive"),
 ]
 
 CLI_CASES = [
@@ -101,7 +133,16 @@ CLI_CASES = [
     ("method-not-in-grid", ["run-cell", "--family", "ant-dir", "--method", "maml"], "--method"),
     ("unknown-figure", ["figure", "fig9"], "invalid choice: 'fig9'"),
     ("seed-not-integer", ["train", "--method", "catal", "--family", "ant-dir", "--seed", "one"],
-     "invalid int value: 'one'"),
+     "argument --seed: must be a non-negative integer (got 'one')"),
+    ("negative-seed", ["train", "--method", "catal", "--family", "ant-dir", "--seed", "-1"],
+     "argument --seed: must be a non-negative integer"),
+    # "Not given" is the only way to ask for a default: a given 0 or empty value is refused, never replaced.
+    ("episodes-zero", ["rollout", "--episodes", "0"], "argument --episodes: must be an integer of at least 1"),
+    ("empty-profile-option", ["tables", "--profile", ""], "argument --profile: must not be empty"),
+    ("empty-tasks-dir", ["rollout", "--tasks-dir", ""], "argument --tasks-dir: must not be empty"),
+    ("empty-out", ["rollout", "--out", " "], "argument --out: must not be empty"),
+    ("empty-runs-dir", ["train", "--method", "catal", "--family", "ant-dir", "--runs-dir", ""],
+     "argument --runs-dir: must not be empty"),
 ]
 
 
@@ -254,3 +295,14 @@ def test_a_damaged_store_or_run_is_one_line_naming_it(tmp_path, capsys, collecte
 
 def test_the_battery_has_at_least_thirty_cases():
     assert len(PARAMS_CASES) + len(CLI_CASES) + len(MANIFEST_CASES) + len(RUN_CASES) + 1 >= 30
+
+
+def test_an_unallocatable_width_is_one_line_naming_the_params_file(tmp_path, capsys, collected_hopper):
+    params = tmp_path / "params.yaml"
+    params.write_text(_edited(_set("method_configs.focal", {"hidden_sizes": [10**11]})), encoding="utf-8")
+    line = _one_line_error(capsys, ["train", "--params", str(params), "--method", "focal", "--family",
+                                    "hopper-params", "--tasks-dir", str(collected_hopper / "tasks"),
+                                    "--store-dir", str(collected_hopper / "datasets"), "--runs-dir",
+                                    str(tmp_path / "runs")], "out of memory")
+    assert str(params) in line and "hidden_sizes" in line
+    assert not (tmp_path / "runs" / "hopper-params" / "focal" / "seed0" / "checkpoint.pt").exists()

@@ -88,7 +88,12 @@ def test_probe_with_a_factor_the_family_lacks_is_refused(tmp_path):
     def mutate(raw):
         raw["profiles"]["smoke"]["splits"]["probes"]["bad"] = {"families": ["hopper-params"], "vary": ["velocity"],
                                                               "n_tasks": 2}
-    splits = load_params(write_params(tmp_path, mutate)).selected("smoke").splits
+    with pytest.raises(ConfigError, match=r"probes\.bad\.vary\.velocity: unknown factor"):
+        load_params(write_params(tmp_path, mutate))
+    # The split generator refuses it too, for a config built without params.yaml.
+    from benchmark.tasks.config import ProbeConfig, SplitConfig
+
+    splits = SplitConfig(probes={"bad": ProbeConfig(families=("hopper-params",), vary=("velocity",), n_tasks=2)})
     with pytest.raises(Exception, match="no factor 'velocity'"):
         build_family_tasks(get_family("hopper-params"), splits, 0)
 

@@ -73,7 +73,13 @@ def parse_value(annotation: Any, value: object, where: str, source: str) -> Any:
     if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
         if not isinstance(value, list):
             raise ConfigError(where, "must be a list", got=value, source=source)
-        return tuple(parse_value(args[0], item, f"{where}[{i}]", source) for i, item in enumerate(value))
+        items = tuple(parse_value(args[0], item, f"{where}[{i}]", source) for i, item in enumerate(value))
+        if args[0] is str:  # a list of names (families, methods, sets, factors): a repeat would count twice
+            for i, item in enumerate(items):
+                if item in items[:i]:
+                    raise ConfigError(f"{where}[{i}]", "is listed twice; each name may appear once", got=item,
+                                      source=source)
+        return items
     if origin is dict:
         if not isinstance(value, dict):
             raise ConfigError(where, "must be a mapping", got=value, source=source)

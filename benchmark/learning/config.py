@@ -56,6 +56,8 @@ class BRACConfig:
                      "alpha_learning_rate"):
             require(getattr(self, name) > 0, name, "must be positive")
         require(0 <= self.gamma < 1, "gamma", "must lie in [0, 1)")
+        # A negative scale would turn every reward into a cost and train without a word.
+        require(self.reward_scale > 0, "reward_scale", "must be positive")
         require(0 < self.tau <= 1, "tau", "must lie in (0, 1]")
         require(self.alpha >= 0 and (self.alpha > 0 or not self.dual_alpha), "alpha",
                 "must be >= 0 (and > 0 with dual_alpha)")

@@ -130,14 +130,14 @@ def load_plugins(modules: Sequence[str] = (), source: str | None = None) -> None
     for entry in sorted(importlib.metadata.entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
         try:
             loaded = entry.load()
-        except Exception as exc:  # noqa: BLE001  (a broken plug-in: name it, in one line)
+        except (Exception, SystemExit) as exc:  # noqa: BLE001  (a broken plug-in, or one calling sys.exit)
             raise ConfigError(f"entry point {ENTRY_POINT_GROUP}:{entry.name}", f"cannot be loaded ({exc})") from None
         if isinstance(loaded, MethodSpec) and METHODS.get(loaded.name) is not loaded:
             register(loaded)
     for i, module in enumerate(modules):
         try:
             importlib.import_module(module)
-        except Exception as exc:  # noqa: BLE001  (ImportError, or the plug-in's own error while registering)
+        except (Exception, SystemExit) as exc:  # noqa: BLE001  (ImportError, its own error, or sys.exit)
             raise ConfigError(f"plugins[{i}]", f"cannot be imported ({type(exc).__name__}: {exc})", got=module,
                               source=source) from None
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import traceback
 from collections.abc import Sequence
 
 from benchmark import __version__
@@ -30,14 +31,43 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _out_of_memory(exc: BaseException) -> bool:
+    """Whether ``exc`` is an allocation failure: Python's, or torch's (a RuntimeError on the CPU, its
+    OutOfMemoryError subclass on a GPU)."""
+    text = str(exc)
+    return isinstance(exc, MemoryError) or (isinstance(exc, RuntimeError) and (
+        "can't allocate memory" in text or "out of memory" in text.lower()))
+
+
+def _exit_site(exc: SystemExit) -> str:
+    """``file:line: `` of the innermost frame that raised ``exc`` (empty when unknown)."""
+    frames = traceback.extract_tb(exc.__traceback__)
+    return f"{frames[-1].filename}:{frames[-1].lineno}: " if frames else ""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    args = None
     try:
-        args = build_parser().parse_args(argv)
-        return args.run(args)
+        args = build_parser().parse_args(argv)  # --help and --version exit here, as argparse means them to
+        try:
+            return args.run(args)
+        except SystemExit as exc:  # sys.exit inside a command is a plug-in's (the suite's commands return)
+            where = _exit_site(exc)
+            raise CatalBenchError(f"{where}called sys.exit({exc.code!r}) during '{args.command}'; a method must "
+                                  "raise an exception instead, so that the run can say what went wrong") from None
     except CatalBenchError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # read-only or full disk, a missing directory: the path and the reason, one line
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except (MemoryError, RuntimeError) as exc:
+        if not _out_of_memory(exc):
+            raise
+        # A width or batch size too large for the machine is a mistake in the params file, not a crash.
+        params = getattr(args, "params", "params.yaml")
+        detail = str(exc).split("DefaultCPUAllocator: ")[-1].splitlines()[0] if str(exc) else "MemoryError"
+        print(f"error: {params}: out of memory ({detail}); a network width (hidden_sizes) or a batch size of "
+              "the profile is too large for this machine", file=sys.stderr)
         return 2

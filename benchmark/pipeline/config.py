@@ -21,12 +21,16 @@ from benchmark.common.typed_config import check_keys, parse_dataclass, parse_val
 from benchmark.common.yaml_files import load_yaml
 from benchmark.data.config import CollectConfig
 from benchmark.learning.config import MetaTrainConfig
-from benchmark.tasks.config import RolloutConfig, SplitConfig
+from benchmark.tasks.config import ProbeConfig, RolloutConfig, SplitConfig
 from benchmark.tasks.families import FAMILIES, HORIZON
 from benchmark.tasks.manifest import TEST_SETS
 
 PROFILES = ("smoke", "mini", "paper")
 """The profiles the pipeline knows. A params file may define others; these three must exist."""
+
+PROFILE_SECTIONS = ("seed", "seeds", "splits", "rollout", "collect", "metatrain")
+"""What every profile must state: a missing or empty one would silently run at the dataclasses' defaults,
+which are the paper's sizes."""
 
 
 @dataclass(frozen=True)
@@ -107,9 +111,11 @@ def load_params(path: str | Path = "params.yaml") -> Params:
     missing = [p for p in PROFILES if p not in profiles_raw]
     if missing:
         raise ConfigError("profiles", f"profile '{missing[0]}' is missing", allowed=PROFILES, source=source)
+    for name, body in profiles_raw.items():
+        _check_sections(body, f"profiles.{name}", source)
     profiles = {
         str(name): _validate_profile(parse_dataclass(ProfileConfig, body, f"profiles.{name}", source),
-                                     f"profiles.{name}", source)
+                                     f"profiles.{name}", source, families)
         for name, body in profiles_raw.items()
     }
     selected = raw["profile"]
@@ -136,13 +142,32 @@ def check_method_configs(params: Params) -> None:
                                     source=params.source, family=family)
 
 
-def _validate_profile(profile: ProfileConfig, where: str, source: str) -> ProfileConfig:
-    """Range checks that types alone do not express."""
+def _check_sections(body: object, where: str, source: str) -> None:
+    """Every `PROFILE_SECTIONS` entry is present, and the mapping ones are not empty."""
+    if not isinstance(body, dict) or not body:
+        raise ConfigError(where, f"must be a mapping that states {', '.join(PROFILE_SECTIONS)}", got=body,
+                          source=source)
+    for section in PROFILE_SECTIONS:
+        if section not in body:
+            raise ConfigError(f"{where}.{section}", "is required (a missing section would run at the paper's "
+                              "default sizes)", source=source)
+        if section not in ("seed", "seeds") and not body[section]:
+            raise ConfigError(f"{where}.{section}", "must not be empty (an empty section would run at the "
+                              "paper's default sizes)", got=body[section], source=source)
+
+
+def _validate_profile(profile: ProfileConfig, where: str, source: str,
+                      families: tuple[str, ...] = tuple(FAMILIES)) -> ProfileConfig:
+    """Range checks that types alone do not express; probe factors are checked against ``families``."""
+    _require(profile.seed >= 0, f"{where}.seed", "must be a non-negative integer", profile.seed, source)
     splits = profile.splits
     for name in ("n_train", "n_recombination", "n_id", "n_ood"):
         _require(getattr(splits, name) >= 0, f"{where}.splits.{name}", "must be a non-negative integer",
                  getattr(splits, name), source)
     _require(splits.n_train >= 1, f"{where}.splits.n_train", "must be at least 1", splits.n_train, source)
+    for name in ("n_recombination", "n_id", "n_ood"):  # every table column and statistic needs each test set
+        _require(getattr(splits, name) >= 1, f"{where}.splits.{name}", "must be at least 1 (each test set needs "
+                 "a task)", getattr(splits, name), source)
     _require(splits.n_levels >= 2, f"{where}.splits.n_levels", "must be at least 2", splits.n_levels, source)
     _require(0 <= splits.decimals <= 12, f"{where}.splits.decimals", "must be between 0 and 12", splits.decimals,
              source)
@@ -157,6 +182,7 @@ def _validate_profile(profile: ProfileConfig, where: str, source: str) -> Profil
             if family != "all" and family not in FAMILIES:
                 raise ConfigError(f"{probe_where}.families[{i}]", "unknown family", got=family,
                                   allowed=["all", *sorted(FAMILIES)], source=source)
+        _check_probe_factors(probe, probe_where, source, families)
     collect = profile.collect
     for name in ("sac_steps", "n_trajectories", "batch_tasks", "torch_threads"):
         _require(getattr(collect, name) >= 1, f"{where}.collect.{name}", "must be at least 1",
@@ -184,6 +210,7 @@ def _validate_profile(profile: ProfileConfig, where: str, source: str) -> Profil
         _require(getattr(metatrain, name) >= 0, f"{where}.metatrain.{name}", "must be a non-negative integer",
                  getattr(metatrain, name), source)
     _require(profile.seeds >= 1, f"{where}.seeds", "must be at least 1", profile.seeds, source)
+    _require(bool(profile.curve_sets), f"{where}.curve_sets", "must list at least one test set", [], source)
     for i, set_name in enumerate(profile.curve_sets):
         if set_name not in TEST_SETS:
             raise ConfigError(f"{where}.curve_sets[{i}]", "unknown test set", got=set_name, allowed=TEST_SETS,
@@ -196,6 +223,27 @@ def _validate_profile(profile: ProfileConfig, where: str, source: str) -> Profil
     _require(profile.rollout.episodes_per_task >= 1, f"{where}.rollout.episodes_per_task", "must be at least 1",
              profile.rollout.episodes_per_task, source)
     return profile
+
+
+def _check_probe_factors(probe: ProbeConfig, where: str, source: str, families: tuple[str, ...]) -> None:
+    """A probe's factors exist where it applies: on each family it lists, and for ``all`` on at least one of
+    the grid's families (otherwise a misspelt factor would make the probe apply nowhere and its set vanish).
+    Explicit values are distinct, so that no probe task is drawn twice."""
+    targets = families if "all" in probe.families else tuple(f for f in probe.families if f in FAMILIES)
+    known = sorted({factor for family in targets for factor in FAMILIES[family].factor_names})
+    for kind, names in (("values", tuple(probe.values)), ("vary", probe.vary)):
+        for name in names:
+            if "all" in probe.families:
+                ok = name in known
+            else:
+                ok = all(name in FAMILIES[family].factor_names for family in targets)
+            if not ok:
+                raise ConfigError(f"{where}.{kind}.{name}", "unknown factor of the probe's families", got=name,
+                                  allowed=known, source=source)
+    for name, values in probe.values.items():
+        _require(bool(values), f"{where}.values.{name}", "must list at least one value", list(values), source)
+        for i, value in enumerate(values):
+            _require(value not in values[:i], f"{where}.values.{name}[{i}]", "is listed twice", value, source)
 
 
 def _require(condition: bool, field_name: str, problem: str, got: object, source: str) -> None:

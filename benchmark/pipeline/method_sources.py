@@ -9,6 +9,7 @@ the cell retrains only the runs whose identity changed (`benchmark.pipeline.runs
 from __future__ import annotations
 
 import json
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -20,14 +21,22 @@ from benchmark.learning import registry
 REPOSITORY = Path(__file__).resolve().parents[2]
 
 
+def portable_path(file: Path) -> str:
+    """``file`` relative to the repository when it lies in it, else relative to the import root it is imported
+    from (``mymethods/mean_decoder.py``): the record is the same on every machine and checkout."""
+    if file.is_relative_to(REPOSITORY):
+        return file.relative_to(REPOSITORY).as_posix()
+    roots = [Path(entry or ".").resolve() for entry in sys.path]
+    containing = [root for root in roots if file.is_relative_to(root)]
+    return file.relative_to(max(containing, key=lambda r: len(r.parts))).as_posix() if containing else file.name
+
+
 def method_sources_record(methods: Sequence[str]) -> dict[str, Any]:
-    """Per method: its source files (relative to the repository where they lie in it) and their digest."""
+    """Per method: its source files (`portable_path`) and their digest."""
     record = {}
     for name in methods:
         files = method_source_files(registry.method(name).source_module)
-        record[name] = {"files": [str(f.relative_to(REPOSITORY)) if f.is_relative_to(REPOSITORY) else str(f)
-                                  for f in files],
-                        "sha256": files_digest(files, REPOSITORY)}
+        record[name] = {"files": [portable_path(f) for f in files], "sha256": files_digest(files, REPOSITORY)}
     return record
 
 

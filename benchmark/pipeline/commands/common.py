@@ -32,10 +32,50 @@ def family_name(value: str) -> str:
     return value
 
 
+def text_value(value: str) -> str:
+    """The type of every name and path option: an empty value is refused, never read as "the default".
+    (argparse turns `ArgumentTypeError` into ``argument --option: <message>``, one line through
+    `OneLineParser.error`.)"""
+    if not value.strip():
+        raise argparse.ArgumentTypeError("must not be empty (leave the option out for its default)")
+    return value
+
+
+def positive_int(value: str) -> int:
+    """The type of a count option (``--episodes``): an integer of at least 1."""
+    try:
+        number = int(value)
+    except ValueError:
+        number = 0
+    if number < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer of at least 1 (got {value!r})")
+    return number
+
+
+def non_negative_int(value: str) -> int:
+    """The type of an index option (``--seed``): an integer of at least 0."""
+    try:
+        number = int(value)
+    except ValueError:
+        number = -1
+    if number < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer (got {value!r})")
+    return number
+
+
+T = typing.TypeVar("T")
+
+
+def given(value: T | None, default: T) -> T:
+    """An option's value when it was given, else ``default``: "not given" is None only, so a given 0 or an
+    empty list is never replaced (empty names and paths are refused by `text_value`)."""
+    return default if value is None else value
+
+
 def with_profile(sub: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add ``--params`` and ``--profile`` to a command that reads the params file."""
-    sub.add_argument("--params", default=DEFAULT_PARAMS, help="params file (default: %(default)s)")
-    sub.add_argument("--profile", help="profile to use (default: the params file's 'profile')")
+    sub.add_argument("--params", type=text_value, default=DEFAULT_PARAMS, help="params file (default: %(default)s)")
+    sub.add_argument("--profile", type=text_value, help="profile to use (default: the params file's 'profile')")
     return sub
 
 
@@ -47,7 +87,7 @@ def add_families_argument(sub: argparse.ArgumentParser, default: str = "every fa
 def selected_profile(args: argparse.Namespace) -> tuple[Params, str, ProfileConfig]:
     """The params file, the profile's name (``--profile`` or the file's ``profile``) and its config."""
     params = load_params(args.params)
-    name = args.profile or params.profile
+    name = given(args.profile, params.profile)
     return params, name, params.selected(name)
 
 
@@ -62,12 +102,12 @@ def manifest_path(directory: str | Path, family: str) -> Path:
 
 def tasks_dir(args: argparse.Namespace, profile_name: str) -> Path:
     """``--tasks-dir``, or the profile's task manifests."""
-    return Path(args.tasks_dir or results_dir(profile_name) / "tasks")
+    return Path(given(args.tasks_dir, results_dir(profile_name) / "tasks"))
 
 
 def store_dir(args: argparse.Namespace, profile_name: str) -> Path:
     """``--store-dir``, or the profile's dataset root (one store per family below it)."""
-    return Path(args.store_dir or results_dir(profile_name) / "datasets")
+    return Path(given(args.store_dir, results_dir(profile_name) / "datasets"))
 
 
 def set_order(tasks: Sequence[Task]) -> list[str]:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from benchmark.common.errors import ConfigError
 from benchmark.common.io import atomic_write_text
+from benchmark.pipeline.commands.common import given, text_value
 from benchmark.tasks.families import FAMILIES
 
 PILOT_DIR = Path("results/pilots/reference-pilot")
@@ -44,7 +45,7 @@ def cmd_reference_pilot(args: argparse.Namespace) -> int:
     if sizes.seeds < 2:
         raise ConfigError("--seeds", "at least 2, for a seed spread", got=sizes.seeds)
     stem = f"{args.family}-{overrides_label(overrides)}"
-    out_dir = Path(args.out_dir or PILOT_DIR)
+    out_dir = Path(given(args.out_dir, PILOT_DIR))
     frame = reference_pilot(args.family, sizes, out_dir / "work" / stem, overrides)
     out = out_dir / f"{stem}.csv"
     atomic_write_text(out, frame_csv(frame))
@@ -80,5 +81,5 @@ def register(commands: argparse._SubParsersAction) -> None:
     sub.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE",
                      help="override the family's environment keyword arguments: a candidate protocol, e.g. "
                           "healthy_reward=0 terminate_when_unhealthy=false")
-    sub.add_argument("--out-dir", help=f"output directory (default: {PILOT_DIR})")
+    sub.add_argument("--out-dir", type=text_value, help=f"output directory (default: {PILOT_DIR})")
     sub.set_defaults(run=cmd_reference_pilot)

@@ -10,11 +10,14 @@ from benchmark.common.io import atomic_write_text
 from benchmark.pipeline.commands.common import (
     add_families_argument,
     family_name,
+    given,
     manifest_path,
+    positive_int,
     results_dir,
     selected_profile,
     set_order,
     tasks_dir,
+    text_value,
     with_profile,
 )
 from benchmark.tasks.families import FAMILIES, HORIZON, get_family
@@ -62,8 +65,8 @@ def cmd_build_tasks(args: argparse.Namespace) -> int:
     from benchmark.tasks.splits import build_family_tasks
 
     params, name, profile = selected_profile(args)
-    out_dir = args.out_dir or results_dir(name) / "tasks"
-    for family in args.family or list(params.families):
+    out_dir = given(args.out_dir, results_dir(name) / "tasks")
+    for family in given(args.family, params.families):
         tasks = build_family_tasks(get_family(family, where="--family"), profile.splits, profile.seed)
         write_manifest(manifest_path(out_dir, family), tasks)
         counts = ", ".join(f"{s} {sum(t.set == s for t in tasks)}" for s in set_order(tasks))
@@ -76,11 +79,11 @@ def cmd_rollout(args: argparse.Namespace) -> int:
 
     params, name, profile = selected_profile(args)
     tasks: list[Task] = []
-    for family in args.family or params.families:
+    for family in given(args.family, params.families):
         tasks += read_manifest(manifest_path(tasks_dir(args, name), family))
-    episodes = args.episodes or profile.rollout.episodes_per_task
+    episodes = given(args.episodes, profile.rollout.episodes_per_task)
     results = fixed_policy_rollouts(tasks, profile.seed, episodes, args.policy)
-    out = args.out or results_dir(name) / f"{args.policy}_rollouts.csv"
+    out = given(args.out, results_dir(name) / f"{args.policy}_rollouts.csv")
     atomic_write_text(out, results_csv(results))
     print(f"{out}: {len(results)} {args.policy}-policy episodes over {len(tasks)} tasks")
     return 0
@@ -98,7 +101,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     sub.add_argument("--family", type=family_name, required=True, help=f"one of: {', '.join(FAMILIES)}")
     sub.add_argument("--set", default="all",
                      help=f"{TRAIN_SET}, {', '.join(TEST_SETS)}, probe-<name>, or all (default: %(default)s)")
-    sub.add_argument("--manifest-dir", help="read tasks from <dir>/<family>.csv instead of generating them")
+    sub.add_argument("--manifest-dir", type=text_value, help="read tasks from <dir>/<family>.csv instead of generating them")
     sub.add_argument("--format", choices=("table", "csv"), default="table", help="output format")
     sub.set_defaults(run=cmd_tasks)
 
@@ -106,7 +109,7 @@ def register(commands: argparse._SubParsersAction) -> None:
         "build-tasks", help="write the task manifests of a profile",
         description="Generate every family's train / recombination / ID / OOD / probe tasks and write one "
                     "manifest per family to <out-dir>/<family>.csv (the pipeline's 'tasks' stage)."))
-    sub.add_argument("--out-dir", help="output directory (default: results/<profile>/tasks)")
+    sub.add_argument("--out-dir", type=text_value, help="output directory (default: results/<profile>/tasks)")
     add_families_argument(sub)
     sub.set_defaults(run=cmd_build_tasks)
 
@@ -116,8 +119,8 @@ def register(commands: argparse._SubParsersAction) -> None:
                     "returns (a sanity check of each environment and a reference return)."))
     sub.add_argument("--policy", choices=("random", "zero"), default="random",
                      help="uniform random actions (default) or the zero action every step")
-    sub.add_argument("--tasks-dir", help="manifest directory (default: results/<profile>/tasks)")
-    sub.add_argument("--episodes", type=int, help="episodes per task (default: the profile's rollout setting)")
+    sub.add_argument("--tasks-dir", type=text_value, help="manifest directory (default: results/<profile>/tasks)")
+    sub.add_argument("--episodes", type=positive_int, help="episodes per task (default: the profile's rollout setting)")
     add_families_argument(sub, default="every family")
-    sub.add_argument("--out", help="output CSV (default: results/<profile>/<policy>_rollouts.csv)")
+    sub.add_argument("--out", type=text_value, help="output CSV (default: results/<profile>/<policy>_rollouts.csv)")
     sub.set_defaults(run=cmd_rollout)

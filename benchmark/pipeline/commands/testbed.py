@@ -12,11 +12,13 @@ from benchmark.common.errors import ConfigError, UsageError
 from benchmark.common.io import atomic_write_text
 from benchmark.pipeline.commands.common import (
     add_families_argument,
+    given,
     manifest_path,
     results_dir,
     selected_profile,
     store_dir,
     tasks_dir,
+    text_value,
     with_profile,
 )
 from benchmark.tasks.manifest import read_manifest
@@ -51,18 +53,18 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
     from benchmark.testbed.table import SYNTHETIC_SEEDS, TABLE_COLUMNS, identifiability_table
 
     params, name, profile = selected_profile(args)
-    methods = args.method or list(params.methods)
+    methods = given(args.method, list(params.methods))
     for method_name in methods:
         method(method_name)  # an unknown name fails before any training
     torch.set_num_threads(profile.metatrain.torch_threads)
     frames = [] if args.no_synthetic else [identifiability_table(
         methods, range(SYNTHETIC_SEEDS), profile_training(profile), progress=_progress)]
-    for family in args.family or list(params.families):
+    for family in given(args.family, list(params.families)):
         rows = family_rows(family, methods, read_manifest(manifest_path(tasks_dir(args, name), family)),
                            store_dir(args, name) / family, profile, name, params.source, range(profile.seeds),
                            _progress)
         frames.append(pd.DataFrame(rows, columns=list(TABLE_COLUMNS)))
-    out = Path(args.out or results_dir(name) / "identifiability.csv")
+    out = Path(given(args.out, results_dir(name) / "identifiability.csv"))
     atomic_write_text(out, frame_csv(pd.concat(frames, ignore_index=True)))
     print(out)
     return 0
@@ -85,7 +87,7 @@ def cmd_testbed_sweep(args: argparse.Namespace) -> int:
     training = TestbedTraining(steps=args.steps, log_every=0)
     base = config_for_testbed(args.method, training)
     variants = []
-    for text in args.variant or ["{}"]:  # every variant checked before any training starts
+    for text in given(args.variant, ["{}"]):  # every variant checked before any training starts
         try:
             overrides = json.loads(text)
         except json.JSONDecodeError as exc:
@@ -98,7 +100,7 @@ def cmd_testbed_sweep(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     scores, factor_map = sweep(args.method, variants, _seed_list(args.testbed_seeds), _seed_list(args.seeds),
                                training, factor_map=args.factor_map, progress=_progress)
-    out = Path(args.out or SWEEP_DIR / f"{args.method}.csv")
+    out = Path(given(args.out, SWEEP_DIR / f"{args.method}.csv"))
     atomic_write_text(out, frame_csv(scores))
     print(out)
     if args.factor_map:
@@ -124,9 +126,9 @@ def register(commands: argparse._SubParsersAction) -> None:
                      help="only this method (repeatable; default: params.yaml's 'methods')")
     add_families_argument(sub)
     sub.add_argument("--no-synthetic", action="store_true", help="leave out the synthetic testbed's rows")
-    sub.add_argument("--tasks-dir", help="task manifests (default: results/<profile>/tasks)")
-    sub.add_argument("--store-dir", help="dataset stores (default: results/<profile>/datasets)")
-    sub.add_argument("--out", help="output CSV (default: results/<profile>/identifiability.csv)")
+    sub.add_argument("--tasks-dir", type=text_value, help="task manifests (default: results/<profile>/tasks)")
+    sub.add_argument("--store-dir", type=text_value, help="dataset stores (default: results/<profile>/datasets)")
+    sub.add_argument("--out", type=text_value, help="output CSV (default: results/<profile>/identifiability.csv)")
     sub.set_defaults(run=cmd_identifiability)
 
     sub = commands.add_parser(
@@ -149,5 +151,5 @@ def register(commands: argparse._SubParsersAction) -> None:
                           "publishes 0 (default: %(default)s)")
     sub.add_argument("--steps", type=int, default=2000, help="encoder steps (default: %(default)s)")
     sub.add_argument("--factor-map", action="store_true", help="also write where each factor went")
-    sub.add_argument("--out", help=f"output CSV (default: {SWEEP_DIR}/<method>.csv)")
+    sub.add_argument("--out", type=text_value, help=f"output CSV (default: {SWEEP_DIR}/<method>.csv)")
     sub.set_defaults(run=cmd_testbed_sweep)
