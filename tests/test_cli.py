@@ -89,3 +89,36 @@ def test_with_profile_publishes_the_lock_and_restores_the_params_file(tmp_path, 
     assert (tmp_path / "results" / "mini" / "dvc.lock").read_text() == "mini"
     assert (tmp_path / "params.yaml").read_text() == original
     assert main(["with-profile", "mini", "--publish", "--", sys.executable, "-c", "pass"]) == 2
+
+
+def test_a_killed_with_profile_leaves_the_params_file_as_it_was(tmp_path) -> None:
+    """kill -9 gives with-profile no chance to restore params.yaml: the next command of the suite does."""
+    import os
+    import signal
+    import time
+
+    shutil.copyfile(REPO / "params.yaml", tmp_path / "params.yaml")
+    original = (tmp_path / "params.yaml").read_text()
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    switch = subprocess.Popen([sys.executable, "-m", "benchmark", "with-profile", "mini", "--", sys.executable, "-c",
+                               "import time; time.sleep(60)"], cwd=tmp_path, env=env, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 30
+        while "profile: mini" not in (tmp_path / "params.yaml").read_text():
+            assert time.monotonic() < deadline, "with-profile never switched the file"
+            time.sleep(0.05)
+        # While it runs, its own stages read the file: nothing is restored under them.
+        busy = subprocess.run([sys.executable, "-m", "benchmark", "tasks", "--family", "ant-dir", "--set", "ood"],
+                              cwd=tmp_path, env=env, capture_output=True, text=True)
+        assert busy.returncode == 0 and "restored" not in busy.stderr
+        assert "profile: mini" in (tmp_path / "params.yaml").read_text()
+    finally:
+        os.killpg(switch.pid, signal.SIGKILL)
+        switch.wait()
+    assert (tmp_path / "params.yaml").read_text() != original  # the kill left it switched ...
+    after = subprocess.run([sys.executable, "-m", "benchmark", "tasks", "--family", "ant-dir", "--set", "ood"],
+                           cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert after.returncode == 0, after.stderr
+    assert "restored after an interrupted with-profile" in after.stderr
+    assert (tmp_path / "params.yaml").read_text() == original  # ... and the next command put it back
+    assert not (tmp_path / ".params.yaml.with-profile").exists()

@@ -76,3 +76,38 @@ def test_a_missing_factor_takes_the_family_default():
 def test_an_unknown_factor_is_refused_by_name():
     with pytest.raises(ConfigError, match="unknown factor 'weight'"):
         gymnasium.make(gym_registration.env_id(FAMILIES["ant-dir"]), weight=2.0)
+
+
+def test_no_keyword_can_swap_the_environment_behind_an_id():
+    with pytest.raises(ConfigError, match="family"):
+        gymnasium.make(gym_registration.env_id(FAMILIES["hopper-params"]), family="ant-dir")
+    env = gymnasium.make(gym_registration.env_id(FAMILIES["hopper-params"]))
+    assert env.unwrapped.spec.kwargs == {} and env.get_wrapper_attr("task").family == "hopper-params"
+
+
+def test_render_mode_is_gymnasiums_not_a_factor():
+    env = gymnasium.make(gym_registration.env_id(FAMILIES["halfcheetah-vel"]), render_mode="rgb_array",
+                         width=32, height=24, velocity=1.5)
+    assert env.render_mode == "rgb_array" and env.get_wrapper_attr("task").factors["velocity"] == 1.5
+    plain = gymnasium.make(gym_registration.env_id(FAMILIES["halfcheetah-vel"]), velocity=1.5)
+    for a, b in zip(_rollout(env, 10), _rollout(plain, 10), strict=True):  # drawing never changes a trajectory
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ConfigError, match="offers no rendering"):
+        gymnasium.make(gym_registration.env_id(FAMILIES["dmc-cheetah-vel"]), render_mode="rgb_array")
+
+
+def test_a_frame_is_drawn_where_opengl_is_available():
+    """In a child process with MUJOCO_GL=egl (the headless backend), so this process keeps its own GL state."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import gymnasium, benchmark.tasks.gym_registration as g\n"
+            "env = gymnasium.make('catal_bench/HalfCheetahVel-v0', render_mode='rgb_array', width=32, height=24)\n"
+            "env.reset(seed=0)\nprint(env.render().shape)\n")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            env={**os.environ, "MUJOCO_GL": "egl"})
+    if result.returncode != 0 and "OpenGL" in result.stderr + result.stdout and "EGL" in result.stderr.upper():
+        pytest.skip(f"no EGL on this machine: {result.stderr.strip().splitlines()[-1]}")
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "(24, 32, 3)"

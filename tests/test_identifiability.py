@@ -214,3 +214,20 @@ def test_the_sweep_refuses_a_bad_variant_in_one_line_before_training(capsys, arg
     assert main(["testbed-sweep", "--steps", "1", *argv]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_nan_score_is_refused_rather_than_written():
+    """A scored row must carry finite code scores; only rows with a note (no encoder phase) are NaN."""
+    from benchmark.common.errors import CatalBenchError
+    from benchmark.pipeline.commands.testbed import check_scored_rows
+    from benchmark.testbed.scoring import IdentifiabilityScores
+    from benchmark.testbed.table import score_row, unscored_row
+
+    finite = IdentifiabilityScores(math.nan, 0.4, 0.5, 0.6, 0.7, 0.1, (1.0,), (0.5,), (), math.nan, math.nan)
+    nan_mig = dataclasses.replace(finite, mig=math.nan)
+    ok = pd.DataFrame([score_row("focal", 0, finite, "hopper-params", 3, ["mass"]),
+                       unscored_row("pearl", 0, "hopper-params")], columns=list(TABLE_COLUMNS))
+    check_scored_rows(ok)  # Î's AUROC is NaN for a method without an indicator, by design
+    bad = pd.DataFrame([score_row("catal", 1, nan_mig, "hopper-params", 1, [])], columns=list(TABLE_COLUMNS))
+    with pytest.raises(CatalBenchError, match=r"catal seed 1 on hopper-params scored mig as NaN"):
+        check_scored_rows(bad)

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 
 from benchmark import __version__
 from benchmark.common.errors import CatalBenchError
+from benchmark.pipeline import profile_switch
 from benchmark.pipeline.commands import GROUPS
 from benchmark.pipeline.commands.common import OneLineParser
 
@@ -49,6 +50,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = None
     try:
         args = build_parser().parse_args(argv)  # --help and --version exit here, as argparse means them to
+        if getattr(args, "params", None) is not None and (line := profile_switch.recover(args.params)):
+            print(line, file=sys.stderr)
         try:
             return args.run(args)
         except SystemExit as exc:  # sys.exit inside a command is a plug-in's (the suite's commands return)

@@ -18,8 +18,14 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from benchmark.common.errors import ConfigError
 from benchmark.tasks.families import HORIZON, FamilySpec
 from benchmark.tasks.manifest import Task
+
+RENDER_KEYWORDS = ("render_mode", "width", "height", "camera_id", "camera_name", "default_camera_config",
+                   "max_geom", "visual_options")
+"""Keywords that only change how an environment is drawn: gymnasium's ``render_mode`` and the MuJoCo
+environments' renderer settings. `make_env` passes them to ``gymnasium.make``; they are never task factors."""
 
 RewardFunction = Callable[[Mapping[str, float], np.ndarray, Mapping[str, Any], float], float]
 
@@ -95,14 +101,20 @@ def apply_physics(model: mujoco.MjModel, data: mujoco.MjData, family: FamilySpec
     mujoco.mj_setConst(model, data)
 
 
-def make_env(task: Task, horizon: int = HORIZON) -> TaskEnv:
+def make_env(task: Task, horizon: int = HORIZON, render: Mapping[str, Any] | None = None) -> TaskEnv:
     """A gymnasium environment for ``task``: factors applied, the family's reward, ``horizon``-step episodes.
 
     The environment is deterministic: the same reset seed and the same actions give bit-identical observations.
-    Seed the action space separately (``env.action_space.seed``) when sampling random actions.
+    Seed the action space separately (``env.action_space.seed``) when sampling random actions. ``render``:
+    gymnasium's ``render_mode`` and the MuJoCo environments' camera keywords (`RENDER_KEYWORDS`), for the
+    gymnasium families; rendering never changes a trajectory.
     """
     family = task.spec
+    render = dict(render or {})
     if family.backend == "dm_control":
+        if render.get("render_mode") is not None:
+            raise ConfigError("render_mode", f"family '{family.name}' (dm_control) offers no rendering",
+                              got=render["render_mode"])
         from benchmark.tasks.dm_control_env import (
             DmControlEnv,  # dm_control is imported only for its families
         )
@@ -111,7 +123,8 @@ def make_env(task: Task, horizon: int = HORIZON) -> TaskEnv:
         env = gym.wrappers.TimeLimit(gym.wrappers.OrderEnforcing(DmControlEnv(family.env_id, **family.env_kwargs)),
                                      max_episode_steps=horizon)
     else:
-        env = gym.make(family.env_id, max_episode_steps=horizon, disable_env_checker=True, **family.env_kwargs)
+        env = gym.make(family.env_id, max_episode_steps=horizon, disable_env_checker=True, **family.env_kwargs,
+                       **render)
     base = env.unwrapped
     apply_physics(base.model, base.data, family, task.factors)
     return TaskEnv(env, task)

@@ -74,7 +74,8 @@ def given(value: T | None, default: T) -> T:
 
 def with_profile(sub: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add ``--params`` and ``--profile`` to a command that reads the params file."""
-    sub.add_argument("--params", type=text_value, default=DEFAULT_PARAMS, help="params file (default: %(default)s)")
+    sub.add_argument("--params", type=text_value, default=DEFAULT_PARAMS,
+                     help="params file (default: %(default)s)")
     sub.add_argument("--profile", type=text_value, help="profile to use (default: the params file's 'profile')")
     return sub
 

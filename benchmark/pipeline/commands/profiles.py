@@ -8,10 +8,12 @@ from pathlib import Path
 
 from benchmark.common.errors import ConfigError, UsageError
 from benchmark.common.io import atomic_write_text
+from benchmark.pipeline import profile_switch
 from benchmark.pipeline.commands.common import DEFAULT_PARAMS
 from benchmark.pipeline.config import load_params
 
 _PROFILE_LINE = re.compile(r"^profile:[ \t]*\S+[ \t]*$", re.MULTILINE)
+
 
 def cmd_use_profile(args: argparse.Namespace) -> int:
     """Rewrite only the ``profile:`` line, keeping the file's comments and layout."""
@@ -57,6 +59,7 @@ def cmd_with_profile(args: argparse.Namespace) -> int:
         raise KeyboardInterrupt(f"signal {signum}")
 
     handler = signal.signal(signal.SIGTERM, stop)
+    profile_switch.begin(args.params, original)  # so that even a kill -9 cannot leave the file switched
     try:
         cmd_use_profile(argparse.Namespace(params=args.params, name=args.name))
         code = subprocess.run(command, check=False).returncode
@@ -71,6 +74,7 @@ def cmd_with_profile(args: argparse.Namespace) -> int:
         if path.read_text(encoding="utf-8") != original:
             atomic_write_text(path, original)
             print(f"{args.params}: profile back to {previous}")
+        profile_switch.end(args.params)
         signal.signal(signal.SIGTERM, handler)
 
 def register(commands: argparse._SubParsersAction) -> None:

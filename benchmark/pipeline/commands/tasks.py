@@ -101,7 +101,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     sub.add_argument("--family", type=family_name, required=True, help=f"one of: {', '.join(FAMILIES)}")
     sub.add_argument("--set", default="all",
                      help=f"{TRAIN_SET}, {', '.join(TEST_SETS)}, probe-<name>, or all (default: %(default)s)")
-    sub.add_argument("--manifest-dir", type=text_value, help="read tasks from <dir>/<family>.csv instead of generating them")
+    sub.add_argument("--manifest-dir", type=text_value,
+                     help="read tasks from <dir>/<family>.csv instead of generating them")
     sub.add_argument("--format", choices=("table", "csv"), default="table", help="output format")
     sub.set_defaults(run=cmd_tasks)
 
@@ -120,7 +121,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     sub.add_argument("--policy", choices=("random", "zero"), default="random",
                      help="uniform random actions (default) or the zero action every step")
     sub.add_argument("--tasks-dir", type=text_value, help="manifest directory (default: results/<profile>/tasks)")
-    sub.add_argument("--episodes", type=positive_int, help="episodes per task (default: the profile's rollout setting)")
+    sub.add_argument("--episodes", type=positive_int,
+                     help="episodes per task (default: the profile's rollout setting)")
     add_families_argument(sub, default="every family")
-    sub.add_argument("--out", type=text_value, help="output CSV (default: results/<profile>/<policy>_rollouts.csv)")
+    sub.add_argument("--out", type=text_value,
+                     help="output CSV (default: results/<profile>/<policy>_rollouts.csv)")
     sub.set_defaults(run=cmd_rollout)

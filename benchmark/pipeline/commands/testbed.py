@@ -8,7 +8,7 @@ import json
 import sys
 from pathlib import Path
 
-from benchmark.common.errors import ConfigError, UsageError
+from benchmark.common.errors import CatalBenchError, ConfigError, UsageError
 from benchmark.common.io import atomic_write_text
 from benchmark.pipeline.commands.common import (
     add_families_argument,
@@ -43,6 +43,24 @@ def _seed_list(text: str) -> list[int]:
     return seeds
 
 
+def check_scored_rows(table) -> None:
+    """Refuse to write a scored row (no ``note``) whose code scores are not finite: NaN would read as a
+    measurement. Rows marked with a note (a method without an encoder phase) are NaN by design, and so is
+    Î's AUROC of a method without an indicator."""
+    import math
+
+    for row in table.itertuples(index=False):
+        if row.note:
+            continue
+        bad = [column for column in ("mig", "dci_d", "dci_c", "dci_i", "sap")
+               if not math.isfinite(getattr(row, column))]
+        if bad:
+            raise CatalBenchError(f"identifiability: {row.method} seed {row.seed} on {row.testbed} scored "
+                                  f"{', '.join(bad)} as NaN (factors scored: '{row.factors}'); its codes are not "
+                                  "finite, or no factor varies among the scored tasks (a probe needs at least two "
+                                  "values of a factor)")
+
+
 def cmd_identifiability(args: argparse.Namespace) -> int:
     import pandas as pd
     import torch
@@ -64,8 +82,10 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
                            store_dir(args, name) / family, profile, name, params.source, range(profile.seeds),
                            _progress)
         frames.append(pd.DataFrame(rows, columns=list(TABLE_COLUMNS)))
+    table = pd.concat(frames, ignore_index=True)
+    check_scored_rows(table)
     out = Path(given(args.out, results_dir(name) / "identifiability.csv"))
-    atomic_write_text(out, frame_csv(pd.concat(frames, ignore_index=True)))
+    atomic_write_text(out, frame_csv(table))
     print(out)
     return 0
 
