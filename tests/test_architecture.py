@@ -151,7 +151,9 @@ def test_the_command_line_module_only_dispatches():
     """Every command lives in its group's module under `benchmark.pipeline.commands`, not in cli.py."""
     tree = ast.parse(MODULES["benchmark.pipeline.cli"].read_text(encoding="utf-8"))
     functions = sorted(node.name for node in tree.body if isinstance(node, ast.FunctionDef))
-    assert functions == ["build_parser", "main"], functions
+    assert {"build_parser", "main"} <= set(functions), functions
+    assert not [f for f in functions if f.startswith("cmd_")], f"commands defined in cli.py: {functions}"
+    assert len(MODULES["benchmark.pipeline.cli"].read_text(encoding="utf-8").splitlines()) < 200
     groups = sorted(m.rsplit(".", 1)[1] for m in MODULES if m.startswith("benchmark.pipeline.commands.")
                     and m.rsplit(".", 1)[1] != "common")
     from benchmark.pipeline.commands import GROUPS

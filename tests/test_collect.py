@@ -219,3 +219,30 @@ def test_a_shared_batch_is_identified_by_its_tasks_and_their_normalised_input(mo
 def test_an_unknown_collector_is_refused():
     with pytest.raises(ConfigError, match="collect.collector.*allowed: per-task, shared"):
         CollectConfig(collector="pooled")
+
+
+def test_an_imported_store_is_replaced_only_with_force(reference_store, tmp_path, monkeypatch):
+    import warnings
+
+    from benchmark.data.minari_io import export_minari, import_minari
+    from benchmark.pipeline.cli import build_parser
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))  # export and import set it; restored
+    tasks = hopper_tasks(3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        export_minari(reference_store, tasks, tmp_path / "minari", log=lambda _: None)
+    store = tmp_path / "imported"
+    import_minari(tasks, tmp_path / "minari", store, log=lambda _: None)
+    before = store_bytes(store)
+    with pytest.raises(ConfigError, match="pass --force") as refused:
+        collect(tasks, TINY, seed=5, store=store, log=lambda _: None)
+    assert refused.value.field == "collector.imported_from" and refused.value.source == str(store / MANIFEST_NAME)
+    assert f"the store {store} was imported (minari {tmp_path / 'minari'})" in str(refused.value)
+    assert store_bytes(store) == before, "a refused collection leaves the imported store as it was"
+    messages = []
+    collect(tasks, TINY, seed=5, store=store, log=messages.append, force=True)
+    assert any("replacing the data imported from minari" in m for m in messages)
+    assert store_bytes(store) == store_bytes(reference_store), "with --force, the collector's own bytes"
+    assert build_parser().parse_args(["collect", "--force"]).force
+    assert not build_parser().parse_args(["collect"]).force

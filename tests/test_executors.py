@@ -17,15 +17,18 @@ import uuid
 from pathlib import Path
 
 import pytest
+from repo_paths import REPO
 
 from benchmark.common.errors import ConfigError
 from benchmark.common.executors import (
+    SLURM_LOG_DIR,
     LocalExecutor,
     RayExecutor,
     SlurmExecutor,
     WorkerLostError,
     ray_available,
 )
+from benchmark.pipeline.cli import build_parser, main
 
 # Nothing here imports torch at module level: spawned workers import this module to find the unit functions,
 # and the cheap ones should start in a fraction of a second.
@@ -367,3 +370,33 @@ def test_the_tiny_grid_as_a_slurm_array_writes_the_files_of_an_undisturbed_run(t
                                                                                 tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert run_tiny_grid(_slurm(tmp_path), tiny_family, "slurm", kill=True) == undisturbed_grid
+
+
+@pytest.mark.parametrize("command", [["collect", "--family", "hopper-params"],
+                                     ["run-cell", "--family", "hopper-params"]], ids=["collect", "run-cell"])
+def test_the_slurm_executor_without_slurm_is_one_line_and_writes_nothing(tmp_path, monkeypatch, capsys, command):
+    monkeypatch.setenv("PATH", str(tmp_path / "no-bin"))  # neither sbatch nor srun
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    assert main([*command, "--params", str(REPO / "params.yaml"), "--executor", "slurm"]) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in captured.err, captured.err
+    assert lines[0].startswith("error: --executor: Slurm is not available here: sbatch and srun not found on PATH")
+    assert "--slurm-cluster local" in lines[0]
+    assert list(work.iterdir()) == [], "refused before any unit ran or any job folder was made"
+
+
+def test_the_default_slurm_job_folder_is_below_results_and_ignored_by_git(tmp_path, monkeypatch):
+    args = build_parser().parse_args(["collect", "--executor", "slurm", "--slurm-cluster", "local"])
+    assert args.slurm_log_dir == SLURM_LOG_DIR == os.path.join("results", ".submitit")
+    git = shutil.which("git")
+    if git is not None and (REPO / ".git").exists():
+        ignored = subprocess.run([git, "check-ignore", "-q", f"{SLURM_LOG_DIR}/123_0_log.out"], cwd=REPO)
+        assert ignored.returncode == 0, f"{SLURM_LOG_DIR} is not in .gitignore"
+    monkeypatch.chdir(tmp_path)
+    calls = tmp_path / "calls"
+    calls.mkdir()
+    assert SlurmExecutor(cluster="local", poll_seconds=0.2).map(square, [(str(calls), 2, "ok")]) == [4]
+    assert (tmp_path / SLURM_LOG_DIR).is_dir() and not (tmp_path / ".submitit").exists()

@@ -8,6 +8,9 @@ Three implementations of one small interface (`Executor.map`, `Executor.imap_uno
   (``pip install 'catal-bench[ray]'``); this module imports it only when a `RayExecutor` first connects.
 - `SlurmExecutor`: the units as one Slurm array job, submitted through submitit from a login node; each array
   task runs one unit. submitit's local mode runs the same jobs as processes on this machine (the tests use it).
+  Its job folder defaults to `SLURM_LOG_DIR`, below ``results/`` and ignored by git, so that trying a grid out
+  leaves no untracked folder in the checkout; where Slurm's commands are missing it is refused up front, before
+  any unit runs.
 
 Units communicate through files, not return values: a work function writes its outputs (a run directory, a
 task's dataset) below the working directory and returns something small (a path, manifest entries). So
@@ -40,6 +43,7 @@ import math
 import multiprocessing
 import os
 import pickle
+import shutil
 import sys
 import time
 import traceback
@@ -55,6 +59,9 @@ R = TypeVar("R")
 EXECUTORS = ("local", "ray", "slurm")
 RAY_INSTALL_HINT = "pip install 'catal-bench[ray]' (or: pip install -r requirements-ray.lock)"
 SLURM_INSTALL_HINT = "pip install submitit (requirements.lock pins it)"
+SLURM_LOG_DIR = os.path.join("results", ".submitit")
+"""submitit's default job folder (pickled units, results, logs), relative to the working directory."""
+SLURM_COMMANDS = ("sbatch", "srun")
 
 
 class WorkerLostError(CatalBenchError):
@@ -394,7 +401,7 @@ class SlurmExecutor(Executor):
         poll_seconds: how often the driver looks at the jobs' states.
     """
 
-    def __init__(self, log_dir: str | os.PathLike[str] = ".submitit", *, cluster: str = "slurm",
+    def __init__(self, log_dir: str | os.PathLike[str] = SLURM_LOG_DIR, *, cluster: str = "slurm",
                  partition: str | None = None, time_minutes: int = 240, cpus_per_task: int = 1,
                  gpus_per_task: float = 0.0, array_parallelism: int = 256, max_retries: int = 2,
                  poll_seconds: float = 5.0, working_dir: str | os.PathLike[str] | None = None) -> None:
@@ -410,10 +417,22 @@ class SlurmExecutor(Executor):
         self.gpus_per_task = math.ceil(gpus_per_task)
         self.array_parallelism, self.max_retries, self.poll_seconds = array_parallelism, max_retries, poll_seconds
         self.working_dir = os.path.abspath(working_dir or os.getcwd())
+        self._check_available()
+
+    def _check_available(self) -> None:
+        """Refuse, before any work starts, a Slurm executor that could not submit: no submitit, or (for a real
+        cluster) no Slurm commands on PATH."""
+        if importlib.util.find_spec("submitit") is None:
+            raise ConfigError("--executor", f"the Slurm executor needs submitit: {SLURM_INSTALL_HINT}",
+                              got="slurm")
+        missing = [command for command in SLURM_COMMANDS if shutil.which(command) is None]
+        if self.cluster == "slurm" and missing:
+            raise ConfigError("--executor", f"Slurm is not available here: {' and '.join(missing)} not found "
+                              "on PATH; submit from a Slurm login node, or pass --slurm-cluster local to run the "
+                              "array's tasks as processes on this machine", got="slurm")
 
     def _submitit(self):
-        if importlib.util.find_spec("submitit") is None:
-            raise ConfigError("--executor", f"the Slurm executor needs submitit: {SLURM_INSTALL_HINT}", got="slurm")
+        self._check_available()
         import submitit
 
         executor = submitit.AutoExecutor(folder=self.log_dir, cluster=self.cluster)
@@ -493,8 +512,9 @@ def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
                        help="Slurm: each array task's time limit in minutes (default: %(default)s)")
     group.add_argument("--slurm-parallelism", type=int, default=256,
                        help="Slurm: at most this many array tasks at once (default: %(default)s)")
-    group.add_argument("--slurm-log-dir", default=".submitit",
-                       help="Slurm: submitit's job folder, on the shared filesystem (default: %(default)s)")
+    group.add_argument("--slurm-log-dir", default=SLURM_LOG_DIR,
+                       help="Slurm: submitit's job folder, on the shared filesystem (default: %(default)s, "
+                            "ignored by git)")
     group.add_argument("--slurm-cluster", choices=("slurm", "local"), default="slurm",
                        help="Slurm: 'local' runs the array's tasks as processes here, to try a grid out "
                             "(default: %(default)s)")
@@ -518,5 +538,5 @@ def executor_from_args(args: argparse.Namespace, default_workers: int, *,
     raise ConfigError("--executor", "unknown executor", got=args.executor, allowed=EXECUTORS)
 
 
-__all__ = ["EXECUTORS", "Executor", "LocalExecutor", "RayExecutor", "SlurmExecutor", "UnitFailed", "WorkerLostError",
-                          "add_executor_arguments", "executor_from_args", "ray_available"]
+__all__ = ["EXECUTORS", "SLURM_LOG_DIR", "Executor", "LocalExecutor", "RayExecutor", "SlurmExecutor", "UnitFailed",
+           "WorkerLostError", "add_executor_arguments", "executor_from_args", "ray_available"]

@@ -14,6 +14,9 @@ collector, the same batch (`batch_identity`: one agent learns from every task of
 depends on its batch-mates and on the ranges that normalise the agent's task input). A killed run loses at
 most the batches in flight. Batches are formed from the task order and ``batch_tasks`` alone, so a resumed
 run trains exactly the batches an uninterrupted run would have, and writes the same bytes.
+
+A store that ``import-minari`` wrote holds data that this collector did not make and may not be able to make
+again; collecting into it would replace every task, so that is refused unless asked for (``force``).
 """
 
 from __future__ import annotations
@@ -37,8 +40,10 @@ from benchmark.common.progress import progress_bar
 from benchmark.common.provenance import library_versions
 from benchmark.data.config import CollectConfig
 from benchmark.data.store import (
+    MANIFEST_NAME,
     TRANSITION_ARRAYS,
     TaskDataset,
+    imported_source,
     read_store_manifest,
     sha256_of,
     write_store_manifest,
@@ -177,15 +182,24 @@ def finished_tasks(store: str | os.PathLike[str], config: CollectConfig, tasks: 
 
 
 def collect(tasks: Sequence[Task], config: CollectConfig, seed: int, store: str | os.PathLike[str],
-            log: Callable[[str], None] = print, executor: Executor | None = None) -> dict[str, Any]:
+            log: Callable[[str], None] = print, executor: Executor | None = None, force: bool = False
+            ) -> dict[str, Any]:
     """Collect every task's dataset into ``store``, resuming a previous run; return the final manifest.
 
     Batches run on ``executor`` (default: a local pool of ``config.workers`` processes); a batch whose worker
-    died is simply run again, since it writes the same bytes.
+    died is simply run again, since it writes the same bytes. A store written by an import is left untouched
+    (`ConfigError`) unless ``force`` is true.
     """
     store = str(store)
-    Path(store).mkdir(parents=True, exist_ok=True)
     manifest = read_store_manifest(store)
+    source = imported_source(manifest)
+    if source is not None and not force:
+        raise ConfigError("collector.imported_from", f"the store {store} was imported ({source}); collecting "
+                          "would replace its data: pass --force to collect it anyway",
+                          source=str(Path(store) / MANIFEST_NAME))
+    if source is not None:
+        log(f"{store}: replacing the data imported from {source} (--force)")
+    Path(store).mkdir(parents=True, exist_ok=True)
     done = finished_tasks(store, config, tasks, seed)
     if manifest["collector"] not in (None, _identity(config)):
         log(f"{store}: the collector config changed; every task is collected again")

@@ -9,32 +9,50 @@ observations, the store's ``obs`` followed by the last ``next_obs``.
 
 Reading a Minari dataset back (`import_minari`) writes an ordinary store that the pipeline validates like
 any other. A test exports a store, loads it with ``minari.load_dataset`` and compares every array.
+
+A Minari file travels outside the store, whose manifest vouches for every byte, so the export records its own
+checksums in the dataset metadata (`CHECKSUM_KEY`): the sha256 of every data file, of the rest of the metadata,
+and of the store file the arrays encode to. The import checks them all before Minari parses anything, and
+writes nothing unless every dataset of the family passes: a flipped byte or an edited array is refused, naming
+the file, and never becomes training data. Each dataset is written in a hidden directory beside its final
+place and renamed into it once complete, so a full disk (or a kill) leaves the previous export or none, never
+a partial one.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import os
-from collections.abc import Callable, Sequence
+import shutil
+import tempfile
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from benchmark.common.errors import ConfigError, DataIntegrityError
+from benchmark.common.errors import CatalBenchError, ConfigError, DataIntegrityError
+from benchmark.common.io import atomic_write_bytes
 from benchmark.common.provenance import library_versions
 from benchmark.data.store import (
     FORMAT_VERSION,
     TaskDataset,
+    encode_task_dataset,
     load_task_dataset,
     read_store_manifest,
+    sha256_of,
     write_store_manifest,
-    write_task_dataset,
 )
 from benchmark.tasks.manifest import Task
 
 NAMESPACE = "catal_bench"
+CHECKSUM_KEY = "catal_bench_sha256"
+"""Metadata key of the export's checksums: ``files`` (data file name -> sha256), ``metadata`` (sha256 of the
+canonical JSON of every other metadata key) and ``arrays`` (sha256 of the store file the dataset encodes to)."""
+METADATA_FILE = "metadata.json"  # Minari's, in each dataset's data/ directory
 
 
 def dataset_id(task: Task) -> str:
@@ -73,16 +91,49 @@ def _metadata(task: Task) -> dict[str, Any]:
 def export_minari(store: str | os.PathLike[str], tasks: Sequence[Task], root: str | os.PathLike[str],
                   log: Callable[[str], None] = print) -> list[str]:
     """Write every task of ``store`` as a Minari dataset below ``root``; return the dataset ids. An existing
-    dataset of the same id is replaced, so an export is the store's current content."""
-    import minari
+    dataset of the same id is replaced, so an export is the store's current content.
 
-    os.environ["MINARI_DATASETS_PATH"] = str(Path(root).resolve())
+    Each dataset appears whole or not at all: an OSError while writing one (a full disk) leaves that id as it
+    was and ends the export with a `CatalBenchError` naming the dataset's path; the datasets already written
+    are complete.
+    """
+    root = Path(root).resolve()
     ids = []
     for task in tasks:
         dataset = load_task_dataset(store, task)
         name = dataset_id(task)
-        if name in minari.list_local_datasets():
-            minari.delete_dataset(name)
+        target = root / name
+        try:
+            exported = _export_one(store, dataset, name, root, target)
+        except OSError as exc:
+            raise CatalBenchError(f"{target}: the Minari dataset could not be written ({_reason(exc)}); nothing "
+                                  "of it was kept (an earlier export of it is unchanged): free space or choose "
+                                  "another --out, then export again") from None
+        ids.append(name)
+        log(f"{name}: {exported['total_episodes']} episodes, {exported['total_steps']} steps")
+    return ids
+
+
+def _reason(exc: OSError) -> str:
+    text = exc.strerror or str(exc) or type(exc).__name__
+    return text.splitlines()[0] if text.strip() else type(exc).__name__
+
+
+def _export_one(store: str | os.PathLike[str], dataset: TaskDataset, name: str, root: Path, target: Path
+                ) -> dict[str, Any]:
+    """Build dataset ``name`` in a hidden directory beside ``target``, then rename it into place."""
+    import minari
+    from minari.namespace import create_namespace, list_local_namespaces
+
+    task = dataset.task
+    os.environ["MINARI_DATASETS_PATH"] = str(root)
+    namespace = name.rsplit("/", 1)[0]
+    if namespace not in list_local_namespaces():  # what Minari's own first dataset of a namespace writes
+        create_namespace(namespace)
+    _remove_leftovers(target)
+    scratch = Path(tempfile.mkdtemp(prefix=f".{target.name}.export-", dir=target.parent))
+    try:
+        os.environ["MINARI_DATASETS_PATH"] = str(scratch)
         exported = minari.create_dataset_from_buffers(
             name, _episodes(dataset), env=_env_spec(task), eval_env=_env_spec(task), author="catal-bench",
             algorithm_name="SAC (catal-bench collector)",
@@ -94,24 +145,113 @@ def export_minari(store: str | os.PathLike[str], tasks: Sequence[Task], root: st
         sac_episodes = [int(dataset.arrays["episode"][start]) for start, _ in dataset.episode_bounds()]
         exported.storage.update_episode_metadata([{**_metadata(task), "sac_episode": number}
                                                   for number in sac_episodes])
-        ids.append(name)
-        log(f"{name}: {exported.total_episodes} episodes, {exported.total_steps} steps")
-    return ids
+        data_path = Path(exported.storage.data_path)
+        _, store_file, _ = encode_task_dataset(store, dataset)
+        exported.storage.update_metadata({CHECKSUM_KEY: _checksums(data_path, store_file)})
+        counts = {"total_episodes": exported.total_episodes, "total_steps": exported.total_steps}
+        _move_into_place(scratch / name, target)
+    finally:
+        os.environ["MINARI_DATASETS_PATH"] = str(root)
+        shutil.rmtree(scratch, ignore_errors=True)
+    return counts
+
+
+def _remove_leftovers(target: Path) -> None:
+    """The hidden directories of an export of ``target`` that a kill interrupted (Minari lists no hidden
+    directory, so they were never datasets)."""
+    for pattern in (f".{target.name}.export-*", f".{target.name}.replaced-*"):
+        for path in target.parent.glob(pattern):
+            shutil.rmtree(path, ignore_errors=True)
+
+
+def _move_into_place(built: Path, target: Path) -> None:
+    """Rename the finished dataset ``built`` to ``target``; an existing ``target`` is moved aside first and
+    removed only once the new one is in place (put back if that rename fails)."""
+    if not target.exists():
+        os.rename(built, target)
+        return
+    holder = Path(tempfile.mkdtemp(prefix=f".{target.name}.replaced-", dir=target.parent))
+    aside = holder / target.name
+    try:
+        os.rename(target, aside)
+        try:
+            os.rename(built, target)
+        except OSError:
+            os.rename(aside, target)
+            raise
+    finally:
+        shutil.rmtree(holder, ignore_errors=True)
+
+
+def _metadata_digest(metadata: Mapping[str, Any]) -> str:
+    """sha256 of the metadata without `CHECKSUM_KEY`, as canonical JSON (Minari rewrites the file on update)."""
+    rest = {key: value for key, value in metadata.items() if key != CHECKSUM_KEY}
+    return hashlib.sha256(json.dumps(rest, sort_keys=True).encode()).hexdigest()
+
+
+def _checksums(data_path: Path, store_file: bytes) -> dict[str, Any]:
+    metadata = json.loads((data_path / METADATA_FILE).read_text(encoding="utf-8"))
+    files = {path.name: sha256_of(path) for path in sorted(data_path.iterdir())
+             if path.is_file() and path.name != METADATA_FILE}
+    return {"files": files, "metadata": _metadata_digest(metadata),
+            "arrays": hashlib.sha256(store_file).hexdigest()}
+
+
+def _again(name: str) -> str:
+    return f"export '{name}' again with export-minari"
+
+
+def _verify_checksums(name: str, root: Path) -> dict[str, Any]:
+    """Refuse dataset ``name`` below ``root`` unless its files and metadata are what the export recorded, so
+    that nothing is parsed by Minari (or h5py) before its bytes are known to be the exported ones; return the
+    recorded checksums."""
+    data_path = root / name / "data"
+    metadata_path = data_path / METADATA_FILE
+    if not metadata_path.is_file():
+        raise ConfigError("--minari-dir", f"no Minari dataset '{name}' ({metadata_path} does not exist)",
+                          source=str(root))
+    try:
+        metadata = json.loads(metadata_path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DataIntegrityError(f"{metadata_path}: not valid JSON ({exc}); the file is corrupt: "
+                                 f"{_again(name)}") from None
+    checksums = metadata.get(CHECKSUM_KEY) if isinstance(metadata, dict) else None
+    if not (isinstance(checksums, dict) and isinstance(checksums.get("files"), dict) and checksums["files"]
+            and all(isinstance(checksums.get(key), str) for key in ("metadata", "arrays"))):
+        raise DataIntegrityError(f"{metadata_path}: {CHECKSUM_KEY}: missing or malformed, so the data cannot be "
+                                 f"checked; only datasets written by catal-bench's export-minari are imported: "
+                                 f"{_again(name)}")
+    if _metadata_digest(metadata) != checksums["metadata"]:
+        raise DataIntegrityError(f"{metadata_path}: the metadata does not match {CHECKSUM_KEY}.metadata recorded "
+                                 f"at export (changed or corrupted since): {_again(name)}")
+    for file_name, digest in sorted(checksums["files"].items()):
+        path = data_path / file_name
+        if Path(file_name).name != file_name or not path.is_file():
+            raise DataIntegrityError(f"{path}: missing, though {metadata_path} lists it in {CHECKSUM_KEY}.files: "
+                                     f"{_again(name)}")
+        if sha256_of(path) != digest:
+            raise DataIntegrityError(f"{path}: sha256 does not match {CHECKSUM_KEY}.files.{file_name} in "
+                                     f"{metadata_path} (changed or corrupted since the export): {_again(name)}")
+    return checksums
 
 
 def import_minari(tasks: Sequence[Task], root: str | os.PathLike[str], store: str | os.PathLike[str],
                   log: Callable[[str], None] = print) -> dict[str, Any]:
     """Read the Minari datasets of ``tasks`` (ids as `dataset_id`) from ``root`` into the store ``store``.
 
-    A dataset's recorded factors must equal its task's; the store's manifest records where the data came from.
+    Every dataset must carry the checksums of its export and match them, and its recorded factors must equal
+    its task's; the store is written only once every dataset passed. The store's manifest records where the
+    data came from (`benchmark.data.store.imported_source`), so that ``collect`` does not silently replace it.
     """
     import minari
 
-    os.environ["MINARI_DATASETS_PATH"] = str(Path(root).resolve())
-    Path(store).mkdir(parents=True, exist_ok=True)
-    entries = {}
+    root_path = Path(root).resolve()
+    os.environ["MINARI_DATASETS_PATH"] = str(root_path)
+    manifest = read_store_manifest(store)
+    encoded = []
     for task in tasks:
         name = dataset_id(task)
+        checksums = _verify_checksums(name, root_path)
         try:
             dataset = minari.load_dataset(name)
         except (FileNotFoundError, ValueError) as exc:
@@ -134,10 +274,18 @@ def import_minari(tasks: Sequence[Task], root: str | os.PathLike[str], store: st
             parts["truncated"].append(np.asarray(episode.truncations, dtype=np.bool_))
             parts["episode"].append(np.full(steps, sac_episode, dtype=np.int32))
         arrays = {key: np.concatenate(values) for key, values in parts.items()}
-        entries[task.task_id] = write_task_dataset(store, TaskDataset(task=task, arrays=arrays))
+        path, data, entry = encode_task_dataset(store, TaskDataset(task=task, arrays=arrays))
+        if hashlib.sha256(data).hexdigest() != checksums["arrays"]:
+            data_path = root_path / name / "data"
+            raise DataIntegrityError(f"{data_path}: the arrays read back do not match {CHECKSUM_KEY}.arrays in "
+                                     f"{data_path / METADATA_FILE}: {_again(name)}")
+        encoded.append((task, path, data, entry))
         log(f"{name} -> {store}: {dataset.total_episodes} episodes")
-    manifest = read_store_manifest(store)
+    Path(store).mkdir(parents=True, exist_ok=True)
+    for _, path, data, _ in encoded:
+        atomic_write_bytes(path, data)
     manifest = {"format": FORMAT_VERSION, "collector": {"imported_from": "minari", "root": str(root)},
-                "versions": library_versions(), "tasks": {**manifest["tasks"], **entries}}
+                "versions": library_versions(),
+                "tasks": {**manifest["tasks"], **{task.task_id: entry for task, _, _, entry in encoded}}}
     write_store_manifest(store, manifest)
     return manifest

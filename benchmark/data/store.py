@@ -2,7 +2,8 @@
 
 Layout of a store directory::
 
-    <store>/manifest.json           collector config, library versions, one entry per finished task
+    <store>/manifest.json           collector config (or the import's source), library versions, one entry per
+                                    finished task
     <store>/<task file stem>.npz    obs, actions, rewards, next_obs, terminated, truncated, episode, factors
 
 Files are written atomically, and with fixed zip timestamps so that identical data gives identical bytes.
@@ -96,14 +97,28 @@ def npz_bytes(arrays: Mapping[str, np.ndarray]) -> bytes:
     return buffer.getvalue()
 
 
-def write_task_dataset(store: str | os.PathLike[str], dataset: TaskDataset) -> dict[str, Any]:
-    """Validate and atomically write one task's file; return its manifest entry."""
+def encode_task_dataset(store: str | os.PathLike[str], dataset: TaskDataset) -> tuple[Path, bytes, dict[str, Any]]:
+    """Validate one task's data and encode it without writing anything: its file's path in ``store``, the file's
+    bytes (what `write_task_dataset` writes) and its manifest entry. A reader that must check the data before it
+    replaces anything (an import) encodes every task first and writes only once all of them passed."""
     arrays = dict(dataset.arrays)
-    arrays["factors"] = np.array([dataset.task.factors[n] for n in dataset.task.spec.factor_names], dtype=np.float64)
+    arrays["factors"] = np.array([dataset.task.factors[n] for n in dataset.task.spec.factor_names],
+                                 dtype=np.float64)
     path = Path(store) / f"{dataset.task.file_stem}.npz"
     _check_arrays(arrays, str(path))
     data = npz_bytes(arrays)
+    return path, data, _manifest_entry(dataset, arrays, path, data)
+
+
+def write_task_dataset(store: str | os.PathLike[str], dataset: TaskDataset) -> dict[str, Any]:
+    """Validate and atomically write one task's file; return its manifest entry."""
+    path, data, entry = encode_task_dataset(store, dataset)
     atomic_write_bytes(path, data)
+    return entry
+
+
+def _manifest_entry(dataset: TaskDataset, arrays: Mapping[str, np.ndarray], path: Path, data: bytes
+                    ) -> dict[str, Any]:
     bounds = dataset.episode_bounds()
     return {
         "file": path.name,
@@ -133,6 +148,16 @@ def read_store_manifest(store: str | os.PathLike[str]) -> dict[str, Any]:
             not isinstance(manifest.get("tasks"), dict):
         raise DataIntegrityError(f"{path}: not a catal-bench dataset manifest of format {FORMAT_VERSION}")
     return manifest
+
+
+def imported_source(manifest: Mapping[str, Any]) -> str | None:
+    """Where an imported store's data came from (``"minari <root>"``), or None for a collected store. An import
+    records ``{"imported_from": ..., "root": ...}`` where a collection records its collector config, so the
+    collector can refuse to replace data it did not make."""
+    record = manifest.get("collector")
+    if isinstance(record, Mapping) and "imported_from" in record:
+        return f"{record['imported_from']} {record.get('root')}"
+    return None
 
 
 def write_store_manifest(store: str | os.PathLike[str], manifest: Mapping[str, Any]) -> None:

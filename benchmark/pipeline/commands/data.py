@@ -9,11 +9,13 @@ from pathlib import Path
 from benchmark.common.executors import add_executor_arguments
 from benchmark.pipeline.commands.common import (
     add_families_argument,
+    given,
     gpu_share,
     manifest_path,
     selected_profile,
     store_dir,
     tasks_dir,
+    text_value,
     with_profile,
 )
 from benchmark.tasks.manifest import read_manifest
@@ -30,10 +32,10 @@ def cmd_collect(args: argparse.Namespace) -> int:
     if args.workers is not None:
         config = dataclasses.replace(config, workers=args.workers)
     with executor_from_args(args, config.workers, gpus_per_task=gpu_share(config.device)) as executor:
-        for family in args.family or params.families:
+        for family in given(args.family, params.families):
             tasks = read_manifest(manifest_path(tasks_dir(args, name), family))
             store = store_dir(args, name) / family
-            manifest = collect(tasks, config, profile.seed, store, executor=executor)
+            manifest = collect(tasks, config, profile.seed, store, executor=executor, force=args.force)
             returns = [entry["mean_return"] for entry in manifest["tasks"].values()]
             print(f"{store}: {len(manifest['tasks'])} task datasets, mean trajectory return "
                   f"{sum(returns) / len(returns):.1f}")
@@ -48,7 +50,7 @@ def cmd_export_minari(args: argparse.Namespace) -> int:
     params, name, _ = selected_profile(args)
     with warnings.catch_warnings():  # Minari asks for a code permalink and an e-mail on every dataset
         warnings.simplefilter("ignore", UserWarning)
-        for family in args.family or params.families:
+        for family in given(args.family, params.families):
             tasks = read_manifest(manifest_path(tasks_dir(args, name), family))
             ids = export_minari(store_dir(args, name) / family, tasks, args.out, log=lambda _: None)
             print(f"{args.out}: {len(ids)} Minari datasets of {family} (catal_bench/{family}/...)")
@@ -59,7 +61,7 @@ def cmd_import_minari(args: argparse.Namespace) -> int:
     from benchmark.data.minari_io import import_minari
 
     params, name, _ = selected_profile(args)
-    for family in args.family or params.families:
+    for family in given(args.family, params.families):
         tasks = read_manifest(manifest_path(tasks_dir(args, name), family))
         store = store_dir(args, name) / family
         manifest = import_minari(tasks, args.minari_dir, store, log=lambda _: None)
@@ -68,9 +70,10 @@ def cmd_import_minari(args: argparse.Namespace) -> int:
 
 
 def _add_store_arguments(sub: argparse.ArgumentParser) -> None:
-    sub.add_argument("--tasks-dir", help="manifest directory (default: results/<profile>/tasks)")
-    sub.add_argument("--store-dir", help="dataset root, one store per family below it "
-                                         "(default: results/<profile>/datasets)")
+    sub.add_argument("--tasks-dir", type=text_value,
+                     help="manifest directory (default: results/<profile>/tasks)")
+    sub.add_argument("--store-dir", type=text_value,
+                     help="dataset root, one store per family below it (default: results/<profile>/datasets)")
     add_families_argument(sub, default="every family")
 
 
@@ -80,6 +83,9 @@ def register(commands: argparse._SubParsersAction) -> None:
         description="Train SAC on every task of the profile and keep n_trajectories trajectories per task in "
                     "<store-dir>/<family>/. Resumes a killed run: finished tasks are skipped."))
     _add_store_arguments(sub)
+    sub.add_argument("--force", action="store_true",
+                     help="collect into a store that import-minari wrote, replacing its imported data (without "
+                          "it, such a store is refused)")
     add_executor_arguments(sub)
     sub.set_defaults(run=cmd_collect)
 
@@ -91,8 +97,9 @@ def register(commands: argparse._SubParsersAction) -> None:
         _add_store_arguments(sub)
         if command == "export-minari":
             default = os.environ.get("MINARI_DATASETS_PATH", str(Path.home() / ".minari" / "datasets"))
-            sub.add_argument("--out", default=default,
+            sub.add_argument("--out", type=text_value, default=default,
                              help="Minari's datasets root (default: $MINARI_DATASETS_PATH or ~/.minari/datasets)")
         else:
-            sub.add_argument("--minari-dir", required=True, help="the Minari datasets root to read from")
+            sub.add_argument("--minari-dir", type=text_value, required=True,
+                             help="the Minari datasets root to read from")
         sub.set_defaults(run=function)
