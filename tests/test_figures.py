@@ -10,8 +10,8 @@ import matplotlib as mpl
 import numpy as np
 import pandas as pd
 import pytest
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.artist import Artist
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import PolyCollection
 from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
@@ -388,7 +388,7 @@ def _text_elements(fig, renderer) -> list[tuple[str, Bbox]]:
             if ax.get_title(loc=loc):
                 where = f"axes {number} ('{ax.get_title(loc=loc)}')"
                 break
-        for loc, title in (("left", ax._left_title), ("center", ax.title), ("right", ax._right_title)):
+        for title in (ax._left_title, ax.title, ax._right_title):
             if _shown(title):
                 found.append((f"{where} title", title.get_window_extent(renderer)))
         if ax.axison:
