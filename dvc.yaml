@@ -147,6 +147,9 @@ stages:
           cache: false
       - results/${profile}/curves.csv:
           cache: false
+      # the DVC plot's input: per family and set, a step column and one column per method
+      - results/${profile}/learning_curves:
+          cache: false
     metrics:
       - results/${profile}/metrics.json:
           cache: false
@@ -339,12 +342,16 @@ stages:
       - results/${profile}/REPORT.md:
           cache: false
 
-# `dvc plots show` / `dvc plots diff`: the learning curves (return by evaluation step, every run's test episodes)
-# and the figures as images.
+# `dvc plots show` / `dvc plots diff`: the learning curves, one plot per family and test set (the aggregate
+# stage's results/<profile>/learning_curves/<family>.<set>.csv) with one line per method of the grid (its
+# mean over seeds of the runs' mean return at each evaluation step), and the figures as images. The page DVC
+# writes loads Vega from a CDN; offline, `dvc plots show --json` gives the same plots as Vega-Lite specs.
 plots:
-  - results/${profile}/curves.csv:
+  - results/${profile}/learning_curves:
       x: step
-      y: return
-      template: scatter
+      y: ${methods}
+      template: linear
+      x_label: meta-training step
+      y_label: mean return
   - paper_figures/${profile}/fig5.png
   - paper_figures/${profile}/aggregate.png

@@ -225,9 +225,17 @@ def test_a_nan_score_is_refused_rather_than_written():
 
     finite = IdentifiabilityScores(math.nan, 0.4, 0.5, 0.6, 0.7, 0.1, (1.0,), (0.5,), (), math.nan, math.nan)
     nan_mig = dataclasses.replace(finite, mig=math.nan)
+    # One varying factor: DCI disentanglement is undefined, and a 3-task probe leaves no informativeness.
+    one_factor = dataclasses.replace(finite, dci_d=math.nan, dci_i=math.nan)
     ok = pd.DataFrame([score_row("focal", 0, finite, "hopper-params", 3, ["mass"]),
+                       score_row("csro", 0, one_factor, "hopper-params", 3, ["mass"]),
                        unscored_row("pearl", 0, "hopper-params")], columns=list(TABLE_COLUMNS))
     check_scored_rows(ok)  # Î's AUROC is NaN for a method without an indicator, by design
-    bad = pd.DataFrame([score_row("catal", 1, nan_mig, "hopper-params", 1, [])], columns=list(TABLE_COLUMNS))
-    with pytest.raises(CatalBenchError, match=r"catal seed 1 on hopper-params scored mig as NaN"):
-        check_scored_rows(bad)
+    unvarying = pd.DataFrame([score_row("catal", 1, nan_mig, "hopper-params", 1, [])], columns=list(TABLE_COLUMNS))
+    with pytest.raises(CatalBenchError, match=r"catal seed 1 on hopper-params scored mig as NaN: no factor varies"):
+        check_scored_rows(unvarying)
+    two_factors = dataclasses.replace(finite, dci_d=math.nan)
+    diverged = pd.DataFrame([score_row("focal", 2, two_factors, "synthetic", 33, ["theta0", "theta1"])],
+                            columns=list(TABLE_COLUMNS))
+    with pytest.raises(CatalBenchError, match=r"scored dci_d as NaN: its codes are not finite"):
+        check_scored_rows(diverged)

@@ -86,6 +86,14 @@ def test_smoke_pipeline_end_to_end(tmp_path):
     assert len(signal) == 1 + 5 and (results / "zero_rollouts" / "ant-dir.csv").exists()
     header = (results / "scores.csv").read_text().splitlines()[0]
     assert header.startswith("method,family,setting,seed,task_id,episode,return") and "mujoco_version" in header
+    # dvc.yaml's plots: a learning-curve plot per family and test set, a line per method of the grid.
+    params = yaml.safe_load((project / "params.yaml").read_text())
+    plots = json.loads(dvc(project, "plots", "show", "--json").stdout)["data"]
+    curves = {k: v for k, v in plots.items() if "/learning_curves/" in k}
+    sets = params["profiles"]["smoke"]["curve_sets"]
+    assert set(curves) == {f"results/smoke/learning_curves/{f}.{s}.csv" for f in params["families"] for s in sets}
+    for plot in curves.values():
+        assert {row["field"] for row in plot[0]["content"]["data"]["values"]} == set(params["methods"])
     again = dvc(project, "repro").stdout
     # Only the always-run method-sources check runs again (it reads source files, about a second).
     assert re.findall(r"Running stage '([^']+)'", again) == ["method-sources"], again

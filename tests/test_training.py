@@ -230,8 +230,12 @@ def test_evaluating_an_untrained_run_is_refused(smoke_family, tmp_path):
 
 
 def test_a_nan_loss_stops_the_run_naming_the_iteration_and_loss(smoke_family, tmp_path):
-    broken = dataclasses.replace(TINY_TRAIN, brac=dataclasses.replace(TINY_TRAIN.brac, reward_scale=float("nan")))
-    trainer = trainer_for(smoke_family, tmp_path, "focal", config=broken)
+    own = dataclasses.replace(TINY_TRAIN, brac=dataclasses.replace(TINY_TRAIN.brac))  # not shared with others
+    trainer = trainer_for(smoke_family, tmp_path, "focal", config=own)
+    # The config refuses a non-finite reward scale, so poison this trainer's own copy once it is built: the
+    # critic's TD target becomes NaN at the first BRAC iteration.
+    assert trainer.brac.config is own.brac
+    object.__setattr__(own.brac, "reward_scale", float("nan"))
     meta_start = trainer.schedule[-1].start
     with pytest.raises(TrainingDivergedError, match=f"iteration {meta_start} \\(phase 'meta'\\): loss 'critic' = nan"):
         trainer.train()
@@ -325,3 +329,58 @@ def test_tensorboard_mirrors_the_loss_log_and_the_curve_without_changing_a_file(
     assert {"return/id", "return/ood", "return/recombination"} <= tags
     assert any(tag.startswith("loss/meta/") for tag in tags)
     assert len(events.Scalars("return/id")) == len({row[0] for row in logged.curve_rows})
+    # One step axis, the training iteration: losses at losses.csv's iteration, returns at the iterations done.
+    meta = logged.schedule[-1]
+    assert [e.step for e in events.Scalars("return/id")] == [meta.start + step for step in (4, 8)]
+    critic_steps = [e.step for e in events.Scalars("loss/meta/critic")]
+    assert critic_steps == list(range(meta.start, meta.stop))
+
+
+def test_tensorboard_writes_a_finished_runs_events_from_its_files_as_training_wrote_them(smoke_family, tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from benchmark.pipeline.tensorboard_log import TensorBoardLog
+
+    def scalars(folder):
+        events = EventAccumulator(str(folder / "hopper-params" / "catal" / "seed0"))
+        events.Reload()
+        return {tag: [(e.step, e.value) for e in events.Scalars(tag)] for tag in events.Tags()["scalars"]}
+
+    trainer = trainer_for(smoke_family, tmp_path / "run")
+    board = TensorBoardLog(tmp_path / "live", trainer)
+    trainer.train(on_iteration=lambda _: board.update())
+    board.close()
+    for _ in range(2):  # the folder holds the latest call's events only: never a point twice
+        with TensorBoardLog(tmp_path / "files", trainer_for(smoke_family, tmp_path / "run")) as later:
+            later.write_run_files()
+        assert scalars(tmp_path / "files") == scalars(tmp_path / "live")
+
+
+def test_aggregate_writes_a_learning_curve_per_family_and_set_with_a_line_per_method(smoke_family, tmp_path):
+    """The curves of `dvc plots show` (dvc.yaml's ``plots:``): one file per family and set, ``step`` and a
+    column per method in the grid's order, each the mean over seeds of the run's mean return at that step."""
+    import pandas as pd
+
+    from benchmark.analysis.aggregate import LEARNING_CURVES, write_aggregates
+
+    methods = ["focal", "catal"]
+    for method in methods:
+        for seed in (0, 1):
+            trainer = trainer_for(smoke_family, tmp_path / "runs" / "hopper-params" / method / f"seed{seed}",
+                                  method, seed_index=seed)
+            trainer.train()
+            evaluate_run(trainer, *smoke_family, log=lambda _: None)
+    stale = tmp_path / "out" / LEARNING_CURVES / "ant-dir.id.csv"  # a family no longer in the grid
+    stale.parent.mkdir(parents=True)
+    stale.write_text("step\n")
+    write_aggregates(tmp_path / "runs", tmp_path / "out", ["hopper-params"], methods, seeds=2)
+    folder = tmp_path / "out" / LEARNING_CURVES
+    assert sorted(p.name for p in folder.iterdir()) == [f"hopper-params.{s}.csv" for s in ("id", "ood",
+                                                                                          "recombination")]
+    frame = pd.read_csv(folder / "hopper-params.ood.csv")
+    assert list(frame.columns) == ["step", "focal", "catal"] and list(frame["step"]) == [4, 8]
+    curve = pd.read_csv(tmp_path / "runs" / "hopper-params" / "catal" / "seed1" / CURVE_NAME)
+    other = pd.read_csv(tmp_path / "runs" / "hopper-params" / "catal" / "seed0" / CURVE_NAME)
+    expected = [(curve[(curve.step == s) & (curve.set == "ood")]["return"].mean() +
+                 other[(other.step == s) & (other.set == "ood")]["return"].mean()) / 2 for s in (4, 8)]
+    assert np.allclose(frame["catal"], expected, rtol=1e-12)

@@ -3,10 +3,13 @@
 - ``scores.csv``: one row per (method, family, setting, seed, task, episode) of the final evaluation, with
   the library versions the runs recorded (`benchmark.analysis.tables.SCORE_RULE` turns it into scores);
 - ``curves.csv``: one row per (method, family, seed, evaluation step, set, task, episode) of the learning
-  curves.
+  curves;
+- ``learning_curves/<family>.<set>.csv``: the curves for ``dvc plots show`` (dvc.yaml, ``plots:``), one file per
+  family and test set, a column per method (`curve_means`).
 
 Rows are sorted in the grid's order (methods and families as params.yaml lists them), so the files are
-byte-identical for identical runs.
+byte-identical for identical runs. A run is gathered only if its files match the checksums in its
+``score.json`` (`benchmark.common.run_files.damaged_files`); a damaged one is refused, naming the file.
 """
 
 from __future__ import annotations
@@ -23,10 +26,13 @@ from benchmark.common.errors import DataIntegrityError
 from benchmark.common.io import atomic_write_text, csv_text
 from benchmark.common.provenance import TRACKED_LIBRARIES
 from benchmark.common.run_files import CURVE_NAME, RETURNS_NAME, SCORE_NAME, damaged_files, run_directory
+from benchmark.tasks.manifest import TEST_SETS
 
 SCORE_COLUMNS = ("method", "family", "setting", "seed", "task_id", "episode", "return", "length",
                  *(f"{name}_version" for name in TRACKED_LIBRARIES))
 CURVE_COLUMNS = ("method", "family", "seed", "step", "setting", "task_id", "episode", "return", "length")
+LEARNING_CURVES = "learning_curves"
+"""The folder of `curve_means`' files, below the profile's results."""
 
 
 def _read(path: Path) -> pd.DataFrame:
@@ -41,11 +47,11 @@ def gather(runs_root: str | os.PathLike[str], families: Sequence[str], methods: 
         for family in families:
             for seed in range(seeds):
                 run = run_directory(runs_root, family, method, seed)
-                versions = json.loads(_read_text(run / SCORE_NAME))["versions"]
                 problems = damaged_files(run)
                 if problems:  # a truncated returns.csv must not silently shrink the table
                     raise DataIntegrityError(f"{run}: {'; '.join(problems)}; rerun its cell (python -m benchmark "
-                                             f"run-cell --family {family} --method {method}) to re-evaluate it")
+                                             f"run-cell --family {family} --method {method}) to redo it")
+                versions = json.loads(_read_text(run / SCORE_NAME))["versions"]
                 returns = _read(run / RETURNS_NAME).rename(columns={"set": "setting"})
                 returns.insert(0, "seed", seed)
                 returns.insert(0, "family", family)
@@ -82,11 +88,41 @@ def score_metrics(scores: pd.DataFrame) -> dict[str, dict[str, dict[str, float]]
     return metrics
 
 
+def curve_means(curves: pd.DataFrame, methods: Sequence[str]) -> dict[tuple[str, str], pd.DataFrame]:
+    """Per (family, setting): a frame with ``step`` and one column per method of ``methods`` (in that order),
+    the mean over seeds of the run's score at that step (its mean over tasks of the mean over episodes)."""
+    keys = ["method", "family", "setting", "seed", "step", "task_id"]
+    per_task = curves.groupby(keys, sort=True)["return"].mean()
+    per_run = per_task.groupby(level=["method", "family", "setting", "seed", "step"], sort=True).mean()
+    means = per_run.groupby(level=["method", "family", "setting", "step"], sort=True).mean()
+    order = {name: index for index, name in enumerate(TEST_SETS)}
+    families = list(dict.fromkeys(curves["family"]))  # the grid's order (`gather`)
+    settings = sorted(set(curves["setting"]), key=lambda name: (order.get(name, len(order)), name))
+    groups = dict(list(means.groupby(level=["family", "setting"], sort=False)))
+    frames = {}
+    for key in [(family, setting) for family in families for setting in settings if (family, setting) in groups]:
+        wide = groups[key].droplevel(["family", "setting"]).unstack("method")
+        frames[key] = wide.reindex(columns=list(methods)).sort_index().rename_axis(columns=None).reset_index()
+    return frames
+
+
 def write_aggregates(runs_root: str | os.PathLike[str], out_dir: str | os.PathLike[str], families: Sequence[str],
-                     methods: Sequence[str], seeds: int) -> tuple[Path, Path, Path]:
+                     methods: Sequence[str], seeds: int) -> tuple[Path, ...]:
+    """Write ``scores.csv``, ``curves.csv``, ``metrics.json`` and the `LEARNING_CURVES` folder (earlier files
+    of a family or setting no longer in the grid are removed); returns their paths."""
     scores, curves = gather(runs_root, families, methods, seeds)
     out = Path(out_dir)
     atomic_write_text(out / "scores.csv", frame_text(scores))
     atomic_write_text(out / "curves.csv", frame_text(curves))
     atomic_write_text(out / "metrics.json", json.dumps(score_metrics(scores), indent=1, sort_keys=True) + "\n")
-    return out / "scores.csv", out / "curves.csv", out / "metrics.json"
+    folder = out / LEARNING_CURVES
+    written = set()
+    for (family, setting), frame in curve_means(curves, methods).items():
+        path = folder / f"{family}.{setting}.csv"
+        rows = [["" if pd.isna(v) else v for v in row] for row in frame.itertuples(index=False, name=None)]
+        atomic_write_text(path, csv_text(list(frame.columns), rows))
+        written.add(path.name)
+    for stale in folder.glob("*.csv"):
+        if stale.name not in written:
+            stale.unlink()
+    return out / "scores.csv", out / "curves.csv", out / "metrics.json", folder

@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import math
 import os
+import zipfile
 import zlib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -69,6 +70,7 @@ from benchmark.analysis.statistics import frame_csv
 from benchmark.analysis.tables import family_short_name, method_label, sort_families, sort_frame, sort_methods
 from benchmark.common.errors import ConfigError, DataIntegrityError
 from benchmark.common.io import atomic_write_text
+from benchmark.common.run_files import CODES_NAME, damaged_files
 from benchmark.tasks.manifest import TEST_SETS
 
 CODES_ARRAYS = ("task_id", "set", "episode", "z", "policy_dims", "factor_names", "factors")
@@ -211,8 +213,9 @@ def read_codes(path: str | os.PathLike[str], method: str, family: str, seed: int
     try:
         with np.load(path, allow_pickle=False) as archive:
             arrays = {name: archive[name] for name in archive.files}
-    except (OSError, ValueError) as exc:
-        raise DataIntegrityError(f"{source}: cannot read task codes ({exc})") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:  # what a damaged archive raises
+        detail = (str(exc).splitlines() or [""])[0][:100]
+        raise DataIntegrityError(f"{source}: cannot read task codes ({type(exc).__name__}: {detail})") from None
     missing = [name for name in CODES_ARRAYS if name not in arrays]
     if missing:
         raise DataIntegrityError(f"{source}: missing array '{missing[0]}' (expected {', '.join(CODES_ARRAYS)})")
@@ -237,7 +240,20 @@ def read_codes(path: str | os.PathLike[str], method: str, family: str, seed: int
 
 
 def load_codes(paths_by_run: Mapping[tuple[str, str, int], str | os.PathLike[str]]) -> list[RunCodes]:
-    """`read_codes` for every ``(method, family, seed) -> codes.npz``; in report order (family, method, seed)."""
+    """`read_codes` for every ``(method, family, seed) -> codes.npz``; in report order (family, method, seed).
+
+    A ``codes.npz`` in a finished run's directory must match the checksum its ``score.json`` records
+    (`benchmark.common.run_files.damaged_files`).
+
+    Raises:
+        DataIntegrityError: a file is unreadable, malformed or does not match its run's checksum (one line
+            naming it).
+    """
+    for path in paths_by_run.values():
+        if Path(path).name == CODES_NAME:
+            problems = damaged_files(Path(path).parent, names=(CODES_NAME,))
+            if problems:
+                raise DataIntegrityError(f"{Path(path).parent}: {'; '.join(problems)}; rerun its cell to redo it")
     runs = [read_codes(path, method, family, seed) for (method, family, seed), path in paths_by_run.items()]
     return sort_runs(runs)
 

@@ -19,10 +19,17 @@ the run's torch generator (network noise, drawn through `benchmark.learning.nois
 and both saved in the checkpoint with every weight and optimizer moment; a run killed at any point and
 resumed from its last checkpoint ends with the same files as an uninterrupted run. A non-finite loss stops
 the run, naming the iteration and loss.
+
+Checkpoints: each is sealed with its own sha256 (`benchmark.common.run_files.seal_checkpoint`), written under a
+temporary name and read back before it replaces the last one, which becomes `PREVIOUS_CHECKPOINT_NAME` only if
+it is the checkpoint this trainer itself wrote or loaded: a damaged last checkpoint is reported, passed over and
+replaced, and never rotated over the good one before it.
 """
 
 from __future__ import annotations
 
+import hashlib
+import io
 import json
 import os
 import sys
@@ -36,14 +43,16 @@ import torch
 from torch import Tensor
 
 from benchmark.common import seeding
-from benchmark.common.errors import TrainingDivergedError
-from benchmark.common.io import atomic_open, atomic_write_text, csv_text, remove_interrupted_writes
+from benchmark.common.errors import DataIntegrityError, TrainingDivergedError
+from benchmark.common.io import atomic_write_bytes, atomic_write_text, csv_text, remove_interrupted_writes
 from benchmark.common.run_files import (
     CHECKPOINT_NAME,
     CURVE_NAME,
     LOSSES_NAME,
     PREVIOUS_CHECKPOINT_NAME,
     RUN_NAME,
+    seal_checkpoint,
+    unseal_checkpoint,
 )
 from benchmark.learning.brac import BRAC
 from benchmark.learning.config import MetaTrainConfig
@@ -124,6 +133,11 @@ class MetaTrainer:
         self.env_cache: dict = {}
         """Environments of the run's evaluations, shared with the final one (`benchmark.pipeline.runs.evaluate_run`)."""
         self._pretraining_mode: bool | None = None
+        self._checkpoint_sha256: str | None = None
+        """sha256 of the `CHECKPOINT_NAME` this trainer last wrote or loaded: the one file it may rotate."""
+        self.checkpoint_source: Path | None = None
+        """The file the last `read_checkpoint` loaded (`CHECKPOINT_NAME`, or `PREVIOUS_CHECKPOINT_NAME` after a
+        fallback)."""
         self._build_optimizers()
 
     # ------------------------------------------------------------------------------------------- plumbing
@@ -339,27 +353,52 @@ class MetaTrainer:
         self.loss_rows, self.curve_rows = list(state["loss_rows"]), list(state["curve_rows"])
 
     def save_checkpoint(self) -> None:
-        """Write the checkpoint atomically, keeping the one before as `PREVIOUS_CHECKPOINT_NAME`: a checkpoint
-        damaged after it was written (a truncated copy, a bad disk) then costs one interval, not the run."""
+        """Write the checkpoint, keeping the last good one before it as `PREVIOUS_CHECKPOINT_NAME`, so that a
+        checkpoint damaged after it was written (a truncated copy, a bad disk) costs one interval, not the run.
+
+        The sealed bytes go to a temporary file that is read back and compared first; only then is the current
+        `CHECKPOINT_NAME` rotated, and only if it is the one this trainer wrote or loaded, byte for byte (else
+        it is damaged or not this run's, and is replaced while the previous checkpoint stays)."""
+        buffer = io.BytesIO()
+        torch.save(_unshared(self.state()), buffer)
+        data = seal_checkpoint(buffer.getvalue())
         path = self.run_dir / CHECKPOINT_NAME
-        if path.exists():
-            os.replace(path, self.run_dir / PREVIOUS_CHECKPOINT_NAME)
-        with atomic_open(path, "wb") as handle:
-            torch.save(_unshared(self.state()), handle)
+        staged = self.run_dir / f".{CHECKPOINT_NAME}.staged.tmp"  # removed by `remove_interrupted_writes`
+        atomic_write_bytes(staged, data)
+        try:
+            if staged.read_bytes() != data:
+                raise DataIntegrityError(f"{staged}: a checkpoint read back differs from what was written (a "
+                                         "failing disk?); the last checkpoint is kept")
+            if path.exists() and _sha256(path.read_bytes()) == self._checkpoint_sha256:
+                os.replace(path, self.run_dir / PREVIOUS_CHECKPOINT_NAME)
+            os.replace(staged, path)
+        finally:
+            staged.unlink(missing_ok=True)
+        self._checkpoint_sha256 = _sha256(data)
         self.write_logs()
 
-    def read_checkpoint(self, log: Callable[[str], None] = print) -> dict[str, Any] | None:
-        """The newest readable checkpoint of the run directory if it belongs to this run (same identity), else
-        None. An unreadable checkpoint is reported in one line and the previous one is tried."""
+    def read_checkpoint(self, log: Callable[[str], None] = print,
+                        otherwise: str = "starting this run from scratch") -> dict[str, Any] | None:
+        """The newest intact checkpoint of the run directory if it belongs to this run (same identity), else
+        None. Each checkpoint passed over is reported in one line that says what comes instead: the previous
+        checkpoint, or ``otherwise``."""
         if self.run_dir.exists():
             remove_interrupted_writes(self.run_dir)
-        for name, fallback in ((CHECKPOINT_NAME, f"trying {PREVIOUS_CHECKPOINT_NAME}"),
-                               (PREVIOUS_CHECKPOINT_NAME, "starting this run from scratch")):
+        names = (CHECKPOINT_NAME, PREVIOUS_CHECKPOINT_NAME)
+        for index, name in enumerate(names):
             path = self.run_dir / name
             if not path.exists():
                 continue
+            later = [n for n in names[index + 1:] if (self.run_dir / n).exists()]
+            fallback = f"falling back to {later[0]}" if later else otherwise
+            data = path.read_bytes()
             try:
-                state = torch.load(path, weights_only=False, map_location=self.config.device)
+                archive = unseal_checkpoint(data)
+            except ValueError as exc:
+                log(f"{path}: unreadable checkpoint ({exc}); {fallback}")
+                continue
+            try:
+                state = torch.load(io.BytesIO(archive), weights_only=False, map_location=self.config.device)
                 if not isinstance(state, dict) or "identity" not in state:
                     raise ValueError("not a checkpoint of this suite")
             except Exception as exc:  # torch raises many types for a damaged file; each means "unreadable"
@@ -367,8 +406,11 @@ class MetaTrainer:
                 log(f"{path}: unreadable checkpoint ({type(exc).__name__}: {detail}); {fallback}")
                 continue
             if state["identity"] != self.identity:
-                log(f"{path}: made by a different configuration; starting this run from scratch")
+                log(f"{path}: made by a different configuration; {otherwise}")
                 return None
+            if name == CHECKPOINT_NAME:
+                self._checkpoint_sha256 = _sha256(data)
+            self.checkpoint_source = path
             return state
         return None
 
@@ -378,8 +420,22 @@ class MetaTrainer:
         if state is None:
             return False
         self.load_state(state)
-        log(f"{self.run_dir / CHECKPOINT_NAME}: resuming at iteration {self.iteration} of {self.total_iterations}")
+        log(f"{self.checkpoint_source}: resuming at iteration {self.iteration} of {self.total_iterations}")
         return True
+
+    def restore_files(self) -> list[str]:
+        """Rewrite the trainer's files of a finished run from the state in memory: `CHECKPOINT_NAME` unless it is
+        the one this trainer last wrote or loaded, `RUN_NAME`, `LOSSES_NAME` and `CURVE_NAME`. Returns the
+        names of those whose bytes changed (they were damaged or missing); an intact run changes none."""
+        before = {name: _bytes_or_none(self.run_dir / name) for name in (RUN_NAME, LOSSES_NAME, CURVE_NAME)}
+        restored = []
+        checkpoint = self.run_dir / CHECKPOINT_NAME
+        if _sha256(_bytes_or_none(checkpoint) or b"") != self._checkpoint_sha256:
+            self.save_checkpoint()
+            restored.append(CHECKPOINT_NAME)
+        self.write_logs()
+        self.write_run_record()
+        return restored + [name for name, data in before.items() if (self.run_dir / name).read_bytes() != data]
 
     def write_logs(self) -> None:
         """Write the loss log and the learning curve from the rows so far (at every checkpoint)."""
@@ -431,6 +487,17 @@ class MetaTrainer:
                 on_iteration(self.iteration)
         self.save_checkpoint()
         self.write_run_record()
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _bytes_or_none(path: Path) -> bytes | None:
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        return None
 
 
 def _flat(x: Tensor) -> Tensor:

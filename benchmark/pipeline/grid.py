@@ -72,8 +72,13 @@ def run_one(spec: RunSpec) -> str:
                           run_directory(root / "runs", spec.family, spec.method, seed), profile.curve_sets)
             for seed in spec.seed_indices]
     where = ", ".join(str(run.run_dir) for run in runs)
-    notes: list[str] = []  # why a run with a score is redone, and where training resumes: one line each
+    notes: list[str] = []  # why a run with a score is redone, what it falls back to, what is restored
     if all([is_evaluated(run, log=notes.append) for run in runs]):  # a list: every run reports its damage
+        if spec.tensorboard_dir:  # the events of runs finished earlier, from their (verified) files
+            for run in runs:
+                with TensorBoardLog(spec.tensorboard_dir, run) as board:
+                    board.write_run_files()
+            return f"{where}: up to date (TensorBoard events written from its files)"
         return f"{where}: up to date"
     trainer = runs[0] if len(runs) == 1 else StackedSeedsTrainer(runs)
     trainer.try_resume(log=notes.append)
@@ -92,7 +97,7 @@ def run_one(spec: RunSpec) -> str:
     for board in boards:
         board.close()
     for run in runs:
-        evaluate_run(run, tasks, store)
+        evaluate_run(run, tasks, store, log=notes.append)
     done = "re-evaluated from the final checkpoint" if finished else "trained and evaluated"
     stacked = f" ({len(runs)} stacked seeds)" if len(runs) > 1 else ""
     return "\n".join([*notes, f"{where}: {done}{stacked}"])

@@ -4,7 +4,8 @@ Layout: ``<runs root>/<family>/<method>/seed<k>/`` holds ``checkpoint.pt`` (the 
 everything needed to resume), ``losses.csv`` (every named loss, every ``log_every`` iterations),
 ``curve.csv`` (the learning curve: per evaluation, task and episode), ``run.json``; `evaluate_run` adds
 ``returns.csv`` (final per-episode returns on every evaluated set), ``codes.npz`` (the task codes z inferred
-from each episode's context, for the figures) and ``score.json`` (the score under both rules).
+from each episode's context, for the figures) and ``score.json`` (the score under both rules, and the sha256
+of every other file and of its own values: `benchmark.common.run_files.damaged_files`).
 
 Seeds: the run's training stream is ``(profile seed, "metatrain", family, k)``, deliberately independent of
 the method, so that every method of a seed sees the same initial random state (common random numbers lower
@@ -30,12 +31,12 @@ from benchmark.common.errors import CatalBenchError
 from benchmark.common.io import atomic_write_bytes, atomic_write_text, csv_text
 from benchmark.common.provenance import library_versions
 from benchmark.common.run_files import (
-    CHECKPOINT_NAME,
     CODES_NAME,
     RETURNS_NAME,
     SCORE_NAME,
     damaged_files,
     file_checksums,
+    score_text,
 )
 from benchmark.common.source_digest import files_digest, method_source_files
 from benchmark.data.store import load_task_dataset, npz_bytes
@@ -145,10 +146,18 @@ def build_trainer(method: str, method_config: Any, tasks: Sequence[Task], store:
                        seeding.int_seed(profile_seed, "evaluation", family, seed_index), run_dir, identity)
 
 
-def evaluate_run(trainer: MetaTrainer, tasks: Sequence[Task], store: str | os.PathLike[str]) -> dict[str, Any]:
-    """Evaluate the trained policy on every non-training task; write returns, codes and the score."""
-    if not (trainer.run_dir / CHECKPOINT_NAME).exists() or trainer.iteration < trainer.total_iterations:
+def evaluate_run(trainer: MetaTrainer, tasks: Sequence[Task], store: str | os.PathLike[str],
+                 log: Callable[[str], None] = print) -> dict[str, Any]:
+    """Evaluate the trained policy on every non-training task; write returns, codes and the score.
+
+    First the trainer's own files are rewritten from the final state (`MetaTrainer.restore_files`): identical
+    bytes for an intact run; ``log`` hears, in one line, which ones were damaged or missing and so restored,
+    so that the checksums in the score never certify a damaged file."""
+    if trainer.iteration < trainer.total_iterations:
         raise CatalBenchError(f"{trainer.run_dir}: the run is not trained to the end; run `train` first")
+    restored = trainer.restore_files()
+    if restored:
+        log(f"{trainer.run_dir}: restored {', '.join(restored)} from the final checkpoint's state")
     test = [t for t in tasks if t.set != TRAIN_SET]
     config = trainer.config
     evaluator = Evaluator(load_data(store, test, config.device, trainer.identity["method"]), config.eval_episodes,
@@ -172,34 +181,28 @@ def evaluate_run(trainer: MetaTrainer, tasks: Sequence[Task], store: str | os.Pa
         "factor_names": np.array(factor_names),
         "factors": np.array([[by_task[task_id].factors[n] for n in factor_names] for task_id in task_ids]),
     }))
-    trainer.write_logs()  # restores a damaged log from the checkpoint's rows (identical bytes otherwise)
     score = score_record(result.episodes, trainer.curve_rows, trainer.config.score_last_k)
-    atomic_write_text(trainer.run_dir / SCORE_NAME, json.dumps(
+    atomic_write_text(trainer.run_dir / SCORE_NAME, score_text(
         {"rule": {"last": SCORE_RULE, "mean_last_k": ALTERNATIVE_SCORE_RULE}, "k": trainer.config.score_last_k,
          "scores": score, "versions": library_versions(), "run_identity_sha256": identity_digest(trainer.identity),
-         "files": file_checksums(trainer.run_dir)},
-        indent=1, sort_keys=True) + "\n")
+         "files": file_checksums(trainer.run_dir)}))
     return score
 
 
 def is_evaluated(trainer: MetaTrainer, log: Callable[[str], None] | None = None) -> bool:
     """Whether ``trainer``'s run directory holds an intact, finished evaluation of this very run (same
-    identity, every file matching the checksums in `SCORE_NAME`), so that rerunning a cell retrains and
-    re-evaluates only the runs whose method, sizes or code changed, or whose files were damaged. ``log``
-    hears why a run with a score is not taken as done."""
-    path = trainer.run_dir / SCORE_NAME
-    if not path.exists():
-        return False
-    try:
-        recorded = json.loads(path.read_text()).get("run_identity_sha256")
-    except (json.JSONDecodeError, AttributeError, UnicodeDecodeError):
-        recorded = None
-    if recorded != identity_digest(trainer.identity):
+    identity, every file and the score's own values matching the checksums in `SCORE_NAME`), so that rerunning
+    a cell retrains and re-evaluates only the runs whose method, sizes or code changed, or whose files were
+    damaged. ``log`` hears, in one line naming the files, why a damaged run is not taken as done."""
+    if not (trainer.run_dir / SCORE_NAME).exists():
         return False
     problems = damaged_files(trainer.run_dir)
-    if problems and log is not None:
-        log(f"{trainer.run_dir}: damaged ({'; '.join(problems)})")
-    return not problems
+    if problems:
+        if log is not None:
+            log(f"{trainer.run_dir}: damaged ({'; '.join(problems)})")
+        return False
+    recorded = json.loads((trainer.run_dir / SCORE_NAME).read_text(encoding="utf-8")).get("run_identity_sha256")
+    return recorded == identity_digest(trainer.identity)
 
 
 def _policy_dims(trainer: MetaTrainer) -> list[int]:
@@ -226,7 +229,15 @@ def score_record(final: Sequence[EpisodeReturn], curve_rows: Sequence[Sequence[A
 
 
 def load_trained(trainer: MetaTrainer, log: Callable[[str], None] = print) -> MetaTrainer:
-    """Restore a finished run into ``trainer`` (built with the same arguments as for training)."""
-    if not trainer.try_resume(log) or trainer.iteration < trainer.total_iterations:
-        raise CatalBenchError(f"{trainer.run_dir}: no finished checkpoint of this run; run `train` first")
+    """Restore a finished run into ``trainer`` (built with the same arguments as for training). A checkpoint
+    passed over on the way (damaged: the previous one is used) is reported to ``log`` in one line; when no
+    finished checkpoint is left, the error says why."""
+    notes: list[str] = []
+    state = trainer.read_checkpoint(notes.append, otherwise="nothing left to evaluate")
+    if state is None or state["iteration"] < trainer.total_iterations:
+        why = f" ({'; '.join(notes)})" if notes else ""
+        raise CatalBenchError(f"{trainer.run_dir}: no finished checkpoint of this run{why}; run `train` first")
+    for note in notes:
+        log(note)
+    trainer.load_state(state)
     return trainer

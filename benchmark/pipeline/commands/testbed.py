@@ -44,21 +44,27 @@ def _seed_list(text: str) -> list[int]:
 
 
 def check_scored_rows(table) -> None:
-    """Refuse to write a scored row (no ``note``) whose code scores are not finite: NaN would read as a
-    measurement. Rows marked with a note (a method without an encoder phase) are NaN by design, and so is
-    Î's AUROC of a method without an indicator."""
+    """Refuse to write a scored row (no ``note``) with a NaN that the scores' definitions do not explain: NaN
+    would read as a measurement. By definition (`benchmark.analysis.disentanglement`) DCI disentanglement is
+    NaN with one varying factor, completeness with one latent dimension, and informativeness wherever a
+    factor is constant on the held-out tasks (every small probe set); Î's AUROC is NaN without an indicator.
+    MIG and SAP are NaN only when no factor varies, and any score is NaN when the codes are not finite: both
+    are refused. Rows with a note (a method without an encoder phase) are NaN by design."""
     import math
 
     for row in table.itertuples(index=False):
         if row.note:
             continue
-        bad = [column for column in ("mig", "dci_d", "dci_c", "dci_i", "sap")
-               if not math.isfinite(getattr(row, column))]
+        n_factors = len(row.factors.split(";")) if row.factors else 0
+        n_dims = len(str(row.between_spread).split())
+        explained = {"dci_i"} | ({"dci_d"} if n_factors < 2 else set()) | ({"dci_c"} if n_dims < 2 else set())
+        bad = [column for column in ("mig", "sap", "dci_d", "dci_c", "dci_i")
+               if not math.isfinite(getattr(row, column)) and column not in explained]
         if bad:
+            why = ("no factor varies among the scored tasks (a probe needs at least two values of a factor)"
+                   if n_factors == 0 else "its codes are not finite")
             raise CatalBenchError(f"identifiability: {row.method} seed {row.seed} on {row.testbed} scored "
-                                  f"{', '.join(bad)} as NaN (factors scored: '{row.factors}'); its codes are not "
-                                  "finite, or no factor varies among the scored tasks (a probe needs at least two "
-                                  "values of a factor)")
+                                  f"{', '.join(bad)} as NaN: {why}")
 
 
 def cmd_identifiability(args: argparse.Namespace) -> int:

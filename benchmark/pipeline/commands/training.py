@@ -4,18 +4,22 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from benchmark.common.errors import ConfigError
 from benchmark.common.executors import add_executor_arguments
 from benchmark.pipeline.commands.common import (
     family_name,
+    given,
     gpu_share,
     manifest_path,
+    non_negative_int,
     results_dir,
     selected_profile,
     store_dir,
     tasks_dir,
+    text_value,
     with_profile,
 )
 from benchmark.pipeline.config import check_method_configs
@@ -27,11 +31,14 @@ def _trainers(args: argparse.Namespace, with_group: bool = False):
     """The `MetaTrainer` of the run the arguments name (shared by `train` and `evaluate`); ``with_group``: of
     every run of its stacked group (``metatrain.seed_batch``), which is trained as one."""
     from benchmark.common.run_files import run_directory
-    from benchmark.learning.registry import parse_method_config
+    from benchmark.learning.registry import METHODS, parse_method_config
     from benchmark.pipeline.grid import seed_groups
     from benchmark.pipeline.runs import build_trainer
 
-    params, name, profile = selected_profile(args)
+    params, name, profile = selected_profile(args)  # loads params.yaml's plug-ins, so their methods are known
+    if args.method not in METHODS:
+        raise ConfigError("--method", "unknown method (registered ones, plug-ins included)", got=args.method,
+                          allowed=list(METHODS))
     family = get_family(args.family, where="--family").name
     if not 0 <= args.seed < profile.seeds:
         raise ConfigError("--seed", f"profile '{name}' has seeds 0..{profile.seeds - 1}", got=args.seed)
@@ -41,7 +48,7 @@ def _trainers(args: argparse.Namespace, with_group: bool = False):
     tasks = read_manifest(manifest_path(tasks_dir(args, name), family))
     store = store_dir(args, name) / family
     group = next(g for g in seed_groups(profile.seeds, profile.metatrain.seed_batch) if args.seed in g)
-    runs_root = args.runs_dir or results_dir(name) / "runs"
+    runs_root = given(args.runs_dir, results_dir(name) / "runs")
     trainers = [build_trainer(args.method, method_config, tasks, store, profile.metatrain, profile.seed, seed,
                               run_directory(runs_root, family, args.method, seed), profile.curve_sets)
                 for seed in (group if with_group else (args.seed,))]
@@ -54,7 +61,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     runs, _, _ = _trainers(args, with_group=True)
     trainer = runs[0] if len(runs) == 1 else StackedSeedsTrainer(runs)
-    trainer.try_resume()
+    trainer.try_resume(log=_note)  # where it resumes, and every checkpoint it passes over: one line each
     seeds = [run.identity["seed_index"] for run in runs]
     label = f"{args.method} {args.family} seed{args.seed}" if len(runs) == 1 else \
         f"{args.method} {args.family} seeds {seeds[0]}-{seeds[-1]} (stacked)"
@@ -69,11 +76,16 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from benchmark.pipeline.runs import evaluate_run, load_trained
 
     (trainer,), tasks, store = _trainers(args)
-    load_trained(trainer, log=lambda _: None)
-    scores = evaluate_run(trainer, tasks, store)
+    load_trained(trainer, log=_note)  # a damaged checkpoint passed over, one line
+    scores = evaluate_run(trainer, tasks, store, log=_note)  # the run's files it had to restore, one line
     summary = ", ".join(f"{s} {v['last']:.1f}" for s, v in scores.items() if not s.startswith(PROBE_PREFIX))
     print(f"{trainer.run_dir}: {summary}")
     return 0
+
+
+def _note(line: str) -> None:
+    """A fallback or repair of `train` and `evaluate`: one line on stderr, beside the progress bar."""
+    print(line, file=sys.stderr)
 
 
 def cmd_run_cell(args: argparse.Namespace) -> int:
@@ -83,7 +95,7 @@ def cmd_run_cell(args: argparse.Namespace) -> int:
 
     params, name, profile = selected_profile(args)
     check_method_configs(params)
-    methods = args.method or params.methods
+    methods = given(args.method, params.methods)
     for method in methods:
         if method not in params.methods:
             raise ConfigError("--method", "not a method of the grid (params.yaml 'methods')", got=method,
@@ -93,7 +105,10 @@ def cmd_run_cell(args: argparse.Namespace) -> int:
                            tensorboard_dir=str(Path(args.tensorboard).resolve()) if args.tensorboard else None)
         for _index, outcome in progress(executor.imap_unordered(run_one, specs), total=len(specs),
                                         desc=f"{args.family} runs"):
-            print(outcome)
+            *notes, result = outcome.splitlines()  # what a unit fell back to or repaired, then its result
+            for line in notes:
+                print(line, file=sys.stderr)
+            print(result)
     return 0
 
 
@@ -106,19 +121,20 @@ def cmd_method_sources(args: argparse.Namespace) -> int:
 
 
 def _with_run(sub: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """The arguments that name one run: method, family, seed, and where its inputs and outputs lie."""
+    """The arguments that name one run: method, family, seed, and where its inputs and outputs lie. The method
+    is checked once params.yaml is read (`_trainers`), because its plug-ins register methods too."""
     from benchmark.learning.registry import METHODS
 
     with_profile(sub)
-    sub.add_argument("--method", required=True, choices=list(METHODS), metavar="METHOD",
-                     help=f"one of: {', '.join(METHODS)}")
+    sub.add_argument("--method", required=True, metavar="METHOD",
+                     help=f"a registered method: one of {', '.join(METHODS)}, or one of params.yaml's plug-ins")
     sub.add_argument("--family", type=family_name, required=True, help=f"one of: {', '.join(FAMILIES)}")
-    sub.add_argument("--seed", type=int, default=0,
+    sub.add_argument("--seed", type=non_negative_int, default=0,
                      help="seed index, 0..seeds-1; with metatrain.seed_batch > 1, `train` trains the seed's "
                           "whole stacked group (default: %(default)s)")
-    sub.add_argument("--tasks-dir", help="manifest directory (default: results/<profile>/tasks)")
-    sub.add_argument("--store-dir", help="dataset root (default: results/<profile>/datasets)")
-    sub.add_argument("--runs-dir", help="runs root (default: results/<profile>/runs)")
+    sub.add_argument("--tasks-dir", type=text_value, help="manifest directory (default: results/<profile>/tasks)")
+    sub.add_argument("--store-dir", type=text_value, help="dataset root (default: results/<profile>/datasets)")
+    sub.add_argument("--runs-dir", type=text_value, help="runs root (default: results/<profile>/runs)")
     return sub
 
 
@@ -147,9 +163,10 @@ def register(commands: argparse._SubParsersAction) -> None:
     sub.add_argument("--method", action="append",
                      help="only this method of params.yaml's 'methods' (repeatable; default: every method)")
     sub.add_argument("--family", type=family_name, required=True, help=f"one of: {', '.join(FAMILIES)}")
-    sub.add_argument("--tensorboard", metavar="DIR",
-                     help="also log every run's losses and evaluations as TensorBoard events below DIR (off by "
-                          "default; never changes a result)")
+    sub.add_argument("--tensorboard", type=text_value, metavar="DIR",
+                     help="also log every run's losses and evaluations as TensorBoard events below DIR, on one "
+                          "step axis (the training iteration); runs already up to date are written from their "
+                          "files (off by default; never changes a result)")
     add_executor_arguments(sub)
     sub.set_defaults(run=cmd_run_cell)
 
