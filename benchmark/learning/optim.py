@@ -46,20 +46,32 @@ class Adam:
 
     @torch.no_grad()
     def step(self) -> None:
-        """One update of every parameter that has a gradient (others, and their moments, are left alone)."""
+        """One update of every parameter that has a gradient (others, and their moments, are left alone).
+
+        The parameters that share a step count are updated together by ``torch._foreach_*`` operations: one
+        call per operation and group instead of one per tensor, the same element-wise arithmetic (so the same
+        bits), with a fraction of the dispatch cost that dominates the suite's small networks."""
         beta1, beta2 = self.betas
         for group, states in zip(self.param_groups, self.state, strict=True):
+            by_step: dict[int, list[tuple[Tensor, dict[str, Any]]]] = {}
             for parameter, state in zip(group["params"], states, strict=True):
-                if parameter.grad is None:
-                    continue
-                state["step"] += 1
-                grad, exp_avg, exp_avg_sq = parameter.grad, state["exp_avg"], state["exp_avg_sq"]
-                exp_avg.lerp_(grad, 1.0 - beta1)
-                exp_avg_sq.mul_(beta2).addcmul_(grad, grad, value=1.0 - beta2)
-                bias_correction1 = 1.0 - beta1 ** state["step"]
-                bias_correction2_sqrt = math.sqrt(1.0 - beta2 ** state["step"])
-                denominator = (exp_avg_sq.sqrt() / bias_correction2_sqrt).add_(self.eps)
-                parameter.addcdiv_(exp_avg, denominator, value=-group["lr"] / bias_correction1)
+                if parameter.grad is not None:
+                    state["step"] += 1
+                    by_step.setdefault(state["step"], []).append((parameter, state))
+            for step, members in by_step.items():
+                parameters = [p for p, _ in members]
+                grads = [p.grad for p in parameters]
+                exp_avgs = [s["exp_avg"] for _, s in members]
+                exp_avg_sqs = [s["exp_avg_sq"] for _, s in members]
+                torch._foreach_lerp_(exp_avgs, grads, 1.0 - beta1)
+                torch._foreach_mul_(exp_avg_sqs, beta2)
+                torch._foreach_addcmul_(exp_avg_sqs, grads, grads, value=1.0 - beta2)
+                bias_correction1 = 1.0 - beta1 ** step
+                bias_correction2_sqrt = math.sqrt(1.0 - beta2 ** step)
+                denominators = torch._foreach_sqrt(exp_avg_sqs)
+                torch._foreach_div_(denominators, bias_correction2_sqrt)
+                torch._foreach_add_(denominators, self.eps)
+                torch._foreach_addcdiv_(parameters, exp_avgs, denominators, value=-group["lr"] / bias_correction1)
 
     def state_dict(self) -> dict[str, Any]:
         """Learning rates and moments (copies, so a snapshot never follows later steps)."""
