@@ -158,3 +158,4 @@ def test_the_command_line_module_only_dispatches():
                     and m.rsplit(".", 1)[1] != "common")
     from benchmark.pipeline.commands import GROUPS
     assert sorted(g.__name__.rsplit(".", 1)[1] for g in GROUPS) == groups, "a command module is not registered"
+

@@ -51,3 +51,26 @@ def test_parameters_without_gradients_are_left_alone():
     optimizer.step()
     assert not torch.equal(a, torch.ones(2)) and torch.equal(b, torch.ones(2))
     assert optimizer.state[0][1]["step"] == 0
+
+
+def test_the_foreach_update_is_bit_identical_to_the_tensor_by_tensor_one():
+    """Element-wise the same arithmetic, one call per group: the same bits, including a parameter skipped on
+    some steps (its own step count)."""
+    def train(foreach: bool):
+        torch.manual_seed(0)
+        model = torch.nn.Sequential(torch.nn.Linear(31, 64), torch.nn.ReLU(), torch.nn.Linear(64, 1))
+        extra = torch.nn.Linear(5, 3)
+        optimizer = Adam([{"params": model.parameters(), "lr": 3e-4}, {"params": extra.parameters(), "lr": 1e-3}],
+                         foreach=foreach)
+        x, y = torch.randn(64, 31), torch.randn(64, 1)
+        for step in range(60):
+            loss = (model(x) - y).square().mean() + (extra(torch.randn(4, 5)).sum() if step % 3 else 0.0)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+        return [p.detach() for p in (*model.parameters(), *extra.parameters())], optimizer
+
+    grouped, grouped_optimizer = train(foreach=True)
+    each, each_optimizer = train(foreach=False)
+    assert all(torch.equal(a, b) for a, b in zip(grouped, each, strict=True))
+    assert [s["step"] for s in grouped_optimizer.state[1]] == [s["step"] for s in each_optimizer.state[1]] == [40, 40]

@@ -51,6 +51,7 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
+from benchmark.common.allocator import tune_allocator
 from benchmark.common.errors import CatalBenchError, ConfigError
 
 U = TypeVar("U")
@@ -121,7 +122,9 @@ class UnitFailed(Exception):
 
 
 def _limit_threads(threads: int) -> None:
-    """One thread per worker by default (docs/protocol.md, "Simulator and versions": results depend on the thread count)."""
+    """One thread per worker by default (docs/protocol.md, "Simulator and versions": results depend on the thread
+    count), and the allocator settings of every process of the suite (`benchmark.common.allocator`)."""
+    tune_allocator()
     for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ[name] = str(threads)
     if "torch" in sys.modules:  # set before torch is imported, the variables suffice

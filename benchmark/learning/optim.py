@@ -27,11 +27,13 @@ class Adam:
     """Adam over ``params``: an iterable of tensors, or of ``{"params": [...], "lr": float}`` groups."""
 
     def __init__(self, params: Iterable[Tensor] | Iterable[Mapping[str, Any]], lr: float = 1e-3,
-                 betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8) -> None:
+                 betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8, foreach: bool = True) -> None:
         params = list(params)
         groups = params if params and isinstance(params[0], Mapping) else [{"params": params}]
         self.param_groups = [{"params": list(g["params"]), "lr": float(g.get("lr", lr))} for g in groups]
         self.betas, self.eps = betas, eps
+        self.foreach = foreach
+        """False: one tensor at a time (the reference the foreach path is tested and timed against)."""
         self.state: list[list[dict[str, Any]]] = [
             [{"step": 0, "exp_avg": torch.zeros_like(p), "exp_avg_sq": torch.zeros_like(p)} for p in g["params"]]
             for g in self.param_groups]
@@ -59,6 +61,9 @@ class Adam:
                     state["step"] += 1
                     by_step.setdefault(state["step"], []).append((parameter, state))
             for step, members in by_step.items():
+                if not self.foreach:
+                    self._step_each(members, step, group["lr"])
+                    continue
                 parameters = [p for p, _ in members]
                 grads = [p.grad for p in parameters]
                 exp_avgs = [s["exp_avg"] for _, s in members]
@@ -72,6 +77,18 @@ class Adam:
                 torch._foreach_div_(denominators, bias_correction2_sqrt)
                 torch._foreach_add_(denominators, self.eps)
                 torch._foreach_addcdiv_(parameters, exp_avgs, denominators, value=-group["lr"] / bias_correction1)
+
+    def _step_each(self, members: list[tuple[Tensor, dict[str, Any]]], step: int, lr: float) -> None:
+        """The same update as `step`'s, tensor by tensor."""
+        beta1, beta2 = self.betas
+        bias_correction1 = 1.0 - beta1 ** step
+        bias_correction2_sqrt = math.sqrt(1.0 - beta2 ** step)
+        for parameter, state in members:
+            grad, exp_avg, exp_avg_sq = parameter.grad, state["exp_avg"], state["exp_avg_sq"]
+            exp_avg.lerp_(grad, 1.0 - beta1)
+            exp_avg_sq.mul_(beta2).addcmul_(grad, grad, value=1.0 - beta2)
+            denominator = (exp_avg_sq.sqrt() / bias_correction2_sqrt).add_(self.eps)
+            parameter.addcdiv_(exp_avg, denominator, value=-lr / bias_correction1)
 
     def state_dict(self) -> dict[str, Any]:
         """Learning rates and moments (copies, so a snapshot never follows later steps)."""

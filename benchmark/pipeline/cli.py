@@ -14,6 +14,7 @@ import traceback
 from collections.abc import Sequence
 
 from benchmark import __version__
+from benchmark.common.allocator import tune_allocator
 from benchmark.common.errors import CatalBenchError
 from benchmark.pipeline import profile_switch
 from benchmark.pipeline.commands import GROUPS
@@ -47,6 +48,7 @@ def _exit_site(exc: SystemExit) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    tune_allocator()  # before the first tensor: training steps then reuse freed memory (benchmark.common.allocator)
     args = None
     try:
         args = build_parser().parse_args(argv)  # --help and --version exit here, as argparse means them to
