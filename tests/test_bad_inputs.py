@@ -138,6 +138,8 @@ CLI_CASES = [
      "argument --seed: must be a non-negative integer"),
     # "Not given" is the only way to ask for a default: a given 0 or empty value is refused, never replaced.
     ("episodes-zero", ["rollout", "--episodes", "0"], "argument --episodes: must be an integer of at least 1"),
+    # A negative count once ran no episode and wrote a header-only rollout CSV.
+    ("episodes-negative", ["rollout", "--episodes", "-1"], "argument --episodes: must be an integer of at least 1"),
     ("empty-profile-option", ["tables", "--profile", ""], "argument --profile: must not be empty"),
     ("empty-tasks-dir", ["rollout", "--tasks-dir", ""], "argument --tasks-dir: must not be empty"),
     ("empty-out", ["rollout", "--out", " "], "argument --out: must not be empty"),

@@ -149,6 +149,15 @@ def test_two_runs_from_clean_are_byte_identical_and_reruns_are_granular(tmp_path
     dvc(project, "repro", "aggregate", pythonpath=package)
     assert "\nmean-decoder,hopper-params," in (project / "results" / "smoke" / "scores.csv").read_text()
 
+    # Editing the plug-in reruns exactly the stages that depend on a method's code: every cell and the
+    # identifiability stage, through method_sources.json; nothing else.
+    dvc(project, "repro", pythonpath=package)
+    plugin.write_text(plugin.read_text().replace("latent_dim: int = 3", "latent_dim: int = 2"))
+    dvc(project, "repro", "method-sources", pythonpath=package)
+    changed = json.loads(dvc(project, "status", "--json", pythonpath=package).stdout)
+    families = yaml.safe_load((project / "params.yaml").read_text())["families"]
+    assert set(changed) - {"method-sources"} == {*(f"cell@{f}" for f in families), "identifiability"}, changed
+
 
 def write_readme_plugin(package: Path) -> Path:
     """The README's example method and its registration, as the module ``mymethods.mean_decoder``."""

@@ -46,7 +46,7 @@ def main() -> None:
     from benchmark.data.store import TaskDataset
     from benchmark.learning.brac import BRAC
     from benchmark.learning.meta_batches import MultiTaskData
-    from benchmark.learning.registry import build_encoder, parse_method_config
+    from benchmark.learning.registry import METHODS, build_encoder, parse_method_config
     from benchmark.learning.training import MetaTrainer
     from benchmark.pipeline.config import load_params
     from benchmark.tasks.families import HORIZON, get_family
@@ -75,10 +75,11 @@ def main() -> None:
             "terminated": np.zeros(transitions, dtype=bool), "truncated": truncated,
             "episode": np.repeat(np.arange(transitions // HORIZON, dtype=np.int32), HORIZON)})
 
-    train = MultiTaskData([dataset("train", i) for i in range(profile.splits.n_train)])
+    privileged = METHODS[args.method].privileged  # the oracle reads the true factors, as the pipeline gives them
+    train = MultiTaskData([dataset("train", i) for i in range(profile.splits.n_train)], task_factors=privileged)
     tests = MultiTaskData([dataset(s, i) for s, n in (("recombination", profile.splits.n_recombination),
                                                        ("id", profile.splits.n_id), ("ood", profile.splits.n_ood))
-                           for i in range(n)])
+                           for i in range(n)], task_factors=privileged)
     torch.manual_seed(0)
     method_config = parse_method_config(args.method, profile.method_configs.get(args.method), family=family.name)
     encoder = build_encoder(args.method, obs_dim, act_dim, method_config)
