@@ -150,8 +150,9 @@ def test_two_runs_from_clean_are_byte_identical_and_reruns_are_granular(tmp_path
     assert "\nmean-decoder,hopper-params," in (project / "results" / "smoke" / "scores.csv").read_text()
 
     # Editing the plug-in reruns exactly the stages that depend on a method's code: every cell and the
-    # identifiability stage, through method_sources.json; nothing else.
-    dvc(project, "repro", pythonpath=package)
+    # identifiability stage, through method_sources.json; nothing else. (`dvc commit` records the present
+    # files as up to date, which is all that dvc status compares against: no stage needs to run for it.)
+    dvc(project, "commit", "--force", pythonpath=package)
     plugin.write_text(plugin.read_text().replace("latent_dim: int = 3", "latent_dim: int = 2"))
     dvc(project, "repro", "method-sources", pythonpath=package)
     changed = json.loads(dvc(project, "status", "--json", pythonpath=package).stdout)
