@@ -8,6 +8,7 @@ import sys
 
 from repo_paths import REPO
 
+
 def test_the_allocator_settings_reach_every_process_of_the_suite():
     """The CLI and every executor worker tune the allocator; the settings change no number (module docstring of
     `benchmark.common.allocator`), and CATAL_BENCH_MALLOC=default keeps the C library's own."""
