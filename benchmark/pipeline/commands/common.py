@@ -41,26 +41,24 @@ def text_value(value: str) -> str:
     return value
 
 
-def positive_int(value: str) -> int:
-    """The type of a count option (``--episodes``): an integer of at least 1."""
+def _integer_at_least(value: str, low: int, what: str) -> int:
     try:
         number = int(value)
     except ValueError:
-        number = 0
-    if number < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer of at least 1 (got {value!r})")
+        number = low - 1
+    if number < low:
+        raise argparse.ArgumentTypeError(f"must be {what} (got {value!r})")
     return number
+
+
+def positive_int(value: str) -> int:
+    """The type of a count option (``--episodes``): an integer of at least 1."""
+    return _integer_at_least(value, 1, "an integer of at least 1")
 
 
 def non_negative_int(value: str) -> int:
     """The type of an index option (``--seed``): an integer of at least 0."""
-    try:
-        number = int(value)
-    except ValueError:
-        number = -1
-    if number < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer (got {value!r})")
-    return number
+    return _integer_at_least(value, 0, "a non-negative integer")
 
 
 T = typing.TypeVar("T")
