@@ -498,14 +498,19 @@ def dci(codes: np.ndarray, factors: np.ndarray, groups: Sequence[object] | np.nd
 def score_codes(codes: np.ndarray, factors: np.ndarray, groups: Sequence[object] | np.ndarray | None = None,
                 config: DisentanglementConfig | None = None) -> dict[str, float]:
     """Every score of `SCORE_COLUMNS` for one code matrix (NaN for all when no factor varies)."""
+    from sklearn import config_context
+
     config = config or DisentanglementConfig()
-    z, v = _arrays(codes, factors)
+    z, v = _arrays(codes, factors)  # refuses non-finite values, so sklearn need not check them again
     if len(z) < 2:
         return dict.fromkeys(SCORE_COLUMNS, math.nan)
-    result = dci(z, v, groups, config.regressor, config.n_estimators, config.test_fraction, config.seed)
-    return {"mig": mig(z, v, config.bins), "dci_disentanglement": result.disentanglement,
-            "dci_completeness": result.completeness, "dci_informativeness": result.informativeness,
-            "sap": sap(z, v)}
+    # The fits are tiny (a few hundred rows, 100 trees per factor), so sklearn's per-call input and parameter
+    # validation costs more than the trees; skipping it changes no number.
+    with config_context(assume_finite=True, skip_parameter_validation=True):
+        result = dci(z, v, groups, config.regressor, config.n_estimators, config.test_fraction, config.seed)
+        return {"mig": mig(z, v, config.bins), "dci_disentanglement": result.disentanglement,
+                "dci_completeness": result.completeness, "dci_informativeness": result.informativeness,
+                "sap": sap(z, v)}
 
 
 # --------------------------------------------------------------------------------------------------------------
