@@ -199,8 +199,9 @@ stages:
       - results/${profile}/figure_claims.csv:
           cache: false
 
-  # Does each method's task code recover known causal factors? The synthetic testbed (3 seeds,
-  # identifiability_steps encoder steps: 2000, its own size, except in smoke) and every family's probe tasks
+  # Does each method's task code recover known causal factors? The synthetic testbed (each method at the
+  # setting chosen on the tuning instances, trained on the 3 held-out instances x 2 seeds, identifiability_steps
+  # encoder steps: 2000, its own size, except in smoke; the tuning rows copied from the selection) and every family's probe tasks
   # after encoder pretraining on the family's offline data at the profile's size (docs/protocol.md, "CATAL's
   # readings").
   identifiability:
@@ -218,8 +219,11 @@ stages:
       - benchmark/learning/task_encoder.py
       - benchmark/learning/training.py
       - benchmark/pipeline/identifiability.py
+      - benchmark/pipeline/testbed_selection.py
       - benchmark/testbed
       - benchmark/pipeline/runs.py
+      # every method's testbed setting, chosen on the tuning instances (`python -m benchmark testbed-select`)
+      - results/testbed-selection
       - catal
       # a plug-in method's own files, which no fixed path above can name
       - results/${profile}/method_sources.json

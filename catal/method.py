@@ -16,11 +16,12 @@ synthetic testbed `benchmark.testbed`): Î from the difference of task-level lat
 normalised by the within-task latent scale, with gradient (`catal.intervention`); Eq. 7 and 8 on latent
 samples of paired transitions (``consistency_on``, ``remap_on``: on posterior means or task-level codes z_l
 collapses); pairs of distinct tasks (meta-batches of distinct tasks, rows paired by a random derangement,
-`distinct_row_partners`); L_recon as y's log-likelihood, summed over its dimensions; the prior p(z) at 0.6;
-lambda_indep 200. At these readings, over 3 seeds of the testbed: Î AUROC 0.85, MIG 0.44 (CATAL-ICR 0.28),
-every z_l dimension used; MIG >= 0.5 is met on seeds 0 and 2, AUROC >= 0.9 on seed 0 only. On the real
-families' training tasks the code now carries the task (with L_recon averaged over y's dimensions it had
-collapsed onto the prior on every family).
+`distinct_row_partners`); L_recon as y's log-likelihood, summed over its dimensions; lambda_indep 200. The
+weights of the prior p(z) and of the guard are chosen per variant by the testbed selection, on tuning
+instances only, with the same budget as every other method (`benchmark.testbed.selection`;
+`benchmark.learning.registry.TESTBED_SELECTED`), and the identifiability stage reports them on held-out
+instances. On the real families' training tasks the code carries the task (with L_recon averaged over y's
+dimensions it had collapsed onto the prior on every family).
 
 The ablations of Table 2 are this class with switches off (`CATALConfig.independence`, ``consistency``,
 ``remapping``), registered as ``catal-i``, ``catal-c``, ``catal-r`` and ``catal-icr`` in `benchmark.learning.registry`.
@@ -90,7 +91,9 @@ class CATALConfig:
     """Weight of L_recon, the NLL of y summed over its dimensions (`catal.decoder.reconstruction_loss`). Values
     NOT FOUND; 1: the other weights are measured against it."""
     lambda_indicator_prior: float = 0.3
-    """Weight of the guard L_prior (ours), measured on the synthetic testbed (docs/protocol.md). The mechanism
+    """Weight of the guard L_prior (ours). The registered variants take theirs from the testbed selection
+    (`benchmark.learning.registry.TESTBED_SELECTED`: 0 for CATAL and CATAL-C, 0.3 for CATAL-I and CATAL-R);
+    this class default is the first measurement, on the published testbed instance (docs/protocol.md). The mechanism
     is bistable in it: at 1 (with lambda_cons = 10) Î stays at rho, consistency erases z_l and, with the
     prior p(z), every dimension collapses; at 0.1 Î sits high (~0.85) on unchanged factors too; 0.3 gave the
     best indicator AUROC and DCI-D we measured."""
@@ -122,7 +125,8 @@ class CATALConfig:
     normalised delta needs a dimension that differs between tasks more than within one."""
     lambda_kl: float = 0.6
     """Weight of KL(q(z|x,y) || N(0, I)), the prior p(z) the theorem assumes (q(z|x,y) ~ q(y|x,z) p(z)); not in
-    Eq. 10. Without it nothing fixes the latent's scale or prices information, and z_g auto-encodes each
+    Eq. 10. The registered variants take theirs from the testbed selection (0.3 for every variant:
+    `benchmark.learning.registry.TESTBED_SELECTED`); the history of this class default follows. Without it nothing fixes the latent's scale or prices information, and z_g auto-encodes each
     transition's (s', r) (within-task spread above the between-task spread). On the synthetic testbed
     (docs/protocol.md) the mechanism is bistable in it; measured when L_recon was averaged over the testbed's
     4 output dimensions, 0.05 let z_g work per transition, 0.1 collapsed all but one z_l dimension and 0.15

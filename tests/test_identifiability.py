@@ -14,6 +14,7 @@ import torch
 from repo_paths import REPO
 
 from benchmark.pipeline.identifiability import family_rows, profile_training
+from benchmark.testbed.instances import HELD_OUT_INSTANCES
 from benchmark.testbed.mdp import SyntheticTestbed, SyntheticTestbedConfig
 from benchmark.testbed.scoring import evaluate_encoder, factor_assignment, latent_spreads
 from benchmark.testbed.table import TABLE_COLUMNS, identifiability_table
@@ -80,8 +81,8 @@ def catal_scores(testbed: SyntheticTestbed):
 
 
 def test_catal_indicator_tracks_changed_factors(catal_scores) -> None:
-    """Measured at these sizes (seed 0, 1000 steps): AUROC 0.71, mean Î 0.92 changed against 0.76 unchanged
-    (docs/protocol.md has the 2000-step, 3-seed figures: AUROC 0.77-0.90, short of the 0.9 target)."""
+    """Measured at these sizes (seed 0, 1000 steps, the selected weights): AUROC 0.77, mean Î 0.88 changed
+    against 0.68 unchanged (docs/decisions/0018-testbed-selection.md has the held-out figures: AUROC 0.75)."""
     assert catal_scores.indicator_auroc > 0.65
     assert catal_scores.indicator_changed > catal_scores.indicator_unchanged + 0.1
 
@@ -89,12 +90,15 @@ def test_catal_indicator_tracks_changed_factors(catal_scores) -> None:
 def test_catal_z_l_carries_the_task_not_the_transition(catal_scores) -> None:
     used = catal_scores.used_indicated_dims()
     assert len(used) >= 3, f"z_l collapsed: between-task spreads {catal_scores.between}"
-    assert catal_scores.min_spread_ratio() > 2.3  # measured 2.58
+    # Measured 1.62 at the selected weights (prior 0.3, no guard); 2.58 at the first ones (prior 0.6, guard
+    # 0.3). Above 1, each used z_l dimension spreads more between tasks than within one.
+    assert catal_scores.min_spread_ratio() > 1.3
 
 
 def test_catal_disentangles_more_than_its_base_framework(testbed: SyntheticTestbed, catal_scores) -> None:
-    """CATAL-ICR (no indicator, no consistency, no remapping): measured at these sizes MIG 0.13, DCI-D 0.37
-    against CATAL's 0.27 and 0.89."""
+    """CATAL-ICR (no indicator, no consistency, no remapping): measured at these sizes, on the published
+    instance, MIG 0.32, DCI-D 0.52 against CATAL's 0.36 and 0.93. (Held out, CATAL-ICR's MIG is CATAL's or
+    above: docs/decisions/0018-testbed-selection.md; this checks the mechanism runs, not the paper's claim.)"""
     icr = evaluate_encoder(train_encoder("catal-icr", testbed, seed=0, training=SMALL), testbed)
     assert catal_scores.dci_d > icr.dci_d + 0.15
     assert catal_scores.mig > icr.mig + 0.03
@@ -121,10 +125,12 @@ def test_catal_icr_has_no_indicator_to_score(testbed: SyntheticTestbed) -> None:
 
 
 def test_pearl_gets_an_unscored_row_in_the_table(testbed: SyntheticTestbed) -> None:
-    frame = identifiability_table(["pearl"], [0], dataclasses.replace(SMALL, steps=5), testbed)
+    frame = identifiability_table(["pearl"], [0], dataclasses.replace(SMALL, steps=5),
+                                  instances=HELD_OUT_INSTANCES[:1])
     assert list(frame.columns) == list(TABLE_COLUMNS) and len(frame) == 1
     row = frame.iloc[0]
-    assert row["testbed"] == "synthetic" and row["method"] == "pearl" and "critic" in row["note"]
+    assert row["testbed"] == "synthetic/plain-200" and row["role"] == "held-out"
+    assert row["method"] == "pearl" and "critic" in row["note"]
     assert math.isnan(row["mig"]) and math.isnan(row["indicator_auroc"])
 
 
@@ -227,15 +233,16 @@ def test_a_nan_score_is_refused_rather_than_written():
     nan_mig = dataclasses.replace(finite, mig=math.nan)
     # One varying factor: DCI disentanglement is undefined, and a 3-task probe leaves no informativeness.
     one_factor = dataclasses.replace(finite, dci_d=math.nan, dci_i=math.nan)
-    ok = pd.DataFrame([score_row("focal", 0, finite, "hopper-params", 3, ["mass"]),
-                       score_row("csro", 0, one_factor, "hopper-params", 3, ["mass"]),
+    ok = pd.DataFrame([score_row("focal", 0, finite, "hopper-params", n_tasks=3, factors=["mass"]),
+                       score_row("csro", 0, one_factor, "hopper-params", n_tasks=3, factors=["mass"]),
                        unscored_row("pearl", 0, "hopper-params")], columns=list(TABLE_COLUMNS))
     check_scored_rows(ok)  # Î's AUROC is NaN for a method without an indicator, by design
-    unvarying = pd.DataFrame([score_row("catal", 1, nan_mig, "hopper-params", 1, [])], columns=list(TABLE_COLUMNS))
+    unvarying = pd.DataFrame([score_row("catal", 1, nan_mig, "hopper-params", n_tasks=1)], columns=list(TABLE_COLUMNS))
     with pytest.raises(CatalBenchError, match=r"catal seed 1 on hopper-params scored mig as NaN: no factor varies"):
         check_scored_rows(unvarying)
     two_factors = dataclasses.replace(finite, dci_d=math.nan)
-    diverged = pd.DataFrame([score_row("focal", 2, two_factors, "synthetic", 33, ["theta0", "theta1"])],
+    diverged = pd.DataFrame([score_row("focal", 2, two_factors, "synthetic/plain-200", "held-out", 33,
+                                       ["theta0", "theta1"])],
                             columns=list(TABLE_COLUMNS))
     with pytest.raises(CatalBenchError, match=r"scored dci_d as NaN: its codes are not finite"):
         check_scored_rows(diverged)

@@ -1,8 +1,11 @@
 """The DVC pipeline end to end: the smoke profile from nothing, determinism, and granular re-runs.
 
-Each test works in a fresh copy of the project (code, dvc.yaml, params.yaml) so that it never touches the
-working tree's results. The full smoke grid runs once; determinism and re-run granularity use a one-family,
-two-method grid written into the copy's params.yaml, which exercises the same stages in a fraction of the time.
+Each test works in a fresh copy of the project (code, dvc.yaml, params.yaml and the testbed selection) so that
+it never touches the working tree's results. The smoke profile runs once on every family with every baseline,
+CATAL, CATAL-ICR and both references; CATAL-I, -C and -R are left out, because they are CATAL's code with a
+switch off, which CATAL and CATAL-ICR already run (`make verify` runs the whole grid, twice). Determinism and
+re-run granularity use a one-family, two-method grid written into the copy's params.yaml, which exercises the
+same stages in a fraction of the time.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import pytest
 import yaml
 from repo_paths import REPO
 
-COPIED = ("benchmark", "catal", "baselines", "dvc.yaml", "params.yaml", ".dvcignore")
+COPIED = ("benchmark", "catal", "baselines", "dvc.yaml", "params.yaml", ".dvcignore", "results/testbed-selection")
 pytestmark = pytest.mark.slow
 
 
@@ -42,8 +45,9 @@ def make_project(root: Path, mutate_params=None) -> Path:
         source = REPO / name
         if source.is_dir():
             shutil.copytree(source, project / name, ignore=shutil.ignore_patterns("__pycache__"))
-        else:
-            shutil.copy(source, project / name)
+            continue
+        (project / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(source, project / name)
     if mutate_params is not None:
         params = yaml.safe_load((project / "params.yaml").read_text())
         mutate_params(params)
@@ -65,8 +69,12 @@ def tree_hashes(directory: Path) -> dict[str, str]:
             for p in sorted(directory.rglob("*")) if p.is_file()}
 
 
+def without_single_ablations(params: dict) -> None:
+    params["methods"] = [m for m in params["methods"] if m not in ("catal-i", "catal-c", "catal-r")]
+
+
 def test_smoke_pipeline_end_to_end(tmp_path):
-    project = make_project(tmp_path)
+    project = make_project(tmp_path, without_single_ablations)
     dvc(project, "repro")
     results = project / "results" / "smoke"
     report = (results / "REPORT.md").read_text()
@@ -179,4 +187,4 @@ def test_a_malformed_params_file_stops_before_any_stage(tmp_path):
                             capture_output=True, text=True)
     assert result.returncode == 2
     assert "params.yaml: profiles.smoke.metatrain.meta_steps: must be at least 1 (got -5)" in result.stderr
-    assert not (project / "results").exists()
+    assert not (project / "results" / "smoke").exists()

@@ -68,7 +68,7 @@ def test_the_identifiability_stage_scores_a_plugin_method(project):
     result = run(project, "identifiability", "--method", "mean-decoder", "--family", "hopper-params",
                  "--no-synthetic", *paths(project), "--out", str(out))
     assert result.returncode == 0, result.stderr
-    assert "\nhopper-params,mean-decoder,0," in out.read_text()
+    assert "\nhopper-params,probe,mean-decoder,0," in out.read_text()
 
 
 def test_method_sources_record_a_plugin_by_its_import_path_not_this_machines(project, monkeypatch):

@@ -33,22 +33,39 @@ def test_the_signal_section_flags_a_family_where_knowing_the_task_does_not_pay()
     assert flag.startswith("- ant:")
 
 
-def test_the_identifiability_section_averages_seeds_and_leaves_out_methods_without_an_encoder_phase():
+def test_the_identifiability_section_pools_instances_by_role_and_leaves_out_methods_without_an_encoder_phase():
     frame = pd.DataFrame({
-        "testbed": ["synthetic"] * 3 + ["hopper-params"],
-        "method": ["catal", "catal", "pearl", "catal"],
-        "seed": [0, 1, 0, 0],
-        "indicator_auroc": [0.8, 0.9, math.nan, math.nan],
-        "mig": [0.4, 0.6, math.nan, 0.1],
-        "dci_d": [0.5, 0.5, math.nan, 0.2],
-        "sap": [0.1, 0.3, math.nan, 0.05],
-        "zl_min_spread_ratio": [2.0, 4.0, math.nan, 0.5],
+        "testbed": ["synthetic/plain-200", "synthetic/rotated-201", "synthetic/plain-200", "synthetic/plain-0",
+                    "hopper-params"],
+        "role": ["held-out", "held-out", "held-out", "tuning", "probe"],
+        "method": ["catal", "catal", "pearl", "catal", "catal"],
+        "seed": [0, 0, 0, 10, 0],
+        "indicator_auroc": [0.8, 0.9, math.nan, 0.95, math.nan],
+        "code_difference_auroc": [0.8, 0.8, math.nan, 0.9, 0.6],
+        "mig": [0.4, 0.6, math.nan, 0.7, 0.1],
+        "dci_d": [0.5, 0.5, math.nan, 0.6, 0.2],
+        "sap": [0.1, 0.3, math.nan, 0.4, 0.05],
+        "zl_min_spread_ratio": [2.0, 4.0, math.nan, 3.0, 0.5],
     })
     text = "\n".join(_identifiability_section(frame))
-    assert "| synthetic | CATAL | 0.85 [0.80, 0.90] | 0.50 [0.40, 0.60] | 0.50 | 0.20 [0.10, 0.30] | " \
-           "3.00 [2.00, 4.00] | 2 |" in text
-    assert "| hopper | CATAL | n/a | 0.10 | 0.20 | 0.05 | 0.50 | 1 |" in text
+    assert "| synthetic, held-out instances | CATAL | 0.85 [0.80, 0.90] | 0.80 | 0.50 [0.40, 0.60] | 0.50 | " \
+           "0.20 [0.10, 0.30] | 3.00 [2.00, 4.00] | 2 |" in text
+    assert "| synthetic, tuning instances | CATAL | 0.95 | 0.90 | 0.70 | 0.60 | 0.40 | 3.00 | 1 |" in text
+    assert "| hopper | CATAL | n/a | 0.60 | 0.10 | 0.20 | 0.05 | 0.50 | 1 |" in text
     assert "Offline PEARL" not in text
+    assert "Held out, CATAL's Î AUROC is 0.85 against 0.80 for |δ| from the same codes: Î picks out changed " \
+           "factors better" in text
+
+
+def test_the_held_out_comparison_says_plainly_when_catal_is_not_above_its_ablation():
+    frame = pd.DataFrame({
+        "testbed": ["synthetic/plain-200"] * 4, "role": "held-out", "method": ["catal", "catal", "catal-icr", "catal-icr"],
+        "seed": [0, 1, 0, 1], "indicator_auroc": [0.80, 0.82, math.nan, math.nan],
+        "code_difference_auroc": [0.80, 0.81, 0.7, 0.7], "mig": [0.30, 0.34, 0.38, 0.36],
+        "dci_d": 0.5, "sap": 0.1, "zl_min_spread_ratio": 2.0})
+    text = "\n".join(_identifiability_section(frame))
+    assert "CATAL's mean MIG is 0.32, not above CATAL-ICR's 0.37; CATAL is higher in 0 of 2" in text
+    assert "Î adds nothing measurable over the code difference" in text
 
 
 def test_the_reading_counts_decided_claims_on_families_that_do_not_test_task_inference():

@@ -173,28 +173,41 @@ def _signal_section(signal: pd.DataFrame) -> list[str]:
     return lines + [""]
 
 
-IDENTIFIABILITY_METRICS = (("indicator_auroc", "Î AUROC"), ("mig", "MIG"), ("dci_d", "DCI-D"), ("sap", "SAP"),
-                           ("zl_min_spread_ratio", "min z_l between / within"))
+IDENTIFIABILITY_METRICS = (("indicator_auroc", "Î AUROC"), ("code_difference_auroc", "|δ| AUROC"), ("mig", "MIG"),
+                           ("dci_d", "DCI-D"), ("sap", "SAP"), ("zl_min_spread_ratio", "min z_l between / within"))
 """The identifiability table's columns the report prints (``identifiability.csv``), with their headers."""
+
+_SYNTHETIC_ROLES = {"held-out": "synthetic, held-out instances", "tuning": "synthetic, tuning instances"}
+
+
+def _identifiability_group(testbed: str, role: str) -> str:
+    return _SYNTHETIC_ROLES.get(role) or family_short_name(testbed)
 
 
 def _identifiability_section(identifiability: pd.DataFrame) -> list[str]:
-    """Per testbed and method, the mean over seeds of each identifiability metric (methods without an encoder
-    phase to score are left out)."""
+    """Per testbed (the synthetic instances pooled by role) and method, the mean over instances and seeds of
+    each identifiability metric (methods without an encoder phase to score are left out), and CATAL against
+    CATAL-ICR and each ablation on the held-out instances."""
     lines = ["## Do the task codes recover known factors?", "",
-             "identifiability.csv: every method's encoder trained on the synthetic factored testbed (4 factors, "
-             "3 seeds), and pretrained on each family's offline data and scored on its probe tasks, whose factors "
-             "are known; the factors never enter training. Î AUROC: how well CATAL's soft intervention indicator "
-             "picks out the factors that differ between two tasks (n/a without an indicator); min z_l between / "
-             "within: the smallest ratio, over the z_l dimensions CATAL uses, of their spread between tasks to "
-             "their spread within a task (below 1: a collapsed or per-transition dimension). Means over seeds, "
-             "the range over seeds in brackets where seeds differ.", ""]
+             "identifiability.csv: every method's encoder trained on instances of the synthetic factored testbed "
+             "(4 factors; designs plain, rotated outputs, three times the noise), and pretrained on each family's "
+             "offline data and scored on its probe tasks, whose factors are known; the factors never enter "
+             "training. On the testbed each method runs at its own setting, chosen by one procedure with the same "
+             "number of trials for every method on the tuning instances (`results/testbed-selection/`); the "
+             "held-out instances are the ones to read, the tuning rows are the selection's own scores. Î AUROC: "
+             "how well CATAL's soft intervention indicator picks out the factors that differ between two tasks "
+             "(n/a without an indicator); |δ| AUROC: the same for the plain normalised code difference that Î is "
+             "computed from, so the gap between the two is what Î adds; min z_l between / within: the smallest "
+             "ratio, over the z_l dimensions CATAL uses, of their spread between tasks to their spread within a "
+             "task (below 1: a collapsed or per-transition dimension). Means, the range in brackets where "
+             "rows differ.", ""]
     scored = identifiability[identifiability[["mig", "dci_d", "sap"]].notna().any(axis=1)]
     if scored.empty:
         return lines + ["No method has an encoder phase to score in this grid.", ""]
-    header = "| testbed | method | " + " | ".join(h for _, h in IDENTIFIABILITY_METRICS) + " | seeds |"
+    header = "| testbed | method | " + " | ".join(h for _, h in IDENTIFIABILITY_METRICS) + " | rows |"
     lines += [header, "|" + "---|" * (header.count("|") - 1)]
-    for (testbed, method), rows in scored.groupby(["testbed", "method"], sort=False):
+    groups = scored.assign(group=[_identifiability_group(t, r) for t, r in zip(scored["testbed"], scored["role"])])
+    for (group, method), rows in groups.groupby(["group", "method"], sort=False):
         cells = []
         for column, _ in IDENTIFIABILITY_METRICS:
             values = rows[column].dropna()
@@ -204,8 +217,36 @@ def _identifiability_section(identifiability: pd.DataFrame) -> list[str]:
                 cells.append(_fmt(values.mean(), 2))
             else:
                 cells.append(f"{_fmt(values.mean(), 2)} [{_fmt(values.min(), 2)}, {_fmt(values.max(), 2)}]")
-        lines.append(f"| {family_short_name(testbed)} | {method_label(method)} | " + " | ".join(cells) + f" | {len(rows)} |")
-    return lines + [""]
+        lines.append(f"| {group} | {method_label(method)} | " + " | ".join(cells) + f" | {len(rows)} |")
+    return lines + [""] + _held_out_comparison(scored[scored["role"] == "held-out"])
+
+
+def _held_out_comparison(held_out: pd.DataFrame) -> list[str]:
+    """Sentences, from the numbers, on CATAL against CATAL-ICR and each ablation on the held-out instances
+    (paired by instance and seed), and on what Î adds over |δ|."""
+    catal = held_out[held_out["method"] == "catal"].set_index(["testbed", "seed"])
+    if catal.empty:
+        return []
+    lines = []
+    for other in ("catal-icr", "catal-i", "catal-c", "catal-r"):
+        rows = held_out[held_out["method"] == other].set_index(["testbed", "seed"])
+        pairs = catal.index.intersection(rows.index)
+        if pairs.empty:
+            continue
+        ours, theirs = catal.loc[pairs, "mig"], rows.loc[pairs, "mig"]
+        wins = int((ours > theirs).sum())
+        verb = "above" if ours.mean() > theirs.mean() else "not above"
+        lines.append(f"- Held out, CATAL's mean MIG is {_fmt(ours.mean(), 2)}, {verb} {method_label(other)}'s "
+                     f"{_fmt(theirs.mean(), 2)}; CATAL is higher in {wins} of {len(pairs)} instance x seed pairs.")
+    indicator, delta = catal["indicator_auroc"].dropna(), catal["code_difference_auroc"].dropna()
+    if not indicator.empty and not delta.empty:
+        gap = indicator.mean() - delta.mean()
+        what = ("Î picks out changed factors better than the code difference it is computed from"
+                if gap > 0.02 else "Î adds nothing measurable over the code difference it is computed from"
+                if gap > -0.02 else "Î picks out changed factors worse than the code difference it is computed from")
+        lines.append(f"- Held out, CATAL's Î AUROC is {_fmt(indicator.mean(), 2)} against {_fmt(delta.mean(), 2)} "
+                     f"for |δ| from the same codes: {what} (a gap under 0.02 counts as none).")
+    return lines + [""] if lines else []
 
 
 def _listing(items: Sequence[str]) -> str:

@@ -185,18 +185,31 @@ def build_encoder(name: str, obs_dim: int, action_dim: int, config: Any = None) 
 
 _ABLATION_SWITCHES = ("independence", "consistency", "remapping")
 _CATAL = ("catal.method:CATALConfig", "catal.method:CATAL")
+TESTBED_SELECTED: dict[str, dict[str, object]] = {
+    "catal": {"lambda_kl": 0.3, "lambda_indicator_prior": 0.0},
+    "catal-i": {"lambda_kl": 0.3, "lambda_indicator_prior": 0.3},
+    "catal-c": {"lambda_kl": 0.3, "lambda_indicator_prior": 0.0},
+    "catal-r": {"lambda_kl": 0.3, "lambda_indicator_prior": 0.3},
+    "catal-icr": {"lambda_kl": 0.3},
+}
+"""Each CATAL variant's weight of the prior p(z) and of the guard on Î, as `testbed-select` chose them on the
+tuning instances (``results/testbed-selection/chosen.json``, which a test keeps these equal to;
+docs/decisions/0018-testbed-selection.md). The paper gives no values, so this procedure is how the suite sets
+them, for the testbed and the real families alike. The baselines keep their authors' settings on the real
+families; their own testbed selection applies to their testbed rows only."""
 
 _BUILTIN = (
-    MethodSpec("catal", "CATAL", *_CATAL,
+    MethodSpec("catal", "CATAL", *_CATAL, presets=TESTBED_SELECTED["catal"],
                description="HSIC independence + Î-gated consistency + remapped reconstruction (the paper)"),
-    MethodSpec("catal-i", "CATAL-I", *_CATAL, presets={"independence": False},
+    MethodSpec("catal-i", "CATAL-I", *_CATAL, presets={"independence": False, **TESTBED_SELECTED["catal-i"]},
                fixed=("independence",), description="CATAL without the independence constraint"),
-    MethodSpec("catal-c", "CATAL-C", *_CATAL, presets={"consistency": False},
+    MethodSpec("catal-c", "CATAL-C", *_CATAL, presets={"consistency": False, **TESTBED_SELECTED["catal-c"]},
                fixed=("consistency",), description="CATAL without the consistency constraint"),
-    MethodSpec("catal-r", "CATAL-R", *_CATAL, presets={"remapping": False},
+    MethodSpec("catal-r", "CATAL-R", *_CATAL, presets={"remapping": False, **TESTBED_SELECTED["catal-r"]},
                fixed=("remapping",), description="CATAL without remapping (decoder sees z1)"),
     MethodSpec("catal-icr", "CATAL-ICR", *_CATAL,
-               presets={switch: False for switch in _ABLATION_SWITCHES}, fixed=_ABLATION_SWITCHES,
+               presets={**{switch: False for switch in _ABLATION_SWITCHES}, **TESTBED_SELECTED["catal-icr"]},
+               fixed=_ABLATION_SWITCHES,
                description="CATAL without independence, consistency and remapping (Gaussian encoder + decoder)"),
     MethodSpec("pearl", "Offline PEARL", "baselines.pearl:PEARLConfig", "baselines.pearl:OfflinePEARL",
                description="product-of-Gaussians posterior, KL to the prior, trained through the critic"),

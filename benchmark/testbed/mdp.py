@@ -18,14 +18,16 @@ ways and nothing guarantees the paper's assumptions. This testbed follows the pa
   2); each factor is the only unchanged one in some pairs, which is assumption (1) (p(S ∩ S' = {i}) > 0 for
   the complements S, S' of two intervention sets).
 
-``SyntheticTestbedConfig.seed`` draws one *instance* of the design (the action mixing W and every
-transition). The pipeline publishes instance 0; other instances are held-out copies of the same design.
+``SyntheticTestbedConfig.seed`` draws one *instance* of the design (the action mixing W, the output rotation if
+any, and every transition); ``output_mixing`` and ``noise_std`` are the design's other variables.
+`benchmark.testbed.instances` names the instances settings are chosen on and those they are reported on.
 """
 
 from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import torch
@@ -47,6 +49,10 @@ class SyntheticTestbedConfig:
     """Scale of a factor's effect on its output: moving a factor by one level moves the output by 0.25-0.75."""
     noise_std: float = 0.05
     """Std of the Gaussian noise on s' and r; the per-transition resolution with which θ can be read."""
+    output_mixing: Literal["none", "rotation"] = "none"
+    """``rotation``: y = (s', r) is multiplied by a fixed random rotation (drawn from ``seed``) before the noise,
+    so every factor moves every output. g stays invertible in θ, which is all the theorem asks; what goes is the
+    one-factor-one-output layout that a method could otherwise read off coordinate by coordinate."""
     max_changed_factors: int | None = 2
     """Tasks are the grid points that differ from the base task (every factor at its middle level) in at most
     this many factors (default 2: 1 + 8 + 24 = 33 tasks); None: the full grid. Sparse interventions are the
@@ -67,6 +73,8 @@ class SyntheticTestbedConfig:
             raise ValueError("each factor needs at least two distinct levels")
         if self.noise_std <= 0 or self.effect <= 0:
             raise ValueError("noise_std and effect must be positive")
+        if self.output_mixing not in ("none", "rotation"):
+            raise ValueError(f"output_mixing must be 'none' or 'rotation', got {self.output_mixing!r}")
 
     @property
     def obs_dim(self) -> int:
@@ -85,6 +93,9 @@ class SyntheticTestbed:
         self.factors = torch.tensor(grid, dtype=torch.float32)  # [n_tasks, F], only for scoring
         generator = torch.Generator().manual_seed(config.seed)
         self.action_mixing = torch.randn(config.obs_dim, config.action_dim, generator=generator)
+        # Drawn after the action mixing and only when used, so an unmixed instance's data stays as it was.
+        self.output_rotation = (random_rotation(config.obs_dim + 1, generator)
+                                if config.output_mixing == "rotation" else None)
         self.train = self._dataset(config.transitions_per_task, generator)
         self.held_out = self._dataset(config.eval_transitions_per_task, generator)
 
@@ -108,7 +119,10 @@ class SyntheticTestbed:
                     + effect * state_factors * (1.0 + 0.5 * torch.tanh(obs)))
         rewards = (-0.1 * (actions ** 2).sum(dim=-1, keepdim=True)
                    + effect * reward_factor * (1.0 + 0.5 * torch.tanh(actions[..., :1])))
-        return next_obs, rewards
+        if self.output_rotation is None:
+            return next_obs, rewards
+        mixed = torch.cat([next_obs, rewards], dim=-1) @ self.output_rotation.t()
+        return mixed[..., :-1], mixed[..., -1:]
 
     def _dataset(self, per_task: int, generator: torch.Generator) -> TransitionBatch:
         shape = (self.n_tasks, per_task)
@@ -146,3 +160,13 @@ class SyntheticTestbed:
         h = self.held_out
         return TransitionBatch(split(h.obs), split(h.actions), split(h.rewards), split(h.next_obs),
                                torch.arange(self.n_tasks).repeat_interleave(per_task))
+
+
+def random_rotation(dim: int, generator: torch.Generator) -> Tensor:
+    """A rotation ``[dim, dim]`` drawn uniformly (Haar): QR of a Gaussian matrix, signs fixed by R's diagonal,
+    and one column flipped if needed so that the determinant is +1."""
+    q, r = torch.linalg.qr(torch.randn(dim, dim, generator=generator, dtype=torch.float64))
+    q = q * torch.sign(torch.diagonal(r))
+    if torch.det(q) < 0:
+        q[:, 0] = -q[:, 0]
+    return q.float()

@@ -7,6 +7,10 @@
   summed squared correlation between the gated dimensions' task codes and the factors. The assignment looks
   at the codes only, never at Î, so it cannot favour the indicator; a factor that no gated dimension carries
   is still assigned one and its Î then scores near 0.5. Pairs where the factor changed are positives.
+- ``code_difference_auroc``: the same AUROC for the plain normalised code difference |δ| (the difference of
+  the two tasks' mean posterior means, over the dimension's within-task spread, which is what Î reads), on
+  the same assigned dimensions, for every method (over all its dimensions where it has no indicator). Beside
+  ``indicator_auroc`` it shows what Î adds over the code it is computed from.
 - ``mig``, ``dci_d`` (disentanglement), ``dci_c``, ``dci_i``, ``sap``: `benchmark.analysis.disentanglement`
   scores of the task codes (every latent dimension) of ``eval_contexts`` contexts per task against θ, DCI
   split by task.
@@ -77,6 +81,8 @@ class IdentifiabilityScores:
     """Mean Î (over the assigned dimensions) where the factor changed; NaN without an indicator."""
     indicator_unchanged: float
     """Mean Î where it did not."""
+    code_difference_auroc: float = math.nan
+    """AUROC of the normalised |δ| for "factor changed" (module docstring)."""
 
     def used_indicated_dims(self, fraction: float = 0.1) -> tuple[int, ...]:
         """Gated dimensions the code uses: between-task spread at least ``fraction`` of the largest of any
@@ -108,6 +114,29 @@ def factor_assignment(codes: np.ndarray, factors: np.ndarray) -> np.ndarray:
         assignment[remaining[cols]] = rows
         remaining = np.delete(remaining, cols)
     return assignment
+
+
+def code_difference_auroc(per_task_means: Tensor, factors: np.ndarray, dims: Sequence[int],
+                          task_codes: np.ndarray, code_tasks: np.ndarray) -> float:
+    """AUROC of the normalised code difference |δ| for "factor changed", over every pair of distinct tasks and
+    every factor (module docstring). ``per_task_means [n_tasks, transitions, L]`` are the posterior means
+    μ(x, y) of each task's transitions, ``factors [n_tasks, F]`` the varying factors, ``dims`` the dimensions
+    the factors are assigned among (by ``task_codes`` of tasks ``code_tasks``, as for Î). NaN where fewer than
+    two tasks, no factor, or one class of labels."""
+    n_tasks = factors.shape[0]
+    if n_tasks < 2 or factors.shape[1] == 0 or not dims:
+        return math.nan
+    dims = list(dims)
+    assignment = factor_assignment(task_codes[:, dims], factors[code_tasks])
+    _, within = latent_spreads(per_task_means)
+    task_means = per_task_means.mean(dim=1).numpy()[:, dims]
+    normalised = task_means / np.maximum(within.numpy()[dims], 1e-12)
+    first, second = np.triu_indices(n_tasks, k=1)
+    values = np.abs(normalised[first] - normalised[second])[:, assignment]
+    labels = factors[first] != factors[second]
+    if not 0 < labels.sum() < labels.size:
+        return math.nan
+    return float(roc_auc_score(labels.reshape(-1), values.reshape(-1)))
 
 
 def indicator_scores(encoder: InterventionIndicating, context: TransitionBatch, factors: np.ndarray,
@@ -186,6 +215,15 @@ class MechanismState:
     between: tuple[float, ...]
     within: tuple[float, ...]
     indicated_dims: tuple[int, ...]
+    code_difference_auroc: float = math.nan
+
+
+def _compared_dims(encoder: TaskEncoder) -> list[int]:
+    """The dimensions |δ| is scored on: Î's where the method uses an indicator, else every dimension."""
+    dims = list(range(encoder.latent_dim))
+    if isinstance(encoder, InterventionIndicating) and encoder.uses_indicator:
+        return dims[encoder.indicated_dims]
+    return dims
 
 
 def mechanism_state(encoder: TaskEncoder, testbed: SyntheticTestbed, task_codes: np.ndarray) -> MechanismState:
@@ -200,7 +238,11 @@ def mechanism_state(encoder: TaskEncoder, testbed: SyntheticTestbed, task_codes:
     if isinstance(encoder, InterventionIndicating) and encoder.uses_indicator:
         auroc, changed, unchanged = _indicator_scores(encoder, testbed, task_codes)
         dims = tuple(range(encoder.latent_dim))[encoder.indicated_dims]
-    return MechanismState(auroc, changed, unchanged, tuple(between.tolist()), tuple(within.tolist()), dims)
+    code_tasks = np.repeat(np.arange(testbed.n_tasks), len(task_codes) // testbed.n_tasks)
+    delta_auroc = code_difference_auroc(per_task_means, testbed.factors.numpy(), _compared_dims(encoder),
+                                        task_codes, code_tasks)
+    return MechanismState(auroc, changed, unchanged, tuple(between.tolist()), tuple(within.tolist()), dims,
+                          delta_auroc)
 
 
 def held_out_codes(encoder: TaskEncoder, testbed: SyntheticTestbed, eval_contexts: int = 4,
@@ -222,7 +264,7 @@ def evaluate_encoder(encoder: TaskEncoder, testbed: SyntheticTestbed, eval_conte
     return IdentifiabilityScores(state.indicator_auroc, scores["mig"], scores["dci_disentanglement"],
                                  scores["dci_completeness"], scores["dci_informativeness"], scores["sap"],
                                  state.between, state.within, state.indicated_dims, state.indicator_changed,
-                                 state.indicator_unchanged)
+                                 state.indicator_unchanged, state.code_difference_auroc)
 
 
 def score_tasks(encoder: TaskEncoder, data: MultiTaskData, factor_names: Sequence[str], seed: int,
@@ -243,7 +285,8 @@ def score_tasks(encoder: TaskEncoder, data: MultiTaskData, factor_names: Sequenc
         contexts = data.sample(rng, code_tasks, context_size).transitions
         codes = encoder.encode(contexts).z.cpu().numpy()
         spread_context = data.sample(rng, rows, spread_transitions).transitions
-        between, within = latent_spreads(encoder.encode(spread_context).mean.cpu())
+        spread_means = encoder.encode(spread_context).mean.cpu()
+        between, within = latent_spreads(spread_means)
     scores = score_codes(codes, factors[code_tasks], code_tasks, scores_config) if factors.shape[1] else \
         dict.fromkeys(("mig", "dci_disentanglement", "dci_completeness", "dci_informativeness", "sap"), math.nan)
     auroc = changed = unchanged = math.nan
@@ -253,5 +296,7 @@ def score_tasks(encoder: TaskEncoder, data: MultiTaskData, factor_names: Sequenc
         dims = tuple(range(encoder.latent_dim))[encoder.indicated_dims]
     result = IdentifiabilityScores(auroc, scores["mig"], scores["dci_disentanglement"], scores["dci_completeness"],
                                    scores["dci_informativeness"], scores["sap"], tuple(between.tolist()),
-                                   tuple(within.tolist()), dims, changed, unchanged)
+                                   tuple(within.tolist()), dims, changed, unchanged,
+                                   code_difference_auroc(spread_means, factors, _compared_dims(encoder), codes,
+                                                         code_tasks))
     return result, [n for n, v in zip(factor_names, varying, strict=True) if v]

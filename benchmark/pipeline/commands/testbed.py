@@ -1,5 +1,6 @@
-"""Commands of the synthetic identifiability testbed: ``identifiability`` (the pipeline's stage) and
-``testbed-sweep`` (config variants on chosen testbed instances and seeds)."""
+"""Commands of the synthetic identifiability testbed: ``identifiability`` (the pipeline's stage),
+``testbed-select`` (every method's testbed setting, chosen on the tuning instances) and ``testbed-sweep``
+(config variants on chosen testbed instances and seeds)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from benchmark.pipeline.commands.common import (
     add_families_argument,
     given,
     manifest_path,
+    positive_int,
     results_dir,
     selected_profile,
     store_dir,
@@ -74,6 +76,7 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
     from benchmark.analysis.statistics import frame_csv
     from benchmark.learning.registry import method
     from benchmark.pipeline.identifiability import family_rows, profile_training
+    from benchmark.pipeline.testbed_selection import read_selection
     from benchmark.testbed.table import SYNTHETIC_SEEDS, TABLE_COLUMNS, identifiability_table
 
     params, name, profile = selected_profile(args)
@@ -81,9 +84,14 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
     for method_name in methods:
         method(method_name)  # an unknown name fails before any training
     torch.set_num_threads(profile.metatrain.torch_threads)
-    frames = [] if args.no_synthetic else [identifiability_table(
-        methods, range(SYNTHETIC_SEEDS), profile_training(profile), progress=_progress)]
-    for family in given(args.family, list(params.families)):
+    frames = []
+    if not args.no_synthetic:
+        selection = read_selection(Path(args.selection_dir))
+        tuning = selection.tuning_rows
+        frames.append(tuning[tuning["method"].isin(methods)])
+        frames.append(identifiability_table(methods, range(SYNTHETIC_SEEDS), profile_training(profile),
+                                            selection.settings, progress=_progress))
+    for family in [] if args.no_families else given(args.family, list(params.families)):
         rows = family_rows(family, methods, read_manifest(manifest_path(tasks_dir(args, name), family)),
                            store_dir(args, name) / family, profile, name, params.source, range(profile.seeds),
                            _progress)
@@ -138,12 +146,39 @@ def cmd_testbed_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_testbed_select(args: argparse.Namespace) -> int:
+    import torch
+
+    from benchmark.common.console import format_table
+    from benchmark.learning.registry import method
+    from benchmark.pipeline.testbed_selection import run_selection, write_selection
+    from benchmark.testbed.training import TestbedTraining, has_encoder_phase
+
+    params, _, _ = selected_profile(args)
+    methods = given(args.method, [m for m in params.methods if not method(m).reference])
+    for name in methods:
+        method(name)  # an unknown name fails before any training
+    methods = [m for m in methods if has_encoder_phase(m)]
+    torch.set_num_threads(1)
+    out_dir = Path(args.out_dir)
+    table, result = run_selection(methods, TestbedTraining(steps=args.steps, log_every=0),
+                                  Path(given(args.work_dir, "work/testbed-selection")), _progress)
+    write_selection(out_dir, table, result)
+    print(out_dir)
+    chosen = result["methods"]
+    print(format_table(["method", "chosen overrides (of the testbed defaults)"],
+                       [[m, json.dumps(chosen[m]["chosen"], sort_keys=True)] for m in methods]), end="")
+    return 0
+
+
 def register(commands: argparse._SubParsersAction) -> None:
     sub = with_profile(commands.add_parser(
         "identifiability",
         help="write results/<profile>/identifiability.csv: do the task codes recover known factors?",
-        description="Train every method's encoder on the synthetic identifiability testbed (3 seeds, the "
-                    "profile's identifiability_steps encoder steps, 64 x 64 networks) and pretrain it on "
+        description="Train every method's encoder, at its setting chosen on the tuning instances "
+                    "(results/testbed-selection), on the held-out instances of the synthetic identifiability "
+                    "testbed (2 seeds each, the profile's identifiability_steps encoder steps, 64 x 64 networks), "
+                    "copy the selection's tuning rows beside them, and pretrain it on "
                     "each family's offline data at the profile's size (encoder phase only), then score Î's "
                     "AUROC, MIG, DCI and SAP against the true factors (the testbed's, and the probe tasks' from "
                     "the manifest) and every latent dimension's spread between and within tasks. Methods "
@@ -152,17 +187,41 @@ def register(commands: argparse._SubParsersAction) -> None:
                      help="only this method (repeatable; default: params.yaml's 'methods')")
     add_families_argument(sub)
     sub.add_argument("--no-synthetic", action="store_true", help="leave out the synthetic testbed's rows")
+    sub.add_argument("--no-families", action="store_true",
+                     help="only the synthetic testbed's rows (no family's data needed)")
     sub.add_argument("--tasks-dir", type=text_value, help="task manifests (default: results/<profile>/tasks)")
     sub.add_argument("--store-dir", type=text_value, help="dataset stores (default: results/<profile>/datasets)")
+    sub.add_argument("--selection-dir", type=text_value, default="results/testbed-selection",
+                     help="the testbed selection: chosen settings and tuning rows (default: %(default)s)")
     sub.add_argument("--out", type=text_value, help="output CSV (default: results/<profile>/identifiability.csv)")
     sub.set_defaults(run=cmd_identifiability)
+
+    sub = with_profile(commands.add_parser(
+        "testbed-select", help="choose every method's testbed setting on the tuning instances (same budget each)",
+        description="Train each method's trials (the same number for every method: a grid over two of its "
+                    "settings, its defaults among them; benchmark/testbed/selection.py) on every tuning "
+                    "instance of the synthetic testbed with every tuning seed, and choose the trial with the "
+                    "highest mean MIG. Writes trials.csv (every unit's scores) and chosen.json to --out-dir; the "
+                    "identifiability stage reads both. The held-out instances are never trained on here. A "
+                    "killed selection resumes from --work-dir."))
+    sub.add_argument("--method", action="append",
+                     help="only this method (repeatable; default: params.yaml's methods; Offline PEARL and the "
+                          "references have no encoder phase and are left out)")
+    sub.add_argument("--steps", type=positive_int, default=2000,
+                     help="encoder steps per trial (default: %(default)s, the testbed's size)")
+    sub.add_argument("--out-dir", type=text_value, default="results/testbed-selection",
+                     help="where trials.csv and chosen.json go (default: %(default)s)")
+    sub.add_argument("--work-dir", type=text_value,
+                     help="one file per scored unit, for resuming (default: work/testbed-selection)")
+    sub.set_defaults(run=cmd_testbed_select)
 
     sub = commands.add_parser(
         "testbed-sweep", help="train one method's config variants on the synthetic testbed and score each",
         description="Train METHOD under each --variant (JSON config overrides, checked as params.yaml's "
                     "method_configs are) on every testbed instance of --testbed-seeds and every seed of "
                     "--seeds, and score it as the identifiability stage does (Î AUROC, MIG, DCI, SAP, the "
-                    "smallest z_l spread ratio). The pipeline publishes instance 0 and seeds 0-2, so choose on "
+                    "smallest z_l spread ratio). --testbed-seeds are data seeds of the plain design; the "
+                    "pipeline reports on the held-out instances (benchmark/testbed/instances.py), so explore on "
                     "others. --factor-map also writes each latent dimension's squared correlation with each "
                     "true factor and Î's AUROC per factor.")
     sub.add_argument("--method", default="catal", help="the method to sweep (default: %(default)s)")
