@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from benchmark.pipeline.cli import main
-from benchmark.pipeline.reference_pilot import candidate_family, overrides_label
+from benchmark.pipeline.reference_pilot import candidate_family, fixed_policies_below_data, overrides_label
 from benchmark.tasks.families import FAMILIES
 
 TINY = ["--sac-steps", "250", "--updates-per-step", "1", "--meta-steps", "2", "--seeds", "2", "--trajectories", "1",
@@ -20,9 +20,17 @@ def test_the_pilot_writes_every_reference_and_resumes_to_the_same_file(tmp_path,
     out = tmp_path / "hopper-params-default.csv"
     assert str(out) in capsys.readouterr().out
     frame = pd.read_csv(out, keep_default_na=False, na_values=["nan"])
-    assert list(frame["policy"]) == ["data", "random", "zero-action", "task-blind", "task-blind", "oracle", "oracle"]
-    assert list(frame["tasks"]) == ["train"] * 3 + ["test"] * 4
+    fixed = ["data", "random", "zero-action"]
+    assert list(frame["policy"]) == [*fixed, *(p for p in fixed for _ in range(8)),
+                                     "task-blind", "task-blind", "oracle", "oracle"]
+    train_ids = list(frame["tasks"][3:11])
+    assert list(frame["tasks"]) == ["train"] * 3 + train_ids * 3 + ["test"] * 4
+    assert len(set(train_ids)) == 8 and all(i.startswith("hopper-params/train/") for i in train_ids)
     assert all(math.isfinite(v) for v in frame["return"])
+    # One kept trajectory per task: the data has no spread; two rollouts of a fixed policy do.
+    assert frame["episode_std"][3:11].isna().all() and frame["episode_std"][11:27].notna().all()
+    counts = fixed_policies_below_data(frame)
+    assert set(counts) == {"random", "zero-action"} and all(n == 8 for _, n in counts.values())
     first = out.read_bytes()
     # A second call finds the store and the trained runs in work/ and only re-evaluates them.
     assert main(["reference-pilot", "hopper-params", *TINY, "--out-dir", str(tmp_path)]) == 0

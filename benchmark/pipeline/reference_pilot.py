@@ -25,6 +25,7 @@ import pandas as pd
 
 from benchmark.data.collect import collect
 from benchmark.data.config import CollectConfig, SACConfig
+from benchmark.data.store import load_task_dataset
 from benchmark.learning.config import BRACConfig, MetaTrainConfig
 from benchmark.learning.registry import parse_method_config
 from benchmark.pipeline.runs import build_trainer, evaluate_run
@@ -39,9 +40,13 @@ PILOT_SPLIT = SplitConfig(n_train=8, n_recombination=4, n_id=4, n_ood=4, probes=
 
 REFERENCE_POLICIES = ("task-blind", "oracle")
 
-COLUMNS = ("family", "env_overrides", "policy", "seed", "return", "tasks")
+COLUMNS = ("family", "env_overrides", "policy", "seed", "return", "tasks", "episode_std")
 """One row per measured return: ``policy`` is ``random``, ``zero-action`` or ``data`` (training tasks, no
-seed) or a reference policy (its mean test return for one seed); ``tasks`` says which tasks were averaged."""
+seed) or a reference policy (its mean test return for one seed); ``tasks`` says which tasks were averaged:
+``train`` / ``test`` for the means, or one training task's id for the per-task rows of ``random``,
+``zero-action`` and ``data``, whose ``episode_std`` is the std of that task's episode returns (the data's
+kept trajectories; the fixed policies' rollouts). A fixed policy that is not below the data by twice that
+spread on some task is a reward it can earn without the task."""
 
 
 @dataclass(frozen=True)
@@ -71,6 +76,11 @@ class PilotSizes:
                 raise ValueError(f"{field.name} must be at least 1")
 
 
+def _spread(returns: list[float]) -> float:
+    """The sample std of episode returns (NaN for fewer than two)."""
+    return float(np.std(returns, ddof=1)) if len(returns) > 1 else float("nan")
+
+
 def overrides_label(overrides: Mapping[str, object]) -> str:
     """The overrides as one sorted ``key=value`` string (``default`` for none): a row label and a directory."""
     return "-".join(f"{k}={json.dumps(v)}" for k, v in sorted(overrides.items())) or "default"
@@ -90,6 +100,19 @@ def candidate_family(name: str, overrides: Mapping[str, object]) -> Iterator[fam
         families.FAMILIES[name] = original
 
 
+def fixed_policies_below_data(frame: pd.DataFrame, multiple: float = 2.0) -> dict[str, tuple[int, int]]:
+    """For ``random`` and ``zero-action``: on how many training tasks (of how many) the pilot's data beats the
+    fixed policy by ``multiple`` times the pooled episode spread of the two (the per-task rows of `COLUMNS`)."""
+    per_task = frame[~frame["tasks"].isin(["train", "test"])].set_index(["policy", "tasks"])
+    data = per_task.loc["data"]
+    counts = {}
+    for policy in ("random", "zero-action"):
+        fixed = per_task.loc[policy].reindex(data.index)
+        pooled = np.sqrt((data["episode_std"] ** 2 + fixed["episode_std"] ** 2) / 2)
+        counts[policy] = (int((data["return"] - fixed["return"] > multiple * pooled).sum()), len(data))
+    return counts
+
+
 def reference_pilot(family: str, sizes: PilotSizes, work_dir: str | Path,
                     overrides: Mapping[str, object] | None = None,
                     progress: Callable[[str], None] = print) -> pd.DataFrame:
@@ -100,9 +123,9 @@ def reference_pilot(family: str, sizes: PilotSizes, work_dir: str | Path,
     label = overrides_label(overrides)
     rows: list[dict[str, object]] = []
 
-    def add(policy: str, seed: object, value: float, tasks: str) -> None:
+    def add(policy: str, seed: object, value: float, tasks: str, episode_std: float = float("nan")) -> None:
         rows.append({"family": family, "env_overrides": label, "policy": policy, "seed": seed,
-                     "return": float(value), "tasks": tasks})
+                     "return": float(value), "tasks": tasks, "episode_std": float(episode_std)})
 
     with candidate_family(family, overrides) as spec:
         tasks = build_family_tasks(spec, PILOT_SPLIT, seed=0)
@@ -113,10 +136,20 @@ def reference_pilot(family: str, sizes: PilotSizes, work_dir: str | Path,
                                        sac=SACConfig(hidden_sizes=(128, 128), batch_size=128))
         manifest = collect(tasks, collect_config, seed=0, store=work_dir / "store", log=lambda _: None)
         add("data", "", np.mean([manifest["tasks"][t.task_id]["mean_return"] for t in train]), "train")
+        per_task = []
+        for task in train:
+            dataset = load_task_dataset(work_dir / "store", task)
+            returns = [float(dataset.rewards[a:b].sum(dtype=np.float64)) for a, b in dataset.episode_bounds()]
+            per_task.append(("data", task.task_id, np.mean(returns), _spread(returns)))
         for policy, name in (("random", "random"), ("zero", "zero-action")):
             episodes = fixed_policy_rollouts(train, 0, sizes.rollout_episodes, policy=policy)
             add(name, "", np.mean([e.episode_return for e in episodes]), "train")
+            for task in train:
+                returns = [e.episode_return for e in episodes if e.task_id == task.task_id]
+                per_task.append((name, task.task_id, np.mean(returns), _spread(returns)))
         progress(f"{family} [{label}]: " + ", ".join(f"{r['policy']} {r['return']:.1f}" for r in rows))
+        for name, task_id, mean, std in per_task:
+            add(name, "", mean, task_id, std)
         config = MetaTrainConfig(pretrain_steps=0, behaviour_steps=sizes.behaviour_steps,
                                  meta_steps=sizes.meta_steps, meta_batch_tasks=8, context_size=64, batch_per_task=32,
                                  eval_every=sizes.meta_steps,

@@ -33,7 +33,12 @@ def _env_overrides(items: list[str]) -> dict[str, object]:
 def cmd_reference_pilot(args: argparse.Namespace) -> int:
     from benchmark.analysis.statistics import frame_csv
     from benchmark.common.console import format_table
-    from benchmark.pipeline.reference_pilot import PilotSizes, overrides_label, reference_pilot
+    from benchmark.pipeline.reference_pilot import (
+        PilotSizes,
+        fixed_policies_below_data,
+        overrides_label,
+        reference_pilot,
+    )
 
     overrides = _env_overrides(args.env_kwargs)
     try:
@@ -50,10 +55,13 @@ def cmd_reference_pilot(args: argparse.Namespace) -> int:
     out = out_dir / f"{stem}.csv"
     atomic_write_text(out, frame_csv(frame))
     print(out)
-    summary = frame.groupby("policy", sort=False)["return"].agg(["mean", "std", "count"])
+    means = frame[frame["tasks"].isin(["train", "test"])]
+    summary = means.groupby("policy", sort=False)["return"].agg(["mean", "std", "count"])
     rows = [[policy, f"{mean:.1f}", "" if count < 2 else f"{std:.1f}", count]
             for policy, (mean, std, count) in summary.iterrows()]
     print(format_table(["policy", "mean", "seed std", "n"], rows), end="")
+    for policy, (below, tasks) in fixed_policies_below_data(frame).items():
+        print(f"{policy}: the data beats it by 2x the pooled episode spread on {below} of {tasks} training tasks")
     return 0
 
 
