@@ -17,7 +17,8 @@ TINY = ["--sac-steps", "250", "--updates-per-step", "1", "--meta-steps", "2", "-
 
 def test_the_pilot_writes_every_reference_and_resumes_to_the_same_file(tmp_path, capsys):
     assert main(["reference-pilot", "hopper-params", *TINY, "--out-dir", str(tmp_path)]) == 0
-    out = tmp_path / "hopper-params-default.csv"
+    out = tmp_path / ("hopper-params-default-sac_steps=250-updates_per_step=1-meta_steps=2-seeds=2-trajectories=1-"
+                      "behaviour_steps=2-eval_episodes=1.csv")
     assert str(out) in capsys.readouterr().out
     frame = pd.read_csv(out, keep_default_na=False, na_values=["nan"])
     fixed = ["data", "random", "zero-action"]
@@ -29,6 +30,7 @@ def test_the_pilot_writes_every_reference_and_resumes_to_the_same_file(tmp_path,
     assert all(math.isfinite(v) for v in frame["return"])
     # One kept trajectory per task: the data has no spread; two rollouts of a fixed policy do.
     assert frame["episode_std"][3:11].isna().all() and frame["episode_std"][11:27].notna().all()
+    assert list(frame["episodes"][3:27]) == [1] * 8 + [2] * 16
     counts = fixed_policies_below_data(frame)
     assert set(counts) == {"random", "zero-action"} and all(n == 8 for _, n in counts.values())
     first = out.read_bytes()
@@ -55,3 +57,20 @@ def test_bad_pilot_arguments_are_refused_in_one_line(capsys, argv, message):
     assert main(["reference-pilot", *argv]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_fixed_policy_counts_as_beaten_only_by_twice_the_noise_of_the_difference():
+    def rows(policy, means, std, n):
+        return [{"policy": policy, "tasks": f"t{i}", "return": m, "episode_std": std, "episodes": n}
+                for i, m in enumerate(means)]
+    frame = pd.DataFrame(rows("data", [100.0, 100.0, 100.0], 10.0, 10) + rows("random", [0.0, 95.0, 92.0], 4.0, 2)
+                         + rows("zero-action", [0.0, 0.0, 0.0], 0.0, 2))
+    # Noise of the difference: sqrt(100 / 10 + 16 / 2) = 4.24, so a lead of 8.5 or more counts.
+    assert fixed_policies_below_data(frame) == {"random": (1, 3), "zero-action": (3, 3)}
+
+
+def test_a_pilot_at_other_sizes_gets_its_own_file_and_work_directory():
+    from benchmark.pipeline.reference_pilot import PilotSizes, sizes_label
+
+    assert sizes_label(PilotSizes()) == ""
+    assert sizes_label(PilotSizes(sac_steps=12000, meta_steps=2500)) == "sac_steps=12000-meta_steps=2500"

@@ -40,13 +40,13 @@ PILOT_SPLIT = SplitConfig(n_train=8, n_recombination=4, n_id=4, n_ood=4, probes=
 
 REFERENCE_POLICIES = ("task-blind", "oracle")
 
-COLUMNS = ("family", "env_overrides", "policy", "seed", "return", "tasks", "episode_std")
+COLUMNS = ("family", "env_overrides", "policy", "seed", "return", "tasks", "episode_std", "episodes")
 """One row per measured return: ``policy`` is ``random``, ``zero-action`` or ``data`` (training tasks, no
 seed) or a reference policy (its mean test return for one seed); ``tasks`` says which tasks were averaged:
 ``train`` / ``test`` for the means, or one training task's id for the per-task rows of ``random``,
-``zero-action`` and ``data``, whose ``episode_std`` is the std of that task's episode returns (the data's
-kept trajectories; the fixed policies' rollouts). A fixed policy that is not below the data by twice that
-spread on some task is a reward it can earn without the task."""
+``zero-action`` and ``data``, whose ``episode_std`` is the std of that task's ``episodes`` episode returns
+(the data's kept trajectories; the fixed policies' rollouts). A fixed policy that is not below the data by
+twice the noise of the difference on some task earns that task's reward without learning it."""
 
 
 @dataclass(frozen=True)
@@ -81,6 +81,14 @@ def _spread(returns: list[float]) -> float:
     return float(np.std(returns, ddof=1)) if len(returns) > 1 else float("nan")
 
 
+def sizes_label(sizes: PilotSizes) -> str:
+    """The sizes that differ from `PilotSizes`' defaults, as sorted ``key=value`` (empty for none), so that a
+    pilot at other sizes gets its own file and work directory."""
+    default = PilotSizes()
+    return "-".join(f"{f.name}={getattr(sizes, f.name)}" for f in dataclasses.fields(sizes)
+                    if getattr(sizes, f.name) != getattr(default, f.name))
+
+
 def overrides_label(overrides: Mapping[str, object]) -> str:
     """The overrides as one sorted ``key=value`` string (``default`` for none): a row label and a directory."""
     return "-".join(f"{k}={json.dumps(v)}" for k, v in sorted(overrides.items())) or "default"
@@ -102,14 +110,16 @@ def candidate_family(name: str, overrides: Mapping[str, object]) -> Iterator[fam
 
 def fixed_policies_below_data(frame: pd.DataFrame, multiple: float = 2.0) -> dict[str, tuple[int, int]]:
     """For ``random`` and ``zero-action``: on how many training tasks (of how many) the pilot's data beats the
-    fixed policy by ``multiple`` times the pooled episode spread of the two (the per-task rows of `COLUMNS`)."""
+    fixed policy by ``multiple`` times the noise of the difference of the two mean returns, the standard error
+    sqrt(s_data^2 / n_data + s_fixed^2 / n_fixed) (the per-task rows of `COLUMNS`; NaN with one episode, which
+    counts as not beaten)."""
     per_task = frame[~frame["tasks"].isin(["train", "test"])].set_index(["policy", "tasks"])
     data = per_task.loc["data"]
     counts = {}
     for policy in ("random", "zero-action"):
         fixed = per_task.loc[policy].reindex(data.index)
-        pooled = np.sqrt((data["episode_std"] ** 2 + fixed["episode_std"] ** 2) / 2)
-        counts[policy] = (int((data["return"] - fixed["return"] > multiple * pooled).sum()), len(data))
+        noise = np.sqrt(data["episode_std"] ** 2 / data["episodes"] + fixed["episode_std"] ** 2 / fixed["episodes"])
+        counts[policy] = (int((data["return"] - fixed["return"] > multiple * noise).sum()), len(data))
     return counts
 
 
@@ -123,9 +133,11 @@ def reference_pilot(family: str, sizes: PilotSizes, work_dir: str | Path,
     label = overrides_label(overrides)
     rows: list[dict[str, object]] = []
 
-    def add(policy: str, seed: object, value: float, tasks: str, episode_std: float = float("nan")) -> None:
+    def add(policy: str, seed: object, value: float, tasks: str, returns: list[float] | None = None) -> None:
         rows.append({"family": family, "env_overrides": label, "policy": policy, "seed": seed,
-                     "return": float(value), "tasks": tasks, "episode_std": float(episode_std)})
+                     "return": float(value), "tasks": tasks,
+                     "episode_std": _spread(returns) if returns else float("nan"),
+                     "episodes": len(returns) if returns else 0})
 
     with candidate_family(family, overrides) as spec:
         tasks = build_family_tasks(spec, PILOT_SPLIT, seed=0)
@@ -140,16 +152,16 @@ def reference_pilot(family: str, sizes: PilotSizes, work_dir: str | Path,
         for task in train:
             dataset = load_task_dataset(work_dir / "store", task)
             returns = [float(dataset.rewards[a:b].sum(dtype=np.float64)) for a, b in dataset.episode_bounds()]
-            per_task.append(("data", task.task_id, np.mean(returns), _spread(returns)))
+            per_task.append(("data", task.task_id, returns))
         for policy, name in (("random", "random"), ("zero", "zero-action")):
             episodes = fixed_policy_rollouts(train, 0, sizes.rollout_episodes, policy=policy)
             add(name, "", np.mean([e.episode_return for e in episodes]), "train")
             for task in train:
                 returns = [e.episode_return for e in episodes if e.task_id == task.task_id]
-                per_task.append((name, task.task_id, np.mean(returns), _spread(returns)))
+                per_task.append((name, task.task_id, returns))
         progress(f"{family} [{label}]: " + ", ".join(f"{r['policy']} {r['return']:.1f}" for r in rows))
-        for name, task_id, mean, std in per_task:
-            add(name, "", mean, task_id, std)
+        for name, task_id, returns in per_task:
+            add(name, "", float(np.mean(returns)), task_id, returns)
         config = MetaTrainConfig(pretrain_steps=0, behaviour_steps=sizes.behaviour_steps,
                                  meta_steps=sizes.meta_steps, meta_batch_tasks=8, context_size=64, batch_per_task=32,
                                  eval_every=sizes.meta_steps,

@@ -12,8 +12,8 @@ from benchmark.pipeline.commands.common import given, text_value
 from benchmark.tasks.families import FAMILIES
 
 PILOT_DIR = Path("results/pilots/reference-pilot")
-"""Where ``reference-pilot`` writes: ``<family>-<overrides>.csv``, with the store and runs below
-``work/<family>-<overrides>/`` (kept, so a killed pilot resumes)."""
+"""Where ``reference-pilot`` writes: ``<family>-<overrides>[-<sizes>].csv`` (the sizes that differ from the
+defaults), with the store and runs below ``work/`` under the same name (kept, so a killed pilot resumes)."""
 
 
 def _env_overrides(items: list[str]) -> dict[str, object]:
@@ -38,6 +38,7 @@ def cmd_reference_pilot(args: argparse.Namespace) -> int:
         fixed_policies_below_data,
         overrides_label,
         reference_pilot,
+        sizes_label,
     )
 
     overrides = _env_overrides(args.env_kwargs)
@@ -49,7 +50,7 @@ def cmd_reference_pilot(args: argparse.Namespace) -> int:
         raise ConfigError("reference-pilot", str(exc)) from None
     if sizes.seeds < 2:
         raise ConfigError("--seeds", "at least 2, for a seed spread", got=sizes.seeds)
-    stem = f"{args.family}-{overrides_label(overrides)}"
+    stem = "-".join(filter(None, [args.family, overrides_label(overrides), sizes_label(sizes)]))
     out_dir = Path(given(args.out_dir, PILOT_DIR))
     frame = reference_pilot(args.family, sizes, out_dir / "work" / stem, overrides)
     out = out_dir / f"{stem}.csv"
@@ -61,7 +62,7 @@ def cmd_reference_pilot(args: argparse.Namespace) -> int:
             for policy, (mean, std, count) in summary.iterrows()]
     print(format_table(["policy", "mean", "seed std", "n"], rows), end="")
     for policy, (below, tasks) in fixed_policies_below_data(frame).items():
-        print(f"{policy}: the data beats it by 2x the pooled episode spread on {below} of {tasks} training tasks")
+        print(f"{policy}: the data beats it by 2x the noise of the difference on {below} of {tasks} training tasks")
     return 0
 
 
@@ -71,8 +72,9 @@ def register(commands: argparse._SubParsersAction) -> None:
         description="On a reduced split of FAMILY (8 training, 4 + 4 + 4 test tasks), collect a shared-collector "
                     "dataset, train the task-blind and oracle reference policies on the suite's BRAC, and write "
                     "their test returns per seed beside the random, zero-action and data returns of the "
-                    f"training tasks to {PILOT_DIR}/<family>-<overrides>.csv. No method under test runs. A killed "
-                    "pilot resumes: the store and runs are kept below work/.")
+                    f"training tasks to {PILOT_DIR}/<family>-<overrides>[-<sizes>].csv (the sizes that differ "
+                    "from the defaults). No method under test runs. A killed pilot resumes: the store and runs "
+                    "are kept below work/.")
     sub.add_argument("family", choices=list(FAMILIES), metavar="FAMILY", help=f"one of: {', '.join(FAMILIES)}")
     sub.add_argument("--sac-steps", type=int, default=3000,
                      help="environment steps per task (default: %(default)s)")
