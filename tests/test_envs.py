@@ -142,18 +142,28 @@ def test_locomotion_reward_formula(family):
     np.testing.assert_allclose(rewards, expected, rtol=1e-9, atol=1e-9)
 
 
-@pytest.mark.parametrize("family", ["hopper-params", "walker-params"])
-def test_standing_still_earns_nothing_and_never_ends(family):
+def _stand_still(family: str) -> tuple[int, float, bool]:
     env = make_env(task_with(family, mass=1.0))
     env.reset(seed=0)
-    steps, total, done = 0, 0.0, False
-    while not done:
+    steps, total, terminated, truncated = 0, 0.0, False, False
+    while not (terminated or truncated):
         _, reward, terminated, truncated, _ = env.step(np.zeros(env.action_space.shape))
-        total, steps, done = total + reward, steps + 1, terminated or truncated
-    assert steps == HORIZON, f"{family} has no early termination"
+        total, steps = total + reward, steps + 1
+    return steps, total, terminated
+
+
+def test_standing_still_earns_nothing_and_hopper_never_ends():
+    steps, total, terminated = _stand_still("hopper-params")
+    assert steps == HORIZON and not terminated, "hopper has no early termination (CORRO's hopper)"
     # It tips over and slides: a few tens of return at most, either sign, against 116-152 (1 per step alive)
     # with v5's bonus, more than the offline data earned at a small budget.
     assert abs(total) < 50.0
+
+
+def test_a_walker_that_falls_ends_its_episode_with_what_it_earned():
+    steps, total, terminated = _stand_still("walker-params")
+    assert terminated and steps < HORIZON, "walker keeps v5's termination (docs/decisions/0019)"
+    assert abs(total) < 50.0, "no alive bonus: falling earns nothing"
 
 
 @pytest.mark.parametrize("family", FAMILY_NAMES)

@@ -230,9 +230,15 @@ TARGET_DIRECTION = FactorSpec(
 )
 
 FORWARD_PROGRESS_ONLY: dict[str, object] = {"healthy_reward": 0.0, "terminate_when_unhealthy": False}
-"""Hopper's and Walker's v5 reward without its alive bonus and early termination (CORRO's hopper): the return
-is forward progress minus the control cost. With v5's +1 per step, standing still outscored the offline data
-in the reference-policy pilot (hopper 152 against 77, walker 116 against 42; docs/protocol.md)."""
+"""Hopper's v5 reward without its alive bonus and early termination (CORRO's hopper): the return is forward
+progress minus the control cost. With v5's +1 per step, standing still outscored the offline data in the
+reference-policy pilot (hopper 152 against 77; docs/decisions/0002-hopper-walker-no-alive-bonus.md)."""
+
+FORWARD_PROGRESS_UNTIL_A_FALL: dict[str, object] = {"healthy_reward": 0.0, "terminate_when_unhealthy": True}
+"""Walker's v5 reward without its alive bonus, with v5's early termination (height in (0.8, 2), |angle| < 1,
+as PEARL's and CSRO's walker). Without termination, random flailing earned forward progress on some training
+tasks (+58, +37) and BRAC's seeds spread from 14 to 216; with it the data beats random and zero action on every
+training task and the references' seed spread is 4.6x smaller (docs/decisions/0019-walker-termination.md)."""
 
 FAMILIES: dict[str, FamilySpec] = {
     spec.name: spec
@@ -271,7 +277,7 @@ FAMILIES: dict[str, FamilySpec] = {
             env_id="Walker2d-v5",
             reward="environment",
             factors=tuple(WIDE_PHYSICS[n] for n in ("mass", "damping", "friction", "inertia")),
-            env_kwargs=FORWARD_PROGRESS_ONLY,
+            env_kwargs=FORWARD_PROGRESS_UNTIL_A_FALL,
             description="walk forward as fast as possible under varied physics",
         ),
         FamilySpec(
