@@ -138,8 +138,13 @@ def test_a_missing_or_foreign_selection_is_one_error_naming_the_file(tmp_path) -
 def test_a_unit_from_another_selection_is_refused(tmp_path) -> None:
     instances, seeds = TUNING_INSTANCES[:1], TUNING_SEEDS[:1]
     run_selection(["focal"], TINY, tmp_path, lambda _: None, instances, seeds)
-    with pytest.raises(CatalBenchError, match="a unit of another selection"):
+    with pytest.raises(CatalBenchError, match=r"a unit of another selection \(it differs in steps\)"):
         run_selection(["focal"], dataclasses.replace(TINY, steps=3), tmp_path, lambda _: None, instances, seeds)
+    # A unit trained by other code (or another config) is refused too, never reused.
+    unit = next((tmp_path / "focal").iterdir())
+    unit.write_text(unit.read_text().replace('"code": "', '"code": "0'))
+    with pytest.raises(CatalBenchError, match=r"it differs in code\)"):
+        run_selection(["focal"], TINY, tmp_path, lambda _: None, instances, seeds)
 
 
 # ------------------------------------------------------------------------------ what Î adds over |δ|

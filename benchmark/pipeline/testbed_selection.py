@@ -2,12 +2,14 @@
 
 Every trial's training on one tuning instance with one seed is a unit of work, written as one JSON file under
 the work directory as soon as it is scored (atomically), so a killed selection resumes where it stopped and
-a finished one reruns nothing. The result is two files, committed: ``trials.csv``, every unit's row of the
-identifiability table with its ``trial`` label, and ``chosen.json``, with the procedure and, per method, its
-space, the winning trial (``chosen``: overrides of the testbed defaults of the time, its label) and
-``setting``: the winner's value of every field of the space, which is what is applied, so that a later
-change of a method's defaults cannot change what the selection chose. The ``identifiability`` stage reads both: the chosen overrides for its held-out
-rows, and the winning trial's rows as its tuning rows.
+a finished one reruns nothing. A unit records its trial, steps, whole config and a digest of the code that
+trained and scored it; a unit that differs in any of them is refused, never reused. The result is two files,
+committed: ``trials.csv``, every unit's row of the identifiability table with its ``trial`` label, and
+``chosen.json``, with the procedure and, per method, its space, the winning trial (``chosen``: overrides of
+the testbed defaults of the time, its label) and ``setting``: the winner's value of every field of the space,
+which is what is applied, so that a later change of a method's defaults cannot change what the selection
+chose. The ``identifiability`` stage reads both: the settings for its held-out rows, and the winning trial's
+rows as its tuning rows.
 """
 
 from __future__ import annotations
@@ -36,6 +38,23 @@ def _unit_path(work_dir: Path, method: str, index: int, instance: str, seed: int
     return work_dir / method / f"trial{index}-{instance.replace('/', '_')}-seed{seed}.json"
 
 
+def _code_digest(method: str) -> str:
+    """sha256 of what a unit's numbers depend on: the method's own files, the harness's learning code and the
+    testbed and its scores."""
+    from benchmark.common.source_digest import files_digest, method_source_files
+    from benchmark.learning.registry import method as method_spec
+
+    root = Path(__file__).resolve().parents[1]
+    shared = [*sorted((root / "learning").glob("*.py")), *sorted((root / "testbed").glob("*.py")),
+              root / "analysis" / "disentanglement.py"]
+    return files_digest([*method_source_files(method_spec(method).source_module), *shared], root.parent)
+
+
+def _json_config(config: object) -> dict[str, object]:
+    """A config as it reads back from JSON (tuples as lists)."""
+    return json.loads(json.dumps(dataclasses.asdict(config)))  # type: ignore[call-overload]
+
+
 def run_selection(methods: Sequence[str], training: TestbedTraining, work_dir: Path,
                   progress: Callable[[str], None], instances: Sequence[TestbedInstance] = TUNING_INSTANCES,
                   seeds: Sequence[int] = TUNING_SEEDS) -> tuple[pd.DataFrame, dict[str, object]]:
@@ -46,22 +65,26 @@ def run_selection(methods: Sequence[str], training: TestbedTraining, work_dir: P
     chosen: dict[str, dict[str, object]] = {}
     settings: dict[str, dict[str, object]] = {}
     for method in methods:
-        defaults = dataclasses.asdict(config_for_testbed(method, training))
+        base = config_for_testbed(method, training)
+        defaults = dataclasses.asdict(base)
         points = trials(method, defaults)
         labels = [trial_label(p) for p in points]
+        code = _code_digest(method)
         method_rows = []
         for index, (point, label) in enumerate(zip(points, labels, strict=True)):
+            identity = {"trial": label, "steps": training.steps, "code": code,
+                        "config": _json_config(dataclasses.replace(base, **point))}
             for instance in instances:
                 for seed in seeds:
                     path = _unit_path(work_dir, method, index, instance.name, seed)
                     if path.exists():
                         row = json.loads(path.read_text())
-                        if row.get("trial") != label or row.get("steps") != training.steps:
-                            raise CatalBenchError(f"{path}: a unit of another selection (trial {row.get('trial')}, "
-                                                  f"{row.get('steps')} steps); remove {work_dir} to start afresh")
+                        differ = [k for k in identity if row.get(k) != identity[k]]
+                        if differ:
+                            raise CatalBenchError(f"{path}: a unit of another selection (it differs in "
+                                                  f"{', '.join(differ)}); remove {work_dir} to start afresh")
                     else:
-                        row = {"trial": label, "steps": training.steps,
-                               **testbed_row(method, instance, seed, training, point)}
+                        row = {**identity, **testbed_row(method, instance, seed, training, point)}
                         atomic_write_text(path, json.dumps(row, sort_keys=True) + "\n")
                         progress(f"{method} trial {index + 1}/{len(points)} {label} {instance.name} seed {seed}: "
                                  f"{CRITERION} {row[CRITERION]:.3f}")
@@ -71,7 +94,7 @@ def run_selection(methods: Sequence[str], training: TestbedTraining, work_dir: P
         chosen[method] = json.loads(winner)
         settings[method] = {name: chosen[method].get(name, defaults[name]) for name in SPACES.get(method, {})}
         rows += method_rows
-    table = pd.DataFrame(rows, columns=[*TRIAL_COLUMNS, "steps"]).drop(columns="steps")
+    table = pd.DataFrame(rows, columns=list(TRIAL_COLUMNS))
     result: dict[str, object] = {
         "criterion": f"mean {CRITERION} over the tuning instances and seeds; ties to the earlier trial",
         "trials_per_method": TRIALS, "encoder_steps": training.steps,
