@@ -248,8 +248,11 @@ def test_tables_from_runs(codes_files, tmp_path):
     back = pd.read_csv(path)
     assert back["mig_mean"].to_numpy() == pytest.approx(summary["mig_mean"].to_numpy(), rel=1e-5)
     markdown = D.disentanglement_markdown(summary)
-    assert markdown.splitlines()[0] == ("| Family | Method | Seeds | MIG | DCI-D | DCI-C | DCI-I | SAP | random MIG | "
-                                        "random DCI-D | random SAP |")
+    assert markdown.splitlines()[0] == ("| Family | Method | Seeds | MIG | DCI-D | DCI-C | DCI-I | SAP | "
+                                        "R² (unseen tasks) | random MIG | random DCI-D | random SAP | random R² |")
+    # Both toy codes carry the factors, one axis-aligned (catal), one linearly mixed (corro): a linear read-out
+    # recovers both, where DCI-D tells them apart; one random code per task recovers nothing.
+    assert (per_run["decodability"] > 0.8).all() and (per_run["random_decodability"] < 0.2).all()
     assert "| halfcheetah | CORRO | 1 |" in markdown and " ± " in markdown.splitlines()[3]
 
 

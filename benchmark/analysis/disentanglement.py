@@ -66,6 +66,7 @@ import pandas as pd
 from sklearn.ensemble import GradientBoostingRegressor, RandomForestRegressor
 from sklearn.metrics import mutual_info_score, r2_score
 
+from benchmark.analysis.decodability import mean_decodability
 from benchmark.analysis.statistics import frame_csv
 from benchmark.analysis.tables import family_short_name, method_label, sort_families, sort_frame, sort_methods
 from benchmark.common.errors import ConfigError, DataIntegrityError
@@ -76,11 +77,12 @@ from benchmark.tasks.manifest import TEST_SETS
 CODES_ARRAYS = ("task_id", "set", "episode", "z", "policy_dims", "factor_names", "factors")
 """The arrays of a run's ``codes.npz`` (`benchmark.pipeline.runs.evaluate_run`)."""
 
-SCORE_COLUMNS = ("mig", "dci_disentanglement", "dci_completeness", "dci_informativeness", "sap")
-"""The scores, in the order of every table."""
+SCORE_COLUMNS = ("mig", "dci_disentanglement", "dci_completeness", "dci_informativeness", "sap", "decodability")
+"""The scores, in the order of every table. ``decodability`` is the leave-one-task-out linear R² of the factors
+(`benchmark.analysis.decodability`): what a linear read-out of the codes recovers on tasks it has not seen."""
 SCORE_LABELS = {"mig": "MIG", "dci_disentanglement": "DCI-D", "dci_completeness": "DCI-C",
-                "dci_informativeness": "DCI-I", "sap": "SAP"}
-BASELINE_COLUMNS = ("random_mig", "random_dci_disentanglement", "random_sap")
+                "dci_informativeness": "DCI-I", "sap": "SAP", "decodability": "R² (unseen tasks)"}
+BASELINE_COLUMNS = ("random_mig", "random_dci_disentanglement", "random_sap", "random_decodability")
 """The same scores of a random code of the run's size, on the same rows: what chance gives. A random code's DCI
 disentanglement grows with its size (about 0.17, 0.33 and 0.54 for 5, 8 and 20 dimensions), so methods with
 different code sizes are compared against their own baselines."""
@@ -510,7 +512,8 @@ def score_codes(codes: np.ndarray, factors: np.ndarray, groups: Sequence[object]
         result = dci(z, v, groups, config.regressor, config.n_estimators, config.test_fraction, config.seed)
         return {"mig": mig(z, v, config.bins), "dci_disentanglement": result.disentanglement,
                 "dci_completeness": result.completeness, "dci_informativeness": result.informativeness,
-                "sap": sap(z, v)}
+                "sap": sap(z, v),
+                "decodability": mean_decodability(z, v, np.arange(len(z)) if groups is None else groups)}
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -531,7 +534,7 @@ def score_run(run: RunCodes, config: DisentanglementConfig | None = None) -> dic
             "code_dims": config.code_dims, "n_rows": len(z), "n_tasks": int(np.unique(rows.task_id).size),
             "n_codes": int(z.shape[1]), "factors": ";".join(n for n, u in zip(run.factor_names, used) if u),
             **{k: float(scores[k]) for k in SCORE_COLUMNS},
-            **{f"random_{k}": float(baseline[k]) for k in ("mig", "dci_disentanglement", "sap")}}
+            **{f"random_{k}": float(baseline[k]) for k in ("mig", "dci_disentanglement", "sap", "decodability")}}
 
 
 def random_task_codes(task_ids: np.ndarray, dims: int, key: tuple[object, ...]) -> np.ndarray:
@@ -595,9 +598,9 @@ def _cell(mean: float, std: float, digits: int) -> str:
 
 def disentanglement_markdown(summary: pd.DataFrame, digits: int = 2, labels: Mapping[str, str] | None = None) -> str:
     """The summary as a Markdown table: a row per (family, method), "mean ± std over seeds" per score (no ± with
-    one seed, "–" where a score is undefined), then a random code's MIG, DCI-D and SAP at the same size."""
+    one seed, "–" where a score is undefined), then a random code's MIG, DCI-D, SAP and R² at the same size."""
     baseline_labels = {"random_mig": "random MIG", "random_dci_disentanglement": "random DCI-D",
-                       "random_sap": "random SAP"}
+                       "random_sap": "random SAP", "random_decodability": "random R²"}
     columns = (*SCORE_COLUMNS, *BASELINE_COLUMNS)
     header = ["Family", "Method", "Seeds", *(SCORE_LABELS.get(s) or baseline_labels[s] for s in columns)]
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
