@@ -186,6 +186,7 @@ stages:
     cmd: python -m benchmark disentanglement --profile ${profile}
     deps:
       - benchmark/analysis/claims.py
+      - benchmark/analysis/decodability.py
       - benchmark/analysis/disentanglement.py
       - benchmark/analysis/figure_claims.py
       - benchmark/analysis/verdicts.py
@@ -208,6 +209,7 @@ stages:
     cmd: python -m benchmark identifiability --profile ${profile}
     deps:
       - baselines
+      - benchmark/analysis/decodability.py
       - benchmark/analysis/disentanglement.py
       - benchmark/learning/brac.py
       - benchmark/learning/config.py
