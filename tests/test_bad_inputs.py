@@ -120,6 +120,11 @@ PARAMS_CASES = [
 
 CLI_CASES = [
     ("unknown-command", ["explode"], "invalid choice: 'explode'"),
+    ("identifiability-no-rows", ["identifiability", "--no-synthetic", "--no-families"],
+     "--no-synthetic and --no-families together leave no rows to score"),
+    ("selection-missing", ["identifiability", "--no-families", "--selection-dir", "nowhere"],
+     "nowhere/chosen.json: missing; run `python -m benchmark testbed-select`"),
+    ("selection-steps", ["testbed-select", "--steps", "0"], "--steps: must be an integer of at least 1 (got '0')"),
     ("unknown-option", ["tables", "--colour"], "unrecognized arguments: --colour"),
     ("missing-required", ["tasks"], "the following arguments are required: --family"),
     ("unknown-family-collect", ["collect", "--family", "pong"], "--family: unknown family (got 'pong')"),

@@ -79,6 +79,8 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
     from benchmark.pipeline.testbed_selection import read_selection
     from benchmark.testbed.table import SYNTHETIC_SEEDS, TABLE_COLUMNS, identifiability_table
 
+    if args.no_synthetic and args.no_families:
+        raise UsageError("identifiability: --no-synthetic and --no-families together leave no rows to score")
     params, name, profile = selected_profile(args)
     methods = given(args.method, list(params.methods))
     for method_name in methods:
