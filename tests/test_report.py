@@ -86,3 +86,25 @@ def test_sign_agreement_counts_only_the_papers_claims():
     claims = pd.DataFrame({"source": ["paper", "paper", "paper", "beyond", "paper"],
                            "difference": [3.0, -1.0, 2.0, 5.0, math.nan]})
     assert _sign_agreements(claims) == "2 of 3 claims"
+
+
+def test_a_stage_output_from_an_earlier_version_is_refused_in_one_line(tmp_path, monkeypatch, capsys):
+    """The committed mini results, with the columns this version added taken out of disentanglement.csv."""
+    import shutil
+
+    from repo_paths import REPO
+
+    from benchmark.pipeline.cli import main
+
+    shutil.copytree(REPO / "results" / "mini", tmp_path / "results" / "mini")
+    shutil.copy(REPO / "params.yaml", tmp_path / "params.yaml")
+    path = tmp_path / "results" / "mini" / "disentanglement.csv"
+    old = pd.read_csv(path).drop(columns=["decodability", "random_decodability"], errors="ignore")
+    old.to_csv(path, index=False)
+    report = (tmp_path / "results" / "mini" / "REPORT.md").read_bytes()
+    monkeypatch.chdir(tmp_path)
+    assert main(["report", "--profile", "mini"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "disentanglement.csv: no column decodability" in err
+    assert "rerun its stage (dvc repro disentanglement)" in err
+    assert (tmp_path / "results" / "mini" / "REPORT.md").read_bytes() == report, "nothing is overwritten"

@@ -176,6 +176,8 @@ def _signal_section(signal: pd.DataFrame) -> list[str]:
 IDENTIFIABILITY_METRICS = (("indicator_auroc", "Î AUROC"), ("code_difference_auroc", "|δ| AUROC"), ("mig", "MIG"),
                            ("dci_d", "DCI-D"), ("sap", "SAP"), ("zl_min_spread_ratio", "min z_l between / within"))
 """The identifiability table's columns the report prints (``identifiability.csv``), with their headers."""
+IDENTIFIABILITY_COLUMNS = ("testbed", "role", "method", "seed", *(c for c, _ in IDENTIFIABILITY_METRICS))
+"""Every column of ``identifiability.csv`` the report reads."""
 
 _SYNTHETIC_ROLES = {"held-out": "synthetic, held-out instances", "tuning": "synthetic, tuning instances"}
 

@@ -9,7 +9,7 @@ import json
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
-from benchmark.common.errors import ConfigError
+from benchmark.common.errors import CatalBenchError, ConfigError
 from benchmark.common.io import atomic_write_text
 from benchmark.pipeline.commands.common import results_dir, selected_profile, with_profile
 from benchmark.tasks.manifest import TEST_SETS
@@ -192,7 +192,8 @@ def cmd_figure(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from benchmark.analysis.report import StatisticsOutputs, report_markdown
+    from benchmark.analysis.disentanglement import RUN_SCORE_COLUMNS
+    from benchmark.analysis.report import IDENTIFIABILITY_COLUMNS, StatisticsOutputs, report_markdown
     from benchmark.analysis.tables import SCORE_RULE
     from benchmark.common.provenance import library_versions
 
@@ -203,6 +204,15 @@ def cmd_report(args: argparse.Namespace) -> int:
     def read(file: str | Path, na_values: Sequence[str] = ("nan",)) -> pd.DataFrame:
         return pd.read_csv(root / file, keep_default_na=False, na_values=list(na_values))
 
+    def read_current(file: str, columns: Sequence[str], stage: str, **kwargs) -> pd.DataFrame:
+        """A stage's output with the columns this version reads; an older file is refused in one line."""
+        frame = read(file, **kwargs)
+        missing = [c for c in columns if c not in frame.columns]
+        if missing:
+            raise CatalBenchError(f"{root / file}: no column {', '.join(missing)}; it was written by an earlier "
+                                  f"version of the suite: rerun its stage (dvc repro {stage})")
+        return frame
+
     statistics = StatisticsOutputs(claims=read("statistics/claims.csv"),
                                    aggregate=read("statistics/stats_aggregate.csv"),
                                    improvement=read("statistics/stats_improvement.csv"),
@@ -210,8 +220,10 @@ def cmd_report(args: argparse.Namespace) -> int:
     versions = pd.read_csv(root / "scores.csv", nrows=1).filter(like="_version").iloc[0]
     versions = {k.removesuffix("_version"): str(v) for k, v in versions.items()} or library_versions()
     text = report_markdown(name, profile, params.families, params.methods, tables, statistics, versions,
-                           SCORE_RULE, read("disentanglement.csv"), read("figure_claims.csv"), read("signal.csv"),
-                           read("identifiability.csv", na_values=("nan", "")))
+                           SCORE_RULE, read_current("disentanglement.csv", RUN_SCORE_COLUMNS, "disentanglement"),
+                           read("figure_claims.csv"), read("signal.csv"),
+                           read_current("identifiability.csv", IDENTIFIABILITY_COLUMNS, "identifiability",
+                                        na_values=("nan", "")))
     atomic_write_text(root / "REPORT.md", text)
     print(root / "REPORT.md")
     return 0
