@@ -53,6 +53,9 @@ def test_the_identifiability_section_pools_instances_by_role_and_leaves_out_meth
     assert "| synthetic, tuning instances | CATAL | 0.95 | 0.90 | 0.70 | 0.60 | 0.40 | 3.00 | 1 |" in text
     assert "| hopper | CATAL | n/a | 0.60 | 0.10 | 0.20 | 0.05 | 0.50 | 1 |" in text
     assert "Offline PEARL" not in text
+    header = next(line for line in text.splitlines() if line.startswith("| testbed |"))
+    separator = text.splitlines()[text.splitlines().index(header) + 1]
+    assert r"| \|δ\| AUROC |" in header and separator.count("---") == header.replace(r"\|", "").count("|") - 1
     assert "Held out, CATAL's Î AUROC is 0.85 against 0.80 for |δ| from the same codes: Î picks out changed " \
            "factors better" in text
 

@@ -173,7 +173,7 @@ def _signal_section(signal: pd.DataFrame) -> list[str]:
     return lines + [""]
 
 
-IDENTIFIABILITY_METRICS = (("indicator_auroc", "Î AUROC"), ("code_difference_auroc", "|δ| AUROC"), ("mig", "MIG"),
+IDENTIFIABILITY_METRICS = (("indicator_auroc", "Î AUROC"), ("code_difference_auroc", r"\|δ\| AUROC"), ("mig", "MIG"),
                            ("dci_d", "DCI-D"), ("sap", "SAP"), ("zl_min_spread_ratio", "min z_l between / within"))
 """The identifiability table's columns the report prints (``identifiability.csv``), with their headers."""
 IDENTIFIABILITY_COLUMNS = ("testbed", "role", "method", "seed", *(c for c, _ in IDENTIFIABILITY_METRICS))
@@ -207,7 +207,7 @@ def _identifiability_section(identifiability: pd.DataFrame) -> list[str]:
     if scored.empty:
         return lines + ["No method has an encoder phase to score in this grid.", ""]
     header = "| testbed | method | " + " | ".join(h for _, h in IDENTIFIABILITY_METRICS) + " | rows |"
-    lines += [header, "|" + "---|" * (header.count("|") - 1)]
+    lines += [header, "|" + "---|" * (len(IDENTIFIABILITY_METRICS) + 3)]  # a header's \| is not a column
     groups = scored.assign(group=[_identifiability_group(t, r) for t, r in zip(scored["testbed"], scored["role"])])
     for (group, method), rows in groups.groupby(["group", "method"], sort=False):
         cells = []
