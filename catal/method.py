@@ -92,11 +92,11 @@ class CATALConfig:
     NOT FOUND; 1: the other weights are measured against it."""
     lambda_indicator_prior: float = 0.3
     """Weight of the guard L_prior (ours). The registered variants take theirs from the testbed selection
-    (`benchmark.learning.registry.TESTBED_SELECTED`: 0 for CATAL and CATAL-C, 0.3 for CATAL-I and CATAL-R);
-    this class default is the first measurement, on the published testbed instance (docs/protocol.md). The mechanism
-    is bistable in it: at 1 (with lambda_cons = 10) Î stays at rho, consistency erases z_l and, with the
-    prior p(z), every dimension collapses; at 0.1 Î sits high (~0.85) on unchanged factors too; 0.3 gave the
-    best indicator AUROC and DCI-D we measured."""
+    (`benchmark.learning.registry.TESTBED_SELECTED`: 0 for CATAL and CATAL-C, 0.3 for CATAL-I and CATAL-R); this
+    class default is the first measurement, on the published testbed instance (docs/protocol.md). The mechanism is
+    bistable in it: at 1 (with lambda_cons = 10) Î stays at rho, consistency erases z_l and, with the prior p(z),
+    every dimension collapses; at 0.1 Î sits high (~0.85) on unchanged factors too; 0.3 gave the best indicator
+    AUROC and DCI-D we measured."""
     indicator_prior: float = 0.1
     """rho: prior probability that a factor is intervened on between the two transitions of a pair; Î sits
     near it where there is no evidence of a change (ours)."""
@@ -124,14 +124,14 @@ class CATALConfig:
     consistency cost, the decoder seeing z1 itself); the Bernoulli prior prices every raised Î, and raising a
     normalised delta needs a dimension that differs between tasks more than within one."""
     lambda_kl: float = 0.6
-    """Weight of KL(q(z|x,y) || N(0, I)), the prior p(z) the theorem assumes (q(z|x,y) ~ q(y|x,z) p(z)); not in
-    Eq. 10. The registered variants take theirs from the testbed selection (0.3 for every variant:
-    `benchmark.learning.registry.TESTBED_SELECTED`); the history of this class default follows. Without it nothing fixes the latent's scale or prices information, and z_g auto-encodes each
-    transition's (s', r) (within-task spread above the between-task spread). On the synthetic testbed
-    (docs/protocol.md) the mechanism is bistable in it; measured when L_recon was averaged over the testbed's
-    4 output dimensions, 0.05 let z_g work per transition, 0.1 collapsed all but one z_l dimension and 0.15
-    was best (Î AUROC 0.79-0.90, MIG 0.36-0.54 over 3 seeds). 0.6 is that weight in nats per output
-    dimension summed, as L_recon now is (4 x 0.15)."""
+    """Weight of KL(q(z|x,y) || N(0, I)), the prior p(z) the theorem assumes (q(z|x,y) ~ q(y|x,z) p(z)); not in Eq. 10.
+    The registered variants take theirs from the testbed selection (0.3 for every variant:
+    `benchmark.learning.registry.TESTBED_SELECTED`); the history of this class default follows. Without it nothing
+    fixes the latent's scale or prices information, and z_g auto-encodes each transition's (s', r) (within-task
+    spread above the between-task spread). On the synthetic testbed (docs/protocol.md) the mechanism is bistable in
+    it; measured when L_recon was averaged over the testbed's 4 output dimensions, 0.05 let z_g work per transition,
+    0.1 collapsed all but one z_l dimension and 0.15 was best (Î AUROC 0.79-0.90, MIG 0.36-0.54 over 3 seeds). 0.6
+    is that weight in nats per output dimension summed, as L_recon now is (4 x 0.15)."""
     consistency_on: Literal["sample", "mean", "task"] = "sample"
     """What Eq. 7's z1, z2 are. ``sample``: latent samples of two paired transitions (Eq. 7 as written);
     ``mean``: their posterior means mu; ``task``: the two rows' task-level codes (the mean of each row's

@@ -62,7 +62,8 @@ def test_the_identifiability_section_pools_instances_by_role_and_leaves_out_meth
 
 def test_the_held_out_comparison_says_plainly_when_catal_is_not_above_its_ablation():
     frame = pd.DataFrame({
-        "testbed": ["synthetic/plain-200"] * 4, "role": "held-out", "method": ["catal", "catal", "catal-icr", "catal-icr"],
+        "testbed": ["synthetic/plain-200"] * 4, "role": "held-out",
+        "method": ["catal", "catal", "catal-icr", "catal-icr"],
         "seed": [0, 1, 0, 1], "indicator_auroc": [0.80, 0.82, math.nan, math.nan],
         "code_difference_auroc": [0.80, 0.81, 0.7, 0.7], "mig": [0.30, 0.34, 0.38, 0.36],
         "dci_d": 0.5, "sap": 0.1, "zl_min_spread_ratio": 2.0})

@@ -169,7 +169,7 @@ def test_the_catal_variants_run_everywhere_at_the_published_selection() -> None:
     from repo_paths import REPO
 
     from benchmark.learning.registry import TESTBED_SELECTED, method
-    from benchmark.pipeline.testbed_selection import SELECTION_DIR
+    from benchmark.pipeline.commands.testbed import SELECTION_DIR
 
     published = read_selection(REPO / SELECTION_DIR).settings
     for name, setting in TESTBED_SELECTED.items():

@@ -40,6 +40,9 @@ PILOT_SPLIT = SplitConfig(n_train=8, n_recombination=4, n_id=4, n_ood=4, probes=
 
 REFERENCE_POLICIES = ("task-blind", "oracle")
 
+MEAN_ROWS = ("train", "test")
+"""The ``tasks`` of the rows that average over a set; every other row is one training task's."""
+
 COLUMNS = ("family", "env_overrides", "policy", "seed", "return", "tasks", "episode_std", "episodes")
 """One row per measured return: ``policy`` is ``random``, ``zero-action`` or ``data`` (training tasks, no
 seed) or a reference policy (its mean test return for one seed); ``tasks`` says which tasks were averaged:
@@ -113,12 +116,13 @@ def fixed_policies_below_data(frame: pd.DataFrame, multiple: float = 2.0) -> dic
     fixed policy by ``multiple`` times the noise of the difference of the two mean returns, the standard error
     sqrt(s_data^2 / n_data + s_fixed^2 / n_fixed) (the per-task rows of `COLUMNS`; NaN with one episode, which
     counts as not beaten)."""
-    per_task = frame[~frame["tasks"].isin(["train", "test"])].set_index(["policy", "tasks"])
+    per_task = frame[~frame["tasks"].isin(MEAN_ROWS)].set_index(["policy", "tasks"])
     data = per_task.loc["data"]
     counts = {}
     for policy in ("random", "zero-action"):
         fixed = per_task.loc[policy].reindex(data.index)
-        noise = np.sqrt(data["episode_std"] ** 2 / data["episodes"] + fixed["episode_std"] ** 2 / fixed["episodes"])
+        noise = np.sqrt(data["episode_std"] ** 2 / data["episodes"]
+                        + fixed["episode_std"] ** 2 / fixed["episodes"])
         counts[policy] = (int((data["return"] - fixed["return"] > multiple * noise).sum()), len(data))
     return counts
 

@@ -28,7 +28,6 @@ from benchmark.testbed.selection import CRITERION, SPACES, TRIALS, choose, trial
 from benchmark.testbed.table import TABLE_COLUMNS, testbed_row
 from benchmark.testbed.training import TestbedTraining, config_for_testbed
 
-SELECTION_DIR = Path("results/testbed-selection")
 TRIALS_FILE = "trials.csv"
 CHOSEN_FILE = "chosen.json"
 TRIAL_COLUMNS = ("trial", *TABLE_COLUMNS)
@@ -139,7 +138,7 @@ class Selection:
     tuning_rows: pd.DataFrame
 
 
-def read_selection(out_dir: Path = SELECTION_DIR) -> Selection:
+def read_selection(out_dir: Path) -> Selection:
     """The selection in ``out_dir``; a missing or malformed file is an error naming it."""
     chosen_path, trials_path = out_dir / CHOSEN_FILE, out_dir / TRIALS_FILE
     for path in (chosen_path, trials_path):

@@ -177,8 +177,12 @@ def _on_testbed(testbed: SyntheticTestbed,
     """The arguments of `indicator_scores` / `pair_indicators` after the encoder on the testbed: every task's
     held-out transitions as its context, the factors, the codes (task-major) and each code's task."""
     context = testbed.held_out_contexts(testbed.held_out.n_transitions, 1)
-    code_tasks = np.repeat(np.arange(testbed.n_tasks), len(task_codes) // testbed.n_tasks)
-    return context, testbed.factors.numpy(), task_codes, code_tasks
+    return context, testbed.factors.numpy(), task_codes, _code_tasks(testbed, task_codes)
+
+
+def _code_tasks(testbed: SyntheticTestbed, task_codes: np.ndarray) -> np.ndarray:
+    """The task of each row of ``task_codes`` (task-major, as `held_out_codes` orders them)."""
+    return np.repeat(np.arange(testbed.n_tasks), len(task_codes) // testbed.n_tasks)
 
 
 def testbed_pair_indicators(encoder: InterventionIndicating, testbed: SyntheticTestbed,
@@ -238,9 +242,8 @@ def mechanism_state(encoder: TaskEncoder, testbed: SyntheticTestbed, task_codes:
     if isinstance(encoder, InterventionIndicating) and encoder.uses_indicator:
         auroc, changed, unchanged = _indicator_scores(encoder, testbed, task_codes)
         dims = tuple(range(encoder.latent_dim))[encoder.indicated_dims]
-    code_tasks = np.repeat(np.arange(testbed.n_tasks), len(task_codes) // testbed.n_tasks)
     delta_auroc = code_difference_auroc(per_task_means, testbed.factors.numpy(), _compared_dims(encoder),
-                                        task_codes, code_tasks)
+                                        task_codes, _code_tasks(testbed, task_codes))
     return MechanismState(auroc, changed, unchanged, tuple(between.tolist()), tuple(within.tolist()), dims,
                           delta_auroc)
 

@@ -57,8 +57,8 @@ def unscored_row(name: str, seed: int, testbed: str, role: str = PROBE_ROLE,
                  note: str = NO_ENCODER_PHASE) -> dict[str, object]:
     """A row for a method that cannot be scored (Offline PEARL): every score NaN, ``note`` says why."""
     row: dict[str, object] = dict.fromkeys(TABLE_COLUMNS, math.nan)
-    return row | {"testbed": testbed, "role": role, "method": name, "seed": seed, "between_spread": "", "within_spread": "",
-                  "factors": "", "note": note}
+    return row | {"testbed": testbed, "role": role, "method": name, "seed": seed, "between_spread": "",
+                  "within_spread": "", "factors": "", "note": note}
 
 
 def testbed_row(name: str, instance: TestbedInstance, seed: int, training: TestbedTraining,

@@ -34,6 +34,7 @@ def cmd_reference_pilot(args: argparse.Namespace) -> int:
     from benchmark.analysis.statistics import frame_csv
     from benchmark.common.console import format_table
     from benchmark.pipeline.reference_pilot import (
+        MEAN_ROWS,
         PilotSizes,
         fixed_policies_below_data,
         overrides_label,
@@ -56,7 +57,7 @@ def cmd_reference_pilot(args: argparse.Namespace) -> int:
     out = out_dir / f"{stem}.csv"
     atomic_write_text(out, frame_csv(frame))
     print(out)
-    means = frame[frame["tasks"].isin(["train", "test"])]
+    means = frame[frame["tasks"].isin(MEAN_ROWS)]
     summary = means.groupby("policy", sort=False)["return"].agg(["mean", "std", "count"])
     rows = [[policy, f"{mean:.1f}", "" if count < 2 else f"{std:.1f}", count]
             for policy, (mean, std, count) in summary.iterrows()]

@@ -25,6 +25,12 @@ from benchmark.pipeline.commands.common import (
 )
 from benchmark.tasks.manifest import read_manifest
 
+SELECTION_DIR = Path("results/testbed-selection")
+"""Where ``testbed-select`` writes ``trials.csv`` and ``chosen.json``, and the ``identifiability`` stage reads
+them (a dvc dependency of the stage)."""
+SELECTION_WORK_DIR = Path("work/testbed-selection")
+"""Where ``testbed-select`` keeps one file per scored unit, for resuming."""
+
 SWEEP_DIR = Path("results/pilots/testbed-sweep")
 """Where ``testbed-sweep`` writes by default: ``<method>.csv`` and, with ``--factor-map``,
 ``<method>-factor-map.csv``."""
@@ -164,7 +170,7 @@ def cmd_testbed_select(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     out_dir = Path(args.out_dir)
     table, result = run_selection(methods, TestbedTraining(steps=args.steps, log_every=0),
-                                  Path(given(args.work_dir, "work/testbed-selection")), _progress)
+                                  Path(given(args.work_dir, SELECTION_WORK_DIR)), _progress)
     write_selection(out_dir, table, result)
     print(out_dir)
     chosen = result["methods"]
@@ -193,7 +199,7 @@ def register(commands: argparse._SubParsersAction) -> None:
                      help="only the synthetic testbed's rows (no family's data needed)")
     sub.add_argument("--tasks-dir", type=text_value, help="task manifests (default: results/<profile>/tasks)")
     sub.add_argument("--store-dir", type=text_value, help="dataset stores (default: results/<profile>/datasets)")
-    sub.add_argument("--selection-dir", type=text_value, default="results/testbed-selection",
+    sub.add_argument("--selection-dir", type=text_value, default=str(SELECTION_DIR),
                      help="the testbed selection: chosen settings and tuning rows (default: %(default)s)")
     sub.add_argument("--out", type=text_value, help="output CSV (default: results/<profile>/identifiability.csv)")
     sub.set_defaults(run=cmd_identifiability)
@@ -211,10 +217,10 @@ def register(commands: argparse._SubParsersAction) -> None:
                           "references have no encoder phase and are left out)")
     sub.add_argument("--steps", type=positive_int, default=2000,
                      help="encoder steps per trial (default: %(default)s, the testbed's size)")
-    sub.add_argument("--out-dir", type=text_value, default="results/testbed-selection",
+    sub.add_argument("--out-dir", type=text_value, default=str(SELECTION_DIR),
                      help="where trials.csv and chosen.json go (default: %(default)s)")
     sub.add_argument("--work-dir", type=text_value,
-                     help="one file per scored unit, for resuming (default: work/testbed-selection)")
+                     help=f"one file per scored unit, for resuming (default: {SELECTION_WORK_DIR})")
     sub.set_defaults(run=cmd_testbed_select)
 
     sub = commands.add_parser(
