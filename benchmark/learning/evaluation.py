@@ -73,20 +73,10 @@ class Evaluator:
         return torch.cat([encoder.encode(self.data.joined_trajectories(row, which)).z
                           for (row, _), which in zip(self.slots, self.context_choice, strict=True)])
 
-    @torch.no_grad()
     def offline_context_codes(self, encoder: TaskEncoder) -> tuple[list[int], torch.Tensor]:
-        """The codes of every task's offline data cut into disjoint contexts (`disjoint_contexts`), with the
-        task row of each: many codes per task, for embeddings and disentanglement scores that need more than
-        the ``episodes`` codes the evaluation infers."""
-        was_training = encoder.training
-        encoder.eval()
-        rows, codes = [], []
-        for row in range(self.data.n_tasks):
-            for which in disjoint_contexts(self.data.trajectory_lengths(row), self.min_context_length):
-                rows.append(row)
-                codes.append(encoder.encode(self.data.joined_trajectories(row, which)).z)
-        encoder.train(was_training)
-        return rows, torch.cat(codes)
+        """`offline_context_codes` of the evaluated tasks' data: many codes per task, for embeddings and
+        disentanglement scores that need more than the ``episodes`` codes the evaluation infers."""
+        return offline_context_codes(encoder, self.data, self.min_context_length)
 
     @torch.no_grad()
     def run(self, encoder: TaskEncoder, brac: BRAC) -> EvaluationResult:
@@ -116,6 +106,23 @@ class Evaluator:
         episodes = [EpisodeReturn(self.data.tasks[row].task_id, self.data.tasks[row].set, e, float(ret), int(n))
                     for (row, e), ret, n in zip(self.slots, returns, lengths, strict=True)]
         return EvaluationResult(episodes, codes.cpu().numpy())
+
+
+@torch.no_grad()
+def offline_context_codes(encoder: TaskEncoder, data: MultiTaskData, min_context_length: int
+                          ) -> tuple[list[int], torch.Tensor]:
+    """The codes of every task's offline data cut into disjoint contexts (`disjoint_contexts`), with the task
+    row of each, inferred in eval mode (the encoder's mode is restored after). Draws nothing at random, so a
+    trainer may call it between two iterations without changing the run."""
+    was_training = encoder.training
+    encoder.eval()
+    rows, codes = [], []
+    for row in range(data.n_tasks):
+        for which in disjoint_contexts(data.trajectory_lengths(row), min_context_length):
+            rows.append(row)
+            codes.append(encoder.encode(data.joined_trajectories(row, which)).z)
+    encoder.train(was_training)
+    return rows, torch.cat(codes)
 
 
 def context_trajectories(lengths: np.ndarray, min_length: int, rng: np.random.Generator) -> list[int]:

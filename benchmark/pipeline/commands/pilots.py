@@ -1,4 +1,5 @@
-"""Pilots behind protocol choices, run on reference policies only: ``reference-pilot``."""
+"""Pilots behind protocol choices: ``reference-pilot`` (reference policies only) and ``method-pilot`` (the
+methods' encoders under the protocol: the collector's channel, PEARL's TD-to-KL balance, encoder convergence)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from pathlib import Path
 
 from benchmark.common.errors import ConfigError
 from benchmark.common.io import atomic_write_text
-from benchmark.pipeline.commands.common import given, text_value
+from benchmark.pipeline.commands.common import DEFAULT_PARAMS, given, positive_int, text_value
 from benchmark.tasks.families import FAMILIES
 
 PILOT_DIR = Path("results/pilots/reference-pilot")
@@ -67,6 +68,47 @@ def cmd_reference_pilot(args: argparse.Namespace) -> int:
     return 0
 
 
+METHOD_PILOT_DIR = Path("results/pilots/method-pilot")
+"""Where ``method-pilot`` writes ``<study>-<family>[-<profile>].csv`` and its summary beside it (the profile is
+named unless it is mini), with the stores and runs below ``work/<family>-<profile>/``, which the studies share
+(an arm of the same label, collector and identity is trained once)."""
+METHOD_PILOT_STUDIES = ("collector-channel", "pearl-balance", "encoder-convergence")
+"""`benchmark.pipeline.method_pilot.STUDY_NAMES`, named here so that ``--help`` does not import torch (a test
+keeps the two equal)."""
+
+
+def cmd_method_pilot(args: argparse.Namespace) -> int:
+    from benchmark.analysis.statistics import frame_csv
+    from benchmark.common.console import format_table
+    from benchmark.pipeline import method_pilot
+    from benchmark.pipeline.config import load_params
+
+    profile_name = args.profile
+    profile = load_params(args.params).selected(profile_name)
+    if args.seeds < 2:
+        raise ConfigError("--seeds", "at least 2, for a seed spread", got=args.seeds)
+    stem = "-".join([args.study, args.family, *([] if profile_name == "mini" else [profile_name])])
+    out_dir = Path(given(args.out_dir, METHOD_PILOT_DIR))
+    work = out_dir / "work" / f"{args.family}-{profile_name}"  # shared by the studies: one store per collector
+    if args.study == method_pilot.CONVERGENCE_STUDY:
+        frame = method_pilot.encoder_convergence(args.family, profile, args.seeds, work)
+        summary = method_pilot.summarise_convergence(frame)
+    else:
+        frame = method_pilot.run_arms(args.study, args.family, profile, args.seeds, work)
+        summary = method_pilot.summarise_arms(frame)
+    out = out_dir / f"{stem}.csv"
+    atomic_write_text(out, frame_csv(frame))
+    atomic_write_text(out_dir / f"{stem}-summary.csv", frame_csv(summary))
+    print(out)
+    print(format_table(list(summary.columns), [[_cell(v) for v in row] for row in summary.itertuples(index=False)]),
+          end="")
+    return 0
+
+
+def _cell(value: object) -> str:
+    return f"{value:.3g}" if isinstance(value, float) else str(value)
+
+
 def register(commands: argparse._SubParsersAction) -> None:
     sub = commands.add_parser(
         "reference-pilot", help="does a family need task inference at a given size? (reference policies only)",
@@ -94,3 +136,25 @@ def register(commands: argparse._SubParsersAction) -> None:
                           "healthy_reward=0 terminate_when_unhealthy=false")
     sub.add_argument("--out-dir", type=text_value, help=f"output directory (default: {PILOT_DIR})")
     sub.set_defaults(run=cmd_reference_pilot)
+
+    sub = commands.add_parser(
+        "method-pilot", help="the methods' encoders under the protocol: the collector's channel, PEARL's TD-to-KL "
+                             "balance, each encoder's convergence",
+        description="Train the methods of STUDY on FAMILY at the profile's training sizes, on the profile's split "
+                    "without probe sets and its collection config (default profile: mini). collector-channel: "
+                    "Table 1's methods and the references on the shared collector's data and on per-task SAC "
+                    "agents' data of the same environment steps; pearl-balance: PEARL's KL weight / 25 against "
+                    "the shared BRAC's reward scale 5; encoder-convergence: each method's losses and decodability "
+                    "along a run with 8x the encoder budget (4x the BRAC steps where the encoder trains through "
+                    f"the critic). Writes {METHOD_PILOT_DIR}/<study>-<family>[-<profile>].csv and a -summary.csv; "
+                    "a killed pilot resumes from work/.")
+    sub.add_argument("study", choices=METHOD_PILOT_STUDIES, metavar="STUDY",
+                     help=f"one of: {', '.join(METHOD_PILOT_STUDIES)}")
+    sub.add_argument("family", choices=list(FAMILIES), metavar="FAMILY", help=f"one of: {', '.join(FAMILIES)}")
+    sub.add_argument("--params", type=text_value, default=DEFAULT_PARAMS, help="params file (default: %(default)s)")
+    sub.add_argument("--profile", type=text_value, default="mini",
+                     help="the profile whose split, collection and training sizes the pilot runs (default: "
+                          "%(default)s)")
+    sub.add_argument("--seeds", type=positive_int, default=3, help="seeds per arm (default: %(default)s)")
+    sub.add_argument("--out-dir", type=text_value, help=f"output directory (default: {METHOD_PILOT_DIR})")
+    sub.set_defaults(run=cmd_method_pilot)
