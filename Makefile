@@ -11,7 +11,7 @@ export PATH := $(abspath $(BIN)):$(PATH)
 # dvc under PROFILE: params.yaml's profile is set for the command and restored after it (no tracked file changes).
 DVC := $(BIN)/python -m benchmark with-profile $(PROFILE) -- $(BIN)/dvc
 
-.PHONY: help install install-ray test bench replicate tasks rollouts collect cells table1 table2 stats figures fig2 fig3 fig4 fig5 fig6 disentanglement report verify lock clean
+.PHONY: help install install-ray test bench replicate tasks rollouts collect cells table1 table2 stats figures fig2 fig3 fig4 fig5 fig6 disentanglement inference report verify lock clean
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | column -t -s "$$(printf '\t')"
@@ -71,6 +71,9 @@ figures: fig2 fig3 fig4 fig5 fig6  ## every figure of PROFILE
 
 disentanglement: $(INSTALLED)  ## MIG / DCI / SAP of every method's codes, and the figures' claims measured
 	$(DVC) repro disentanglement
+
+inference: $(INSTALLED)  ## where task inference breaks: each run's decodability and usage of its code, and the figure
+	$(DVC) repro inference-figure
 
 report: $(INSTALLED)  ## results/PROFILE/REPORT.md: the paper beside ours, claim by claim
 	$(DVC) repro report

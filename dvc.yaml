@@ -170,11 +170,13 @@ stages:
       - benchmark/analysis/paper_data/published_tables.csv
       - benchmark/analysis/statistics.py
       - benchmark/analysis/tables.py
+      - benchmark/analysis/signal.py
       - benchmark/analysis/verdicts.py
       - results/${profile}/scores.csv
-      - results/${profile}/random_rollouts
+      - results/${profile}/signal.csv
     params:
       - profiles.${profile}.seed
+      - profiles.${profile}.familywise
     outs:
       - results/${profile}/statistics:
           cache: false
@@ -306,6 +308,39 @@ stages:
       - paper_figures/${profile}/fig6.pdf:
           cache: false
 
+  # Per run: does its code carry the task (decodability of the true factors, linear and k-NN, on test and
+  # training contexts) and does its policy use it (the score with a deranged and with the mean code)?
+  inference:
+    cmd: python -m benchmark inference --profile ${profile}
+    deps:
+      - baselines
+      - catal
+      - benchmark/analysis/decodability.py
+      - benchmark/learning
+      - benchmark/pipeline/inference.py
+      - benchmark/pipeline/runs.py
+      - results/${profile}/runs
+      - results/${profile}/tasks
+      - results/${profile}/datasets
+    params:
+      - families
+      - methods
+      - profiles.${profile}.seeds
+    outs:
+      - results/${profile}/inference.csv:
+          cache: false
+  inference-figure:
+    cmd: python -m benchmark figure inference --profile ${profile}
+    deps:
+      - benchmark/analysis/figures.py
+      - benchmark/analysis/inference.py
+      - results/${profile}/inference.csv
+    outs:
+      - paper_figures/${profile}/inference.png:
+          cache: false
+      - paper_figures/${profile}/inference.pdf:
+          cache: false
+
   # Per family: random, zero-action, offline data, task-blind, oracle, the methods' mean and the seed noise.
   signal:
     cmd: python -m benchmark signal --profile ${profile}
@@ -326,10 +361,13 @@ stages:
     cmd: python -m benchmark report --profile ${profile}
     deps:
       - benchmark/analysis/claims.py
+      - benchmark/analysis/inference.py
       - benchmark/analysis/report.py
       - benchmark/analysis/signal.py
+      - benchmark/analysis/statistics.py
       - benchmark/analysis/verdicts.py
       - benchmark/analysis/paper_data/published_tables.csv
+      - results/${profile}/inference.csv
       - results/${profile}/scores.csv
       - results/${profile}/tables
       - results/${profile}/statistics

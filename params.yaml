@@ -48,6 +48,7 @@ profiles:
     seeds: 1
     curve_sets: [recombination, id, ood]
     identifiability_steps: 20  # encoder steps on the synthetic testbed (2000, its own size, elsewhere)
+    familywise: holm           # holm | bh: the multiplicity rule over all paper claims, beside the per-group one
     metatrain:
       pretrain_steps: 20
       behaviour_steps: 20
@@ -113,6 +114,7 @@ profiles:
     seeds: 3
     curve_sets: [recombination, id, ood]
     identifiability_steps: 2000
+    familywise: holm
     metatrain:
       pretrain_steps: 500
       behaviour_steps: 500
@@ -173,6 +175,7 @@ profiles:
     seeds: 5
     curve_sets: [recombination, id, ood]
     identifiability_steps: 2000
+    familywise: holm
     metatrain:
       pretrain_steps: 10000
       behaviour_steps: 10000

@@ -63,6 +63,7 @@ def test_every_param_a_dvc_stage_reads_is_in_every_profile():
     (lambda r: r["profiles"]["smoke"].update(seed=1.5), r"profiles\.smoke\.seed: must be an integer"),
     (lambda r: r["profiles"]["smoke"]["metatrain"].update(seed_batch=0),
      r"profiles\.smoke\.metatrain\.seed_batch: must be at least 1"),
+    (lambda r: r["profiles"]["mini"].update(familywise="bonferroni"), r"profiles.mini.familywise: must be 'holm' or 'bh'"),
     (lambda r: r["profiles"]["mini"]["metatrain"].update(device="tpu"),
      r"profiles\.mini\.metatrain\.device: must be 'cpu', 'cuda' or 'cuda:N' \(got 'tpu'\)"),
     (lambda r: r["profiles"]["paper"]["collect"].update(device="gpu"),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -35,6 +36,18 @@ def _synthetic(n_seeds: int = 5, seed: int = 0) -> pd.DataFrame:
                 shift = 2.0 * spread if method == "catal" else 0.0
                 cells[(method, family, setting)] = list(rng.normal(centre + shift, spread, size=n_seeds))
     return _frame(cells)
+
+
+def _with_references(scores: pd.DataFrame, below: float = 10.0, gap: float = 30.0) -> pd.DataFrame:
+    """``scores`` plus the two reference policies in every (family, setting): task-blind at CATAL's per-seed
+    scores minus ``below`` times the cell's CATAL spread, the oracle ``gap`` spreads above it, so every cell with
+    2 seeds or more is testable (the same seeds, so their pooled std is CATAL's)."""
+    catal = scores[scores["method"] == "catal"]
+    spread = catal.groupby(["family", "setting"])["score"].std(ddof=1).fillna(1.0)
+    unit = np.array([spread[(f, s)] for f, s in zip(catal["family"], catal["setting"], strict=True)])
+    blind = catal.assign(method=C.TASK_BLIND, score=catal["score"].to_numpy() - below * unit)
+    oracle = blind.assign(score=blind["score"].to_numpy() + gap * unit, method=C.ORACLE)
+    return pd.concat([scores, blind, oracle], ignore_index=True)
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -130,7 +143,9 @@ def test_stratified_bootstrap_resamples_within_strata_only() -> None:
 def test_verdict_rule() -> None:
     assert V.verdict_from(5.0, 1.0, 9.0, 2.0) == V.HELD
     assert V.verdict_from(5.0, -1.0, 9.0, 2.0) == V.INCONCLUSIVE
-    assert V.verdict_from(-5.0, -9.0, -1.0, 2.0) == V.CONTRADICTED
+    assert V.verdict_from(-5.0, -9.0, -2.5, 2.0) == V.CONTRADICTED  # the interval lies beyond the margin
+    # The point estimate beyond the margin is not enough: the interval reaches inside it.
+    assert V.verdict_from(-5.0, -9.0, -1.0, 2.0) == V.INCONCLUSIVE
     assert V.verdict_from(-1.0, -1.5, -0.5, 2.0) == V.EQUIVALENT  # significant but below the margin
     assert V.verdict_from(-1.5, -3.0, -0.5, 2.0) == V.INCONCLUSIVE  # below the margin, interval too wide
     assert V.verdict_from(-5.0, -9.0, -1.0, math.nan) == V.INCONCLUSIVE  # no margin, never contradicted
@@ -144,6 +159,20 @@ def test_holm_levels_decide_as_the_adjusted_p_values() -> None:
         p = rng.uniform(0, 0.08, size=int(rng.integers(1, 7)))
         levels = V.holm_levels(p, 0.05)
         assert ((p < levels) == (V.holm_correction(p) < 0.05)).all()
+
+
+def test_benjamini_hochberg_levels_decide_as_its_adjusted_p_values() -> None:
+    # Sorted 0.005, 0.01, 0.03, 0.04 against 0.0125, 0.025, 0.0375, 0.05: all four rejected.
+    assert V.bh_correction([0.01, 0.04, 0.03, 0.005]) == pytest.approx([0.02, 0.04, 0.04, 0.02])
+    assert V.bh_levels([0.01, 0.04, 0.03, 0.005], 0.05) == pytest.approx([0.05] * 4)
+    # Only the smallest passes its step (0.001 < 0.0167; 0.04 > 0.0333): one rejected at α/3, the rest at 2α/3.
+    assert V.bh_levels([0.04, 0.001, 0.5], 0.05) == pytest.approx([0.05 * 2 / 3, 0.05 / 3, 0.05 * 2 / 3])
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        p = rng.uniform(0, 0.1, size=int(rng.integers(1, 9)))
+        assert ((p < V.bh_levels(p, 0.05)) == (V.bh_correction(p) < 0.05)).all()
+        # BH rejects at least what Holm does.
+        assert ((V.holm_correction(p) < 0.05) <= (V.bh_correction(p) < 0.05)).all()
 
 
 def test_tests_match_scipy_and_intervals_match_the_tests() -> None:
@@ -173,7 +202,7 @@ def test_power_against_the_textbook_value() -> None:
 
 
 def test_comparisons_are_paired_and_holm_corrected_per_claim_group() -> None:
-    scores = _synthetic()
+    scores = _with_references(_synthetic())
     comparisons = S.compare_to_reference(scores, FAST)
     assert list(comparisons.columns) == list(S.COMPARISON_COLUMNS)
     assert len(comparisons) == 5 * 4 * 2 and set(comparisons["method"]) == {"catal"}
@@ -184,9 +213,13 @@ def test_comparisons_are_paired_and_holm_corrected_per_claim_group() -> None:
                    for r in group.itertuples(index=False)]
         assert group["p_holm_greater"].to_numpy() == pytest.approx(V.holm_correction(greater))
     # A 2-sd advantage with 5 seeds is held somewhere; every verdict follows from its own interval.
-    assert V.HELD in set(comparisons["verdict"])
+    assert V.HELD in set(comparisons["verdict"]) and comparisons["testable"].all()
     for row in comparisons.itertuples(index=False):
         assert row.verdict == V.verdict_from(row.difference, row.ci_low, row.ci_high, row.margin)
+    # The family-wise rule decides every paper claim as one family: never more held than per group.
+    paper = comparisons[comparisons["source"] == C.PAPER]
+    assert (paper["verdict_all_claims"] == V.HELD).sum() <= (paper["verdict"] == V.HELD).sum()
+    assert set(comparisons.loc[comparisons["source"] != C.PAPER, "verdict_all_claims"]) <= {S.NOT_A_PAPER_CLAIM}
 
 
 def _pair(scores: pd.DataFrame, family: str, setting: str, other: str) -> tuple[np.ndarray, ...]:
@@ -197,23 +230,26 @@ def _pair(scores: pd.DataFrame, family: str, setting: str, other: str) -> tuple[
     return a["score"].to_numpy(), b["score"].to_numpy(), a["seed"].tolist(), b["seed"].tolist()
 
 
-def test_one_seed_is_inconclusive_not_a_crash() -> None:
-    scores = _synthetic(n_seeds=1)
+def test_one_seed_is_untestable_not_a_crash() -> None:
+    scores = _with_references(_synthetic(n_seeds=1))
     result = S.compute_statistics(scores, FAST)
     comparisons = result.comparisons
-    assert set(comparisons["verdict"]) == {V.INCONCLUSIVE}
+    assert set(comparisons["verdict"]) == {V.UNTESTABLE}
+    assert set(comparisons["reason"]) == {S.REASON_NO_REFERENCES}
     for column in ("p_holm", "ci_low", "ci_high", "cohens_d", "hedges_g", "min_detectable"):
         assert comparisons[column].isna().all(), column
     assert comparisons["prob_superiority"].isin([0.0, 0.5, 1.0]).all()  # still descriptive
     assert result.seeds["std"].isna().all() and result.seeds["ci_low"].isna().all()
-    assert result.iqm["iqm"].notna().all() and result.iqm["ci_low"].isna().all()
-    assert result.improvement["probability"].notna().all() and result.improvement["ci_low"].isna().all()
+    # No testable cell: no scale, no aggregate run, and every aggregate claim is untestable.
+    assert result.iqm.empty and result.improvement.empty and result.normalised_runs.empty
+    assert set(result.aggregate["verdict"]) == {V.UNTESTABLE}
+    assert result.null.claims == 0 and result.null.expected_held == 0.0
 
 
 def test_mixed_seed_counts_only_skip_what_cannot_be_tested() -> None:
     cells = {("catal", "hopper-params", "id"): [5.0, 6.0, 7.0], ("pearl", "hopper-params", "id"): [1.0],
              ("focal", "hopper-params", "id"): [1.0, 2.5, 3.0]}
-    comparisons = S.compare_to_reference(_frame(cells), FAST).set_index("other")
+    comparisons = S.compare_to_reference(_with_references(_frame(cells)), FAST).set_index("other")
     assert comparisons.loc["pearl", "verdict"] == V.INCONCLUSIVE
     # focal's p is corrected as the only hypothesis of the cell (pearl's NaN is not counted).
     test = V.difference_test([5.0, 6.0, 7.0], [1.0, 2.5, 3.0], [0, 1, 2], [0, 1, 2])
@@ -221,7 +257,7 @@ def test_mixed_seed_counts_only_skip_what_cannot_be_tested() -> None:
 
 
 def test_iqm_and_improvement_against_direct_computation() -> None:
-    scores = _synthetic()
+    scores = _with_references(_synthetic())
     result = S.compute_statistics(scores, FAST)
     normalised = S.normalise_scores(scores, FAST.normalisation)
     assert set(result.iqm["setting"]) == {"id", "ood", S.OVERALL}
@@ -234,7 +270,7 @@ def test_iqm_and_improvement_against_direct_computation() -> None:
         assert row.ci_low <= row.iqm <= row.ci_high
     for row in result.improvement[result.improvement["setting"] != S.OVERALL].itertuples(index=False):
         terms = []
-        for family in scores["family"].unique():
+        for family in _synthetic()["family"].unique():
             cell = (scores["family"] == family) & (scores["setting"] == row.setting)
             x = scores.loc[cell & (scores["method"] == "catal"), "score"]
             y = scores.loc[cell & (scores["method"] == row.other), "score"]
@@ -267,7 +303,7 @@ def test_normalisation_choices() -> None:
 
 def test_normalisation_makes_the_iqm_scale_free() -> None:
     # Multiplying one family's returns by 1000 must not change normalised aggregates (it would change raw ones).
-    scores = _synthetic(n_seeds=3)
+    scores = _with_references(_synthetic(n_seeds=3))
     scaled = scores.assign(score=np.where(scores["family"] == "walker-params", 1000.0, 1.0) * scores["score"])
     config = S.StatisticsConfig(bootstrap_reps=500)
     pd.testing.assert_frame_equal(S.interquartile_means(scores, config), S.interquartile_means(scaled, config))
@@ -318,7 +354,7 @@ def test_csv_format_is_fixed_and_reads_back() -> None:
     first_row = text.splitlines()[1].split(",")
     assert first_row[:5] == ["halfcheetah-vel", "id", "catal", "pearl", "paper"] and "nan" in first_row
     back = pd.read_csv(pd.io.common.StringIO(text))
-    assert back["p_holm"].isna().all() and back["verdict"].eq(V.INCONCLUSIVE).all()
+    assert back["p_holm"].isna().all() and back["verdict"].eq(V.UNTESTABLE).all()
 
 
 def test_runs_all_worse_than_the_random_policy_still_normalise():
@@ -356,13 +392,6 @@ def _paper_grid(rng: np.random.Generator, n_seeds: int = 3, shift: float = 0.0) 
     return pd.DataFrame(rows)
 
 
-def _margins_near_zero(scores: pd.DataFrame) -> dict[tuple[str, str], float]:
-    # The random policy's score at the cell's best mean: a margin of ~0, so "contradicted" is tested as
-    # strictly as the one-sided test allows.
-    best = scores.groupby(["family", "setting"])["score"].max()
-    return {key: float(value) for key, value in best.items()}
-
-
 def test_claims_csv_holds_exactly_the_papers_claims() -> None:
     scores = _paper_grid(np.random.default_rng(0))
     result = S.compute_statistics(scores, S.StatisticsConfig(bootstrap_reps=100))
@@ -391,9 +420,10 @@ def test_reference_policies_are_bounds_not_claims() -> None:
     assert normalised[C.TASK_BLIND] == pytest.approx(0.0) and normalised[C.ORACLE] == pytest.approx(1.0)
 
 
-def test_references_within_their_noise_bound_nothing() -> None:
-    """Where oracle − task-blind is below 2 pooled seed std, normalising by it would blow every difference
-    up: that (family, setting) falls back to the random policy's range, for the scale and the margin."""
+def test_a_cell_whose_references_do_not_separate_tests_nothing_and_has_no_scale() -> None:
+    """Where oracle − task-blind is below 1.25 pooled seed std, normalising by it would blow every difference
+    up and its margin would be noise: the cell is untestable, with no scale and no margin, and no other
+    scale (a random policy's, which may beat every method) takes its place."""
     cells = {("catal", "hopper-params", "id"): [100.0, 110.0, 120.0],
              ("focal", "hopper-params", "id"): [90.0, 100.0, 110.0],
              (C.TASK_BLIND, "hopper-params", "id"): [95.0, 105.0, 115.0],
@@ -405,42 +435,126 @@ def test_references_within_their_noise_bound_nothing() -> None:
     frame = _frame(cells)
     assert not S.references_separate(frame, "hopper-params", "id")
     assert S.references_separate(frame, "halfcheetah-vel", "id")
-    normalisation = S.Normalisation(kind="reference-policies", random_policy={"hopper-params": 0.0})
-    scales = S.normalisation_references(frame, normalisation).set_index("family")
-    assert (scales.loc["hopper-params", "offset"], scales.loc["hopper-params", "scale"]) == (0.0, 120.0)
-    assert scales.loc["hopper-params", "kind"] == "min-max (references within noise)"
+    config = S.StatisticsConfig(bootstrap_reps=100)
+    cells_ = S.cell_testability(frame, config).set_index("family")
+    assert not cells_.loc["hopper-params", "testable"] and "0.10 of their pooled seed std" in \
+        cells_.loc["hopper-params", "reason"]
+    assert cells_.loc["halfcheetah-vel", "testable"] and cells_.loc["halfcheetah-vel", "gap_in_noise"] == 30.0
+    scales = S.normalisation_references(frame, config.normalisation, S.cell_testability(frame, config))
+    scales = scales.set_index("family")
+    assert scales.loc["hopper-params", "kind"] == V.UNTESTABLE and math.isnan(scales.loc["hopper-params", "scale"])
     assert (scales.loc["halfcheetah-vel", "offset"], scales.loc["halfcheetah-vel", "scale"]) == (-148.0, 60.0)
-    config = S.StatisticsConfig(random_policy={("hopper-params", "id"): 0.0})
     margins = S.practical_margins(frame, config).set_index("family")
-    assert margins.loc["hopper-params", "basis"] == S.MARGIN_BASIS_RANDOM
-    assert margins.loc["hopper-params", "margin"] == pytest.approx(0.05 * 110.0)  # best learner's mean
+    assert margins.loc["hopper-params", "basis"] == S.MARGIN_BASIS_NONE
+    assert math.isnan(margins.loc["hopper-params", "margin"])
     assert margins.loc["halfcheetah-vel", "margin"] == pytest.approx(0.05 * 60.0)
+    comparisons = S.compare_to_reference(frame, config).set_index("family")
+    assert comparisons.loc["hopper-params", "verdict"] == V.UNTESTABLE
+    assert comparisons.loc["halfcheetah-vel", "verdict"] != V.UNTESTABLE
+    # A family whose data carries no behaviour tests nothing, however far apart its references are.
+    no_data = S.StatisticsConfig(bootstrap_reps=100, data_carries_behaviour={"halfcheetah-vel": False})
+    cell = S.cell_testability(frame, no_data).set_index("family").loc["halfcheetah-vel"]
+    assert not cell["testable"] and cell["reason"] == S.REASON_NO_BEHAVIOUR
+
+
+def test_no_scale_or_margin_is_built_from_a_random_policy() -> None:
+    assert "random_policy" not in {f.name for f in dataclasses.fields(S.StatisticsConfig)}
+    assert "random_policy" not in {f.name for f in dataclasses.fields(S.Normalisation)}
+    result = S.compute_statistics(_with_references(_synthetic(n_seeds=3)), S.StatisticsConfig(bootstrap_reps=50))
+    assert set(result.normalisation["kind"]) <= {"reference-policies", V.UNTESTABLE}
+    assert set(result.margins["basis"]) <= {S.MARGIN_BASIS_REFERENCE, S.MARGIN_BASIS_NONE}
+
+
+def test_the_testable_bar_is_stable_at_three_seeds_where_references_truly_separate() -> None:
+    """Simulated references with normal seed noise, one cell per draw: where the oracle is truly 3 seed std
+    above task-blind, a cell is testable with probability above 95 % at 3 seeds (it flips less than 5 % of
+    the time); where they are equal, it passes about 10 % of the time (docs/statistics.md)."""
+    rng = np.random.default_rng(4)
+    draws = 1000
+
+    def testable_rate(true_gap: float) -> float:
+        rows = []
+        for i in range(draws):
+            blind, oracle = rng.normal(0.0, 1.0, 3), rng.normal(true_gap, 1.0, 3)
+            rows += [{"method": m, "family": "hopper-params", "setting": f"cell{i}", "seed": k, "score": v}
+                     for m, values in ((C.TASK_BLIND, blind), (C.ORACLE, oracle)) for k, v in enumerate(values)]
+        return float(S.cell_testability(pd.DataFrame(rows), S.StatisticsConfig())["testable"].mean())
+
+    assert testable_rate(3.0) > 0.95
+    assert 0.07 < testable_rate(0.0) < 0.13
+
+
+def _null_grid(rng: np.random.Generator, n_seeds: int = 3) -> pd.DataFrame:
+    """`_paper_grid` under identical methods, with references that separate in every cell by a gap far below
+    the methods' noise: every cell is testable and its margin (5 % of the gap) is about 0, so "contradicted"
+    is tested as strictly as the one-sided test allows."""
+    scores = _paper_grid(rng, n_seeds)
+    keys = scores[["family", "setting"]].drop_duplicates()
+    rows = [{"method": m, "family": f, "setting": s, "seed": k, "score": base + 0.01 * rng.normal()}
+            for f, s in keys.itertuples(index=False, name=None)
+            for m, base in ((C.TASK_BLIND, 0.0), (C.ORACLE, 0.1)) for k in range(n_seeds)]
+    return pd.concat([scores, pd.DataFrame(rows)], ignore_index=True)
 
 
 def false_verdict_rates(n_simulations: int, alpha: float = 0.05, seed: int = 0) -> dict[str, float]:
     """Identical methods through `compare_to_reference`: the fraction of families of paper claims (one claim
-    group on one family and setting) with at least one "held", and with at least one "contradicted"."""
+    group on one family and setting) with at least one "held", and with at least one "contradicted", and the
+    mean number of held and contradicted paper claims per grid."""
     rng = np.random.default_rng(seed)
-    held = contradicted = families = 0
+    held = contradicted = families = held_claims = contradicted_claims = 0
     for _ in range(n_simulations):
-        scores = _paper_grid(rng)
-        config = S.StatisticsConfig(bootstrap_reps=1, alpha=alpha, random_policy=_margins_near_zero(scores))
-        comparisons = S.compare_to_reference(scores, config)
+        comparisons = S.compare_to_reference(_null_grid(rng), S.StatisticsConfig(bootstrap_reps=1, alpha=alpha))
         paper = comparisons[comparisons["source"] == C.PAPER]
+        held_claims += int((paper["verdict"] == V.HELD).sum())
+        contradicted_claims += int((paper["verdict"] == V.CONTRADICTED).sum())
         for _, group in paper.groupby(["group", "family", "setting"]):
             families += 1
             held += int((group["verdict"] == V.HELD).any())
             contradicted += int((group["verdict"] == V.CONTRADICTED).any())
-    return {"held": held / families, "contradicted": contradicted / families, "families": families}
+    return {"held": held / families, "contradicted": contradicted / families, "families": families,
+            "held_per_grid": held_claims / n_simulations, "contradicted_per_grid": contradicted_claims / n_simulations}
 
 
-def test_identical_methods_are_falsely_held_or_contradicted_at_most_alpha_per_family() -> None:
-    rates = false_verdict_rates(40)
+@pytest.fixture(scope="module")
+def null_rates() -> dict[str, float]:
+    """`false_verdict_rates` on 40 null grids, shared by the tests that read it (about 30 s)."""
+    return false_verdict_rates(40)
+
+
+def test_identical_methods_are_falsely_held_or_contradicted_at_most_alpha_per_family(null_rates) -> None:
+    rates = null_rates
     assert rates["families"] == 40 * 23
     # Holm's bound is α per family; the simulated rate carries Monte-Carlo error (2 binomial SEs, about 0.014).
     tolerance = 2 * math.sqrt(0.05 * 0.95 / rates["families"])
     assert rates["held"] <= 0.05 + tolerance and rates["contradicted"] <= 0.05 + tolerance
     # Not vacuous: a real advantage is found by the same code.
-    scores = _paper_grid(np.random.default_rng(5), n_seeds=5, shift=4.0)
+    scores = _null_grid(np.random.default_rng(5), n_seeds=5)
+    scores.loc[scores["method"] == "catal", "score"] += 4.0
     comparisons = S.compare_to_reference(scores, S.StatisticsConfig(bootstrap_reps=1))
     assert (comparisons["verdict"] == V.HELD).mean() > 0.5
+
+
+def test_the_vectorised_null_decides_as_the_rule_does_on_every_draw() -> None:
+    rng = np.random.default_rng(8)
+    reference, others = rng.standard_normal((300, 3)), rng.standard_normal((300, 4, 3))
+    margins = [0.0, 0.2, 0.5, math.nan]
+    held, contradicted = V.false_decisions(reference, others, margins, 0.05)
+    for r in range(300):
+        tests = [V.difference_test(reference[r], others[r, j], [0, 1, 2], [0, 1, 2]) for j in range(4)]
+        verdicts = [j.verdict for j in V.judge_claims(tests, margins, 0.05)]
+        assert (held[r], contradicted[r]) == (verdicts.count(V.HELD), verdicts.count(V.CONTRADICTED))
+    assert held.sum() > 0 and contradicted.sum() > 0  # the draws reach both verdicts
+
+
+def test_the_expected_false_decisions_match_a_direct_simulation(null_rates) -> None:
+    """`null_decisions` on one null grid predicts the mean number of false verdicts that running the whole
+    statistics on fresh null grids gives."""
+    scores = _null_grid(np.random.default_rng(9))
+    config = S.StatisticsConfig(bootstrap_reps=1, null_reps=4000)
+    null = S.null_decisions(scores, S.compare_to_reference(scores, config), config)
+    assert null.claims == 83
+    direct = null_rates
+    # 40 grids of 83 claims: the direct mean count has a Monte-Carlo SE of about 0.15.
+    assert null.expected_held == pytest.approx(direct["held_per_grid"], abs=0.45)
+    assert null.expected_contradicted == pytest.approx(direct["contradicted_per_grid"], abs=0.45)
+    assert 0 < null.p_any_held < 1 and 0 < null.expected_held < 0.05 * 2 * 83

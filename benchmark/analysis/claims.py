@@ -27,6 +27,7 @@ figure makes.
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 
 import pandas as pd
@@ -112,13 +113,39 @@ def paper_claim_keys(families: list[str]) -> list[tuple[str, str, str]]:
     return keys
 
 
+_CELLS: dict[int, tuple[weakref.ref, dict]] = {}
+"""id(published-tables frame) -> (a weak reference to it, its cells: (family, setting) -> method -> (mean,
+std)), built once per frame: a claim set looks up hundreds of cells. (Frames are not hashable, and an id is
+reused after its frame dies, hence the reference.)"""
+
+
+def _published_cell(frame: pd.DataFrame, family: str, setting: str) -> dict[str, tuple[float, float]]:
+    known = _CELLS.get(id(frame))
+    if known is None or known[0]() is not frame:
+        cells: dict[tuple[str, str], dict[str, tuple[float, float]]] = {}
+        for row in frame.itertuples(index=False):
+            cells.setdefault((row.family, row.setting), {})[row.method] = (float(row.mean), float(row.std))
+        known = _CELLS[id(frame)] = (weakref.ref(frame), cells)
+    return known[1].get((family_short_name(family), setting), {})
+
+
 def published_effect(family: str, setting: str, other: str, published: pd.DataFrame | None = None) -> float:
     """The paper's ``mean(CATAL) − mean(other)`` in its Table 1/2 (its return units); NaN where the paper prints
     no number (Figs. 3 and 5 are curves and bars without a table)."""
-    frame = published_tables() if published is None else published
-    short = family_short_name(family)
-    rows = frame[(frame["family"] == short) & (frame["setting"] == setting)]
-    means = dict(zip(rows["method"], rows["mean"], strict=False))
-    if REFERENCE not in means or other not in means:
+    cell = _published_cell(published_tables() if published is None else published, family, setting)
+    if REFERENCE not in cell or other not in cell:
         return math.nan
-    return float(means[REFERENCE] - means[other])
+    return cell[REFERENCE][0] - cell[other][0]
+
+
+def published_standardised_effect(family: str, setting: str, other: str,
+                                  published: pd.DataFrame | None = None) -> float:
+    """The paper's effect without its units: ``(mean(CATAL) − mean(other)) / sqrt((std_CATAL² + std_other²) / 2)``
+    from its Table 1/2 (Cohen's d from the printed means and stds). Our returns are not in the paper's units,
+    but this ratio carries over: applied to our seed spread it is the effect the paper would predict here. NaN
+    where the paper prints no number or both stds are 0."""
+    cell = _published_cell(published_tables() if published is None else published, family, setting)
+    if REFERENCE not in cell or other not in cell:
+        return math.nan
+    pooled = math.sqrt((cell[REFERENCE][1] ** 2 + cell[other][1] ** 2) / 2)
+    return (cell[REFERENCE][0] - cell[other][0]) / pooled if pooled > 0 else math.nan

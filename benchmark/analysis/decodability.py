@@ -32,16 +32,7 @@ def leave_task_out_r2(codes: np.ndarray, factors: np.ndarray, tasks: Sequence[ob
                       alpha: float = RIDGE_ALPHA) -> np.ndarray:
     """Per factor, the leave-one-task-out ridge R² of ``factors [M, F]`` from ``codes [M, L]`` (module
     docstring); ``tasks [M]`` names each row's task."""
-    z = np.asarray(codes, dtype=np.float64)
-    v = np.asarray(factors, dtype=np.float64)
-    z = z[:, None] if z.ndim == 1 else z
-    v = v[:, None] if v.ndim == 1 else v
-    groups = np.asarray(tasks).astype(str)
-    if z.ndim != 2 or v.ndim != 2 or not len(z) == len(v) == len(groups):
-        raise ValueError(f"codes [M, L], factors [M, F] and tasks [M] must have the same rows "
-                         f"(got {z.shape}, {v.shape}, {groups.shape})")
-    if not (np.isfinite(z).all() and np.isfinite(v).all()):
-        raise ValueError("codes and factors must be finite")
+    z, v, groups = _rows(codes, factors, tasks)
     distinct = np.unique(groups)
     predicted = np.empty_like(v)
     for task in distinct:
@@ -54,13 +45,34 @@ def leave_task_out_r2(codes: np.ndarray, factors: np.ndarray, tasks: Sequence[ob
         target_mean = train_v.mean(axis=0)
         weights = np.linalg.solve(gram, x.T @ (train_v - target_mean))
         predicted[held] = ((z[held] - mean) / scale) @ weights + target_mean
-    r2 = np.full(v.shape[1], math.nan)
-    for k in range(v.shape[1]):
-        tasks_varying = np.unique(v[:, k]).size
-        total = float(((v[:, k] - v[:, k].mean()) ** 2).sum())
-        if distinct.size < 3 or tasks_varying < 3 or total <= 0:
+    return _r2(v, predicted, distinct.size)
+
+
+def _rows(codes: np.ndarray, factors: np.ndarray, tasks: Sequence[object] | np.ndarray
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Codes [M, L], factors [M, F] as float arrays and tasks [M] as strings, checked."""
+    z = np.asarray(codes, dtype=np.float64)
+    v = np.asarray(factors, dtype=np.float64)
+    z = z[:, None] if z.ndim == 1 else z
+    v = v[:, None] if v.ndim == 1 else v
+    groups = np.asarray(tasks).astype(str)
+    if z.ndim != 2 or v.ndim != 2 or not len(z) == len(v) == len(groups):
+        raise ValueError(f"codes [M, L], factors [M, F] and tasks [M] must have the same rows "
+                         f"(got {z.shape}, {v.shape}, {groups.shape})")
+    if not (np.isfinite(z).all() and np.isfinite(v).all()):
+        raise ValueError("codes and factors must be finite")
+    return z, v, groups
+
+
+def _r2(factors: np.ndarray, predicted: np.ndarray, n_tasks: int) -> np.ndarray:
+    """Per factor, R² of the out-of-fold predictions against the factor's spread over all rows; NaN for a factor
+    with fewer than 3 distinct values, or fewer than 3 tasks."""
+    r2 = np.full(factors.shape[1], math.nan)
+    for k in range(factors.shape[1]):
+        total = float(((factors[:, k] - factors[:, k].mean()) ** 2).sum())
+        if n_tasks < 3 or np.unique(factors[:, k]).size < 3 or total <= 0:
             continue
-        r2[k] = 1.0 - float(((v[:, k] - predicted[:, k]) ** 2).sum()) / total
+        r2[k] = 1.0 - float(((factors[:, k] - predicted[:, k]) ** 2).sum()) / total
     return r2
 
 
@@ -69,3 +81,32 @@ def mean_decodability(codes: np.ndarray, factors: np.ndarray, tasks: Sequence[ob
     """The mean of `leave_task_out_r2` over the factors that have one (NaN when none has)."""
     r2 = leave_task_out_r2(codes, factors, tasks, alpha)
     return float(np.nanmean(r2)) if np.isfinite(r2).any() else math.nan
+
+
+KNN_NEIGHBOURS = 5
+"""Neighbours of the non-linear probe (`leave_task_out_knn_r2`): with about 10 contexts per task, 5 neighbours
+average over at least one other task's contexts even where a task's own would be nearest."""
+
+
+def leave_task_out_knn_r2(codes: np.ndarray, factors: np.ndarray, tasks: Sequence[object] | np.ndarray,
+                          neighbours: int = KNN_NEIGHBOURS) -> np.ndarray:
+    """Per factor, the leave-one-task-out R² of a k-nearest-neighbour read-out: each held-out row is predicted
+    by the mean factors of its ``neighbours`` nearest rows of the other tasks (and of every row tied with the
+    farthest of them), in codes standardised on those rows. A read-out that any smooth function of the code allows, where the ridge probe needs a linear one; the
+    same folds, R² and NaN rule as `leave_task_out_r2`."""
+    z, v, groups = _rows(codes, factors, tasks)
+    distinct = np.unique(groups)
+    predicted = np.empty_like(v)
+    for task in distinct:
+        held = groups == task
+        train_z, train_v = z[~held], v[~held]
+        mean, scale = train_z.mean(axis=0), train_z.std(axis=0)
+        scale = np.where(scale > 0, scale, 1.0)
+        x, query = (train_z - mean) / scale, (z[held] - mean) / scale
+        distances = ((query[:, None, :] - x[None, :, :]) ** 2).sum(axis=-1)
+        # Every row as near as the k-th nearest counts, so that ties (a constant code) average over all of
+        # them instead of over whichever rows come first.
+        kth = np.partition(distances, min(neighbours, len(x)) - 1, axis=1)[:, min(neighbours, len(x)) - 1]
+        weights = (distances <= kth[:, None]).astype(np.float64)
+        predicted[held] = weights @ train_v / weights.sum(axis=1, keepdims=True)
+    return _r2(v, predicted, distinct.size)

@@ -16,15 +16,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import pandas as pd
+from scipy import stats
 
 from benchmark.analysis.claims import BEYOND, PAPER, REFERENCE_POLICIES
-from benchmark.analysis.signal import (
-    NOISE_MULTIPLE,
-    carries_behaviour,
-    signal_flags,
-    tests_task_inference,
-)
-from benchmark.analysis.statistics import RULE_TEXT
+from benchmark.analysis.inference import break_points, method_means, relative_columns
+from benchmark.analysis.signal import NOISE_MULTIPLE, signal_flags
+from benchmark.analysis.statistics import REFERENCE_SEPARATION, RULE_TEXT, NullDecisions, null_sentence
 from benchmark.analysis.tables import (
     TABLE1,
     TABLE2,
@@ -33,7 +30,7 @@ from benchmark.analysis.tables import (
     published_tables,
     render_markdown,
 )
-from benchmark.analysis.verdicts import MAX_SEEDS, VERDICTS
+from benchmark.analysis.verdicts import MAX_SEEDS, UNTESTABLE, VERDICTS
 from benchmark.tasks.families import FAMILIES
 
 CAVEAT_SIMULATOR = (
@@ -60,11 +57,25 @@ def _p(value: float) -> str:
     return f"{value:.3g}" if value >= 1e-3 else "<0.001"
 
 
-def _sign_agreements(claims: pd.DataFrame) -> str:
-    """"k of n claims": how often our mean difference has the paper's sign (every paper claim is "CATAL > X",
-    so: > 0) among the paper's claims, without any test."""
-    stated = claims[(claims["source"] == PAPER) & claims["difference"].notna()]
-    return f"{int((stated['difference'] > 0).sum())} of {len(stated)} claims"
+def _sign_sentence(claims: pd.DataFrame) -> str:
+    """How often our mean difference has the paper's sign (every paper claim is "CATAL > X", so: > 0) among the
+    testable paper claims, without any test, beside what a coin gives: under identical methods each sign is
+    a fair coin, so the count is Binomial(n, 1/2) if the claims were independent (they share CATAL's seeds, which
+    only widens the range)."""
+    stated = claims[(claims["source"] == PAPER) & _tested(claims) & claims["difference"].notna()]
+    n, k = len(stated), int((stated["difference"] > 0).sum())
+    if n == 0:
+        return "Direction alone: no paper claim is testable here."
+    low, high = (int(v) for v in stats.binom.interval(0.95, n, 0.5))
+    where = "inside" if low <= k <= high else "outside"
+    return (f"Direction alone, without any test: our mean difference has the paper's sign in {k} of the {n} "
+            f"testable paper claims; identical methods give {low} to {high} of {n} in 95 % of draws (fair coins, "
+            f"independent claims), so this count is {where} what chance gives.")
+
+
+def _tested(claims: pd.DataFrame) -> pd.Series:
+    """The claims tested in a testable cell (``reason`` empty)."""
+    return claims["verdict"] != UNTESTABLE
 
 
 def _count(value: float) -> str:
@@ -79,14 +90,15 @@ def _verdict_counts(verdicts: pd.Series) -> str:
 
 
 def _claims_table(claims: pd.DataFrame, with_paper: bool) -> list[str]:
-    header = ("| claim | source | " + ("paper Δ | " if with_paper else "")
+    header = ("| claim | source | " + ("paper Δ (effect size) | " if with_paper else "")
               + "ours: Δ [Holm CI] | p (Holm) | margin | seeds | seeds needed | min. detectable | verdict |")
     lines = [header, "|" + "---|" * (header.count("|") - 1)]
     for r in claims.itertuples(index=False):
-        paper = f"{_fmt(r.paper_difference)} | " if with_paper else ""
+        paper = f"{_fmt(r.paper_difference)} ({_fmt(r.paper_effect_size, 2)}) | " if with_paper else ""
+        verdict = r.verdict if r.verdict != UNTESTABLE else f"untestable: {r.reason}"
         lines.append(f"| {r.claim} | {r.group if r.source == PAPER else r.where} | {paper}{_fmt(r.difference)} "
                      f"[{_fmt(r.ci_low)}, {_fmt(r.ci_high)}] | {_p(r.p_holm)} | {_fmt(r.margin)} | {r.seeds} | "
-                     f"{_count(r.seeds_needed)} | {_fmt(r.min_detectable)} | {r.verdict} |")
+                     f"{_count(r.seeds_needed)} | {_fmt(r.min_detectable)} | {verdict} |")
     return lines
 
 
@@ -121,9 +133,8 @@ def _bounds_section(seeds: pd.DataFrame) -> list[str]:
     """The reference policies' means per family and setting, when they ran: bounds, not claims."""
     rows = seeds[seeds["method"].isin(REFERENCE_POLICIES)]
     if rows.empty:
-        return ["The reference policies (task-blind, oracle) did not run in this profile: the normalised score "
-                "is min-max from the random policy (0) to the best run (1), and the practical margin is 5 % of "
-                "|best method − random policy| per family and setting.", ""]
+        return ["The reference policies (task-blind, oracle) did not run in this profile: no cell can test a "
+                "claim, so every claim is untestable and there is no normalised scale.", ""]
     lines = ["Reference policies (bounds: 0 and 1 of the normalised score, and the margin's basis):", "",
              "| family | setting | policy | mean over seeds | seeds |", "|---|---|---|---|---|"]
     for r in rows.itertuples(index=False):
@@ -157,20 +168,73 @@ def _signal_section(signal: pd.DataFrame) -> list[str]:
              "task-blind), and if the methods differ by more than seed noise. Random, zero action and offline "
              "data: mean returns on the training tasks; task-blind, oracle and the methods' mean: mean scores "
              "on the recombination, ID and OOD test tasks. Seed noise: the median over grid entries of the "
-             "seeds' standard deviation; the last two columns are in units of it (signal.csv).", "",
+             "seeds' standard deviation; the spread is in units of it (signal.csv). The gap between the "
+             "references, in units of their own seed noise, is in the next section, per setting.", "",
              "| family | random | zero action | offline data | task-blind | oracle | methods' mean | seed std | "
-             "(oracle − task-blind) / noise | spread / noise |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "spread / noise |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in signal.itertuples(index=False):
-        gap = (r.oracle - r.task_blind) / r.seed_std if r.seed_std and r.seed_std > 0 else math.nan
         lines.append(f"| {family_short_name(r.family)} | {_fmt(r.random)} | {_fmt(r.zero_action)} | {_fmt(r.data)} | "
                      f"{_fmt(r.task_blind)} | {_fmt(r.oracle)} | {_fmt(r.methods_mean)} | {_fmt(r.seed_std)} | "
-                     f"{_fmt(gap)} | {_fmt(r.spread_over_noise)} |")
+                     f"{_fmt(r.spread_over_noise)} |")
     lines.append("")
     flags = signal_flags(signal, {f: family_short_name(f) for f in signal["family"]})
     lines += [f"- {line}" for line in flags] or [
         f"- Every family passes every check by at least {NOISE_MULTIPLE:g}x the seed noise."]
     return lines + [""]
+
+
+def _testability_section(testability: pd.DataFrame) -> list[str]:
+    """Which (family, setting) cells can test a claim (``statistics/stats_testability.csv``), with the reference
+    gap in units of the references' own pooled seed std."""
+    lines = ["## Which cells can test a claim", "",
+             "A claim is tested only where both reference policies ran 2 seeds or more, the offline data carries "
+             "behaviour (the signal check above), and the oracle beats task-blind by at least "
+             f"{REFERENCE_SEPARATION:g} of the two references' pooled seed std (docs/statistics.md says why that bar: "
+             "a cell whose references truly separate by 3 std passes it at 3 seeds with probability 0.98). "
+             "Elsewhere a claim is *untestable* and stays out of every count of decided claims and of the "
+             "aggregates; there is no normalised scale there.", "",
+             "| family | setting | oracle − task-blind | in the references' pooled seed std | testable | reason |",
+             "|---|---|---|---|---|---|"]
+    for r in testability.itertuples(index=False):
+        reason = r.reason if isinstance(r.reason, str) and r.reason else "-"
+        lines.append(f"| {family_short_name(r.family)} | {r.setting} | {_fmt(r.gap)} | {_fmt(r.gap_in_noise, 2)} | "
+                     f"{'yes' if bool(r.testable) else 'no'} | {reason} |")
+    return lines + [""]
+
+
+INFERENCE_COLUMNS = ("family", "method", "seed", "score_own", "score_deranged", "score_mean",
+                     "r2_ridge_test_mean", "r2_knn_test_mean", "r2_ridge_train_mean", "r2_knn_train_mean")
+"""The columns of ``inference.csv`` the report reads."""
+
+
+def _inference_section(inference: pd.DataFrame, learners: Sequence[str], profile_name: str) -> list[str]:
+    """Where task inference breaks (``inference.csv``, `benchmark.analysis.inference`): per family and grid entry
+    the means over seeds of each link, then per family in words which link fails."""
+    frame = relative_columns(inference)
+    means = method_means(frame)
+    lines = ["## Where task inference breaks", "",
+             "Task inference is a chain: the code must carry the task's factors, and the policy must act on it; "
+             "only then can it pay over task-blind. Decodability: the leave-one-task-out R² of the true factors "
+             "from the code the policy sees, by a linear (ridge) and a k-nearest-neighbour probe, on the test "
+             "tasks' offline contexts, over the oracle's (whose code is the factors); the training tasks' R² "
+             "minus the test tasks' is the generalisation gap. Usage: the score lost when each test task's policy "
+             "is given the code of the next task of its set (a fixed derangement) or the mean code. Losses and "
+             "gains are in the family's references' pooled seed std (inference.csv; means over seeds).", "",
+             "| family | method | R² linear / oracle's | R² k-NN / oracle's | R² gap (train − test) | loss, deranged "
+             "code | loss, mean code | gain over task-blind |", "|---|---|---|---|---|---|---|---|"]
+    for r in means.itertuples(index=False):
+        lines.append(f"| {family_short_name(r.family)} | {method_label(r.method)} | "
+                     f"{_fmt(r.r2_ridge_test_mean_vs_oracle, 2)} | {_fmt(r.r2_knn_test_mean_vs_oracle, 2)} | "
+                     f"{_fmt(r.r2_ridge_train_mean - r.r2_ridge_test_mean, 2)} | {_fmt(r.usage_deranged)} | "
+                     f"{_fmt(r.usage_mean)} | {_fmt(r.gain)} |")
+    lines += [""]
+    lines += [f"- {line}" for line in break_points(inference, learners,
+                                                   {f: family_short_name(f) for f in FAMILIES})]
+    lines += ["", f"![Decodability against usage](../../paper_figures/{profile_name}/inference.png)", "",
+              "*Decodability against usage per family: each method's mean over seeds; the references (diamonds) "
+              "anchor the axes.*", ""]
+    return lines
 
 
 IDENTIFIABILITY_METRICS = (("indicator_auroc", "Î AUROC"), ("code_difference_auroc", r"\|δ\| AUROC"), ("mig", "MIG"),
@@ -255,48 +319,71 @@ def _listing(items: Sequence[str]) -> str:
     return ", ".join(items) if items else "none"
 
 
-def _reading_section(paper_claims: pd.DataFrame, aggregate: pd.DataFrame, signal: pd.DataFrame) -> list[str]:
+def _decided_sentence(paper_claims: pd.DataFrame, null: NullDecisions, alpha: float) -> str:
+    """The decided claims beside what identical methods give on the same claim set."""
+    tested = paper_claims[_tested(paper_claims)]
+    held = int((tested["verdict"] == "held").sum())
+    contradicted = int((tested["verdict"] == "contradicted").sum())
+    if null.claims == 0:
+        return null_sentence(null, alpha)
+    beyond_chance = [f"more {name} claims than identical methods give in 95 % of draws"
+                     for name, count, bound in (("held", held, null.held_95),
+                                                ("contradicted", contradicted, null.contradicted_95))
+                     if count > bound]
+    reading = "; ".join(beyond_chance) if beyond_chance else "no more than identical methods give by chance"
+    return (f"Of the {len(tested)} testable claims, {held} held and {contradicted} contradicted: {reading}. "
+            + null_sentence(null, alpha))
+
+
+def _reading_section(paper_claims: pd.DataFrame, aggregate: pd.DataFrame, testability: pd.DataFrame,
+                     null: NullDecisions) -> list[str]:
     """What the results say about the paper and what they cannot: sentences built from the verdicts, the
-    headline rows and the signal table, so that they stay true when the numbers change."""
-    testing = {r.family for r in signal.itertuples(index=False) if tests_task_inference(r)}
-    behaviour = {r.family for r in signal.itertuples(index=False) if carries_behaviour(r)}
+    headline rows and the testable cells, so that they stay true when the numbers change."""
     short = family_short_name
+    testable = testability[testability["testable"].astype(bool)]
+    cells = [f"{short(r.family)} {r.setting}" for r in testable.itertuples(index=False)]
+    tested = paper_claims[_tested(paper_claims)]
     lines = ["## What these results say, and what they cannot", "",
-             f"- **The paper's claims.** Of {len(paper_claims)}: {_verdict_counts(paper_claims['verdict'])}."]
-    decided = paper_claims[paper_claims["verdict"].isin(["held", "contradicted"])]
-    if len(decided):
-        outside = decided[~decided["family"].isin(testing)]
-        lines.append(f"  Decided (held or contradicted): {len(decided)}, of which {len(outside)} on families where the "
-                     "oracle does not beat task-blind beyond noise, where a difference need not come from task "
-                     "inference.")
-    lines.append(f"- **Which families can speak.** The offline data carries behaviour on "
-                 f"{_listing([short(f) for f in signal['family'] if f in behaviour])}; knowing the task pays "
-                 f"(oracle > task-blind by {NOISE_MULTIPLE:g}x the seed noise) on "
-                 f"{_listing([short(f) for f in signal['family'] if f in testing])}. Only there can a method's "
-                 "advantage be read as better task inference.")
+             f"- **The paper's claims.** Of {len(paper_claims)}: {_verdict_counts(paper_claims['verdict'])}. "
+             + _decided_sentence(paper_claims, null, 0.05),
+             f"- **Which cells can speak.** {len(testable)} of {len(testability)} family x setting cells can test "
+             f"a claim: {_listing(cells)}. Only there can a method's advantage be read as better task inference; "
+             "every other claim is untestable at these sizes, which says nothing for or against the paper."]
     overall = aggregate[(aggregate["setting"] == "overall")]
     if len(overall):
         verdicts = "; ".join(f"CATAL > {method_label(r.other)}: {r.verdict}" for r in overall.itertuples(index=False))
         lines.append(f"- **The headline** (\"CATAL consistently outperforms the baselines\"), over all settings on "
-                     f"the normalised scale: {verdicts}.")
+                     f"the normalised scale, testable cells only, each family with equal weight: {verdicts}.")
     ablations = paper_claims[paper_claims["group"] == "Table 2"]
     if len(ablations):
         lines.append(f"- **The ablations** (Table 2, CATAL against CATAL-I, -C, -R, -ICR per family and setting): "
                      f"{_verdict_counts(ablations['verdict'])}.")
-    open_claims = paper_claims[paper_claims["verdict"] == "inconclusive"]
-    needed = open_claims["seeds_needed"].dropna()
-    if len(needed):
-        seeds = int(paper_claims["seeds"].max())
-        lines.append(f"- **Power.** Of the {len(open_claims)} inconclusive claims, {len(needed)} have a paper Δ in "
-                     "return units; the seeds per method they need for 80 % power at that Δ have median "
-                     f"{_count(float(needed.median()))}, and {int((needed <= seeds).sum())} need no more than the "
-                     f"{seeds} run here, so there our differences, not too few seeds, are what keep them open; "
-                     f"{int((needed == seeds + 1).sum())} would need one seed more. An inconclusive claim is not "
-                     "refuted.")
+    powered = tested[tested["power_at_paper_effect"].notna()]
+    if len(powered):
+        expected = float(powered["power_at_paper_effect"].sum())
+        observed = int((powered["verdict"] == "held").sum())
+        seeds = int(powered["seeds"].max())
+        lines.append(f"- **Power, in the paper's own effect sizes.** {len(powered)} testable claims have a paper Δ "
+                     "with printed stds; read as an effect size (Δ over the pooled std) and applied to our seed "
+                     f"spread, it would be detected at our {seeds} seeds with probability "
+                     f"{expected / len(powered):.2f} on average, so if the paper's effects held here about "
+                     f"{expected:.0f} of them would be *held*; here {observed} {'is' if observed == 1 else 'are'}. "
+                     "The seeds needed for 80 % power at "
+                     f"those effects have median {_count(float(powered['seeds_needed'].median()))}.")
     lines += ["- **What they cannot say.** Verdicts are about this profile's sizes (tasks, data, steps) and our "
               "readings of what the paper leaves open (docs/protocol.md); absolute returns are not the paper's; "
-              "a method that wins at these sizes may lose at the paper's, and the reverse.", ""]
+              "a method that wins at these sizes may lose at the paper's, and the reverse.",
+              f"- **What a verdict is conditional on.** {CONDITIONAL_ON_DATA}", ""]
     return lines
+
+
+CONDITIONAL_ON_DATA = (
+    "Every seed of every method trains on one dataset per family, so a verdict holds for that draw of the "
+    "data. The draw depends on the CPU's floating-point path as well as on the seed: the collection's SAC "
+    "takes other rounding on another instruction set (a fresh checkout on an AVX2 machine collected other "
+    "dmc-cheetah-vel datasets than the published run on AVX-512, from the same task files). Each store's "
+    "manifest records the CPU capability torch reported where its data was collected; to reproduce these numbers elsewhere, import the datasets rather than "
+    "collecting them again (README, \"Reproducing on another machine\").")
 
 
 @dataclass(frozen=True)
@@ -313,15 +400,20 @@ class StatisticsOutputs:
     """``stats_iqm.csv``."""
     seeds: pd.DataFrame
     """``stats_seeds.csv``."""
+    testability: pd.DataFrame
+    """``stats_testability.csv``."""
+    null: NullDecisions
+    """``stats_null.csv``'s row."""
 
 
 def report_markdown(profile_name: str, profile: Any, families: Sequence[str], methods: Sequence[str],
                     tables_markdown: Mapping[str, str], statistics: StatisticsOutputs, versions: Mapping[str, str],
                     score_rule: str, disentanglement: pd.DataFrame, figure_claims: pd.DataFrame,
-                    signal: pd.DataFrame, identifiability: pd.DataFrame) -> str:
+                    signal: pd.DataFrame, identifiability: pd.DataFrame, inference: pd.DataFrame) -> str:
     """The report's text. ``profile`` is the profile's `benchmark.pipeline.config.ProfileConfig` (not imported:
     the analysis layer does not depend on the pipeline); ``signal`` is ``signal.csv``
-    (`benchmark.analysis.signal`) and ``identifiability`` is ``identifiability.csv``."""
+    (`benchmark.analysis.signal`), ``identifiability`` is ``identifiability.csv`` and ``inference``
+    ``inference.csv``."""
     claims = statistics.claims
     paper, beyond = claims[claims["source"] == PAPER], claims[claims["source"] == BEYOND]
     splits, collect, meta = profile.splits, profile.collect, profile.metatrain
@@ -335,16 +427,16 @@ def report_markdown(profile_name: str, profile: Any, families: Sequence[str], me
         "## Verdicts",
         "",
         (f"The paper's {len(paper)} claims on returns (Tables 1-2, Fig. 5, Fig. 3; each \"CATAL > X\"): "
-         f"{_verdict_counts(paper['verdict'])}. Beyond the paper, {len(beyond)} more comparisons (not claims of "
-         "the paper; below)."),
+         f"{_verdict_counts(paper['verdict'])}. {_decided_sentence(paper, statistics.null, 0.05)} Beyond the "
+         f"paper, {len(beyond)} more comparisons (not claims of the paper; below)."),
         "",
-        RULE_TEXT + " α = 0.05. Practical margin: 5 % of (oracle − task-blind) where the reference policies "
-        "ran, else 5 % of |best method − random policy| per family and setting (docs/statistics.md).",
+        RULE_TEXT + " α = 0.05. Practical margin: 5 % of (oracle − task-blind) in each testable cell "
+        "(docs/statistics.md).",
         "",
-        f"Direction alone, without any test: our mean difference has the paper's sign in "
-        f"{_sign_agreements(claims)}.",
+        _sign_sentence(claims),
         "",
-        *_reading_section(paper, statistics.aggregate[statistics.aggregate["source"] == PAPER], signal),
+        *_reading_section(paper, statistics.aggregate[statistics.aggregate["source"] == PAPER],
+                          statistics.testability, statistics.null),
         "## What was run",
         "",
         f"- families: {', '.join(families)}; methods: {', '.join(method_label(m) for m in methods)}; "
@@ -365,6 +457,8 @@ def report_markdown(profile_name: str, profile: Any, families: Sequence[str], me
         "",
     ]
     lines += _signal_section(signal)
+    lines += _testability_section(statistics.testability)
+    lines += _inference_section(inference, [m for m in methods if m not in REFERENCE_POLICIES], profile_name)
     for spec in (TABLE1, TABLE2):
         lines += [f"## {spec.title}", "", "Ours:", "", tables_markdown[spec.name].rstrip(), "",
                   "The paper's:", "", _paper_table_markdown(spec).rstrip(), ""]
@@ -373,9 +467,10 @@ def report_markdown(profile_name: str, profile: Any, families: Sequence[str], me
                                 profile_name)
     lines += ["## The paper's claims", "",
               "One row per claim the paper makes (statistics/claims.csv, source = paper). Paper Δ: CATAL's mean "
-              "minus X's in the paper's table (its return units; n/a for figures). Seeds needed: seeds per method "
-              "for 80 % power to detect the paper's Δ at our seed spread (one-sided, Bonferroni level α/m); min. "
-              "detectable: the smallest true Δ our seeds detect with 80 % power.", ""]
+              "minus X's in the paper's table (its return units; n/a for figures), and in brackets the same Δ "
+              "over the two printed stds (an effect size, which carries over to our units). Seeds needed: seeds "
+              "per method for 80 % power to detect that effect size at our seed spread (one-sided, Bonferroni "
+              "level α/m); min. detectable: the smallest true Δ our seeds detect with 80 % power.", ""]
     lines += _claims_table(paper, with_paper=True)
     lines += ["", "Per-family statistics and effect sizes: [statistics/stats.md](statistics/stats.md).", ""]
     lines += _identifiability_section(identifiability)

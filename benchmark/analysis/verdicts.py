@@ -24,12 +24,15 @@ The rule (``docs/statistics.md`` states it for readers). For a claim with per-se
    ``ci_high < 0`` exactly when "Δ < 0" is — the interval and the verdict never disagree.
 4. *Verdict* (`verdict_from`):
    - ``held``: the corrected test for Δ > 0 passes (``ci_low > 0``);
-   - ``contradicted``: the corrected test for Δ < 0 passes (``ci_high < 0``) and ``|Δ| ≥ margin``;
+   - ``contradicted``: the interval lies below the margin, ``ci_high < −margin``: the corrected test for
+     Δ < 0 passes and the difference is beyond the margin by the interval, not by its point estimate alone;
    - ``equivalent``: not held, and the interval lies strictly inside ``(−margin, +margin)`` (two one-sided
      tests of equivalence, each at its corrected level, so at least as strict as a TOST at α);
    - ``inconclusive``: anything else, including fewer than 2 seeds on a side or no margin where one is needed.
-   A difference smaller than the margin is never "contradicted": it is "equivalent" if the data pin it down,
-   "inconclusive" otherwise.
+   A difference whose interval reaches inside the margin is never "contradicted": it is "equivalent" if the
+   data pin it down, "inconclusive" otherwise.
+   - ``untestable``: set by the caller, never by this rule, for a claim in a cell that cannot test it
+     (`benchmark.analysis.statistics.cell_testability`); such a claim is not one of the family's hypotheses.
 
 Power (`seeds_needed`, `minimum_detectable_effect`): for the paired (or one-sample) t-test at the Bonferroni
 level ``α/m`` — the first and strictest Holm step, so a conservative answer — with power `POWER`, from the
@@ -39,6 +42,7 @@ deviation and ``sd·√2`` (two independent samples of ``n``).
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from collections.abc import Sequence
@@ -52,7 +56,10 @@ HELD = "held"
 CONTRADICTED = "contradicted"
 EQUIVALENT = "equivalent"
 INCONCLUSIVE = "inconclusive"
-VERDICTS = (HELD, CONTRADICTED, EQUIVALENT, INCONCLUSIVE)
+UNTESTABLE = "untestable"
+VERDICTS = (HELD, CONTRADICTED, EQUIVALENT, INCONCLUSIVE, UNTESTABLE)
+DECIDED = (HELD, CONTRADICTED, EQUIVALENT)
+"""The verdicts that decide a claim; ``inconclusive`` and ``untestable`` do not."""
 
 POWER = 0.8
 """Target power of `seeds_needed` and `minimum_detectable_effect` (the conventional 80 %)."""
@@ -155,6 +162,14 @@ def difference_test(a: Sequence[float], b: Sequence[float] | None, seeds_a: Sequ
     return DifferenceTest(difference, se, float(dof), n_a, n_b, "welch", pooled)
 
 
+def _ascending(p_values: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """The p-values as an array, and the positions of the finite ones in ascending order (ties keep their
+    input order): the hypotheses of a multiplicity correction, NaN being none."""
+    p = np.asarray(p_values, dtype=float)
+    finite = np.flatnonzero(~np.isnan(p))
+    return p, finite[np.argsort(p[finite], kind="mergesort")]
+
+
 def holm_levels(p_values: Sequence[float], alpha: float) -> np.ndarray:
     """The level at which Holm's step-down procedure tests each hypothesis, in the input's order.
 
@@ -164,11 +179,9 @@ def holm_levels(p_values: Sequence[float], alpha: float) -> np.ndarray:
     p-value does not beat (``p_(k) >= p_(J+1) >= α/(m − J)``). So ``p < level`` exactly when Holm rejects, and a
     one-sided bound at ``1 − level`` excludes 0 exactly then. NaN p-values are not hypotheses and get NaN.
     """
-    p = np.asarray(p_values, dtype=float)
+    p, order = _ascending(p_values)
     levels = np.full(p.shape, math.nan)
-    finite = np.flatnonzero(~np.isnan(p))
-    m = len(finite)
-    order = finite[np.argsort(p[finite], kind="mergesort")]
+    m = len(order)
     stopped_at = m
     for step, index in enumerate(order):
         level = alpha / (m - step)
@@ -184,13 +197,9 @@ def holm_levels(p_values: Sequence[float], alpha: float) -> np.ndarray:
 def holm_correction(p_values: Sequence[float]) -> np.ndarray:
     """Holm's adjusted p-values ``p̃_(i) = min(1, max_{j <= i} (m − j + 1) p_(j))``: reject where ``p̃ < α``
     (the same decisions as `holm_levels`). NaN entries stay NaN and do not count in ``m``."""
-    p = np.asarray(p_values, dtype=float)
+    p, order = _ascending(p_values)
     adjusted = np.full(p.shape, math.nan)
-    finite = np.flatnonzero(~np.isnan(p))
-    m = len(finite)
-    if m == 0:
-        return adjusted
-    order = finite[np.argsort(p[finite], kind="mergesort")]
+    m = len(order)
     adjusted[order] = np.minimum(1.0, np.maximum.accumulate((m - np.arange(m)) * p[order]))
     return adjusted
 
@@ -202,7 +211,7 @@ def verdict_from(difference: float, ci_low: float, ci_high: float, margin: float
     if ci_low > 0:
         return HELD
     has_margin = math.isfinite(margin) and margin > 0
-    if ci_high < 0 and has_margin and abs(difference) >= margin:
+    if has_margin and ci_high < -margin:
         return CONTRADICTED
     if has_margin and -margin < ci_low and ci_high < margin:
         return EQUIVALENT
@@ -230,12 +239,48 @@ class Judgement:
         return self.p_holm_less if self.test.difference < 0 else self.p_holm_greater
 
 
-def judge_claims(tests: Sequence[DifferenceTest], margins: Sequence[float], alpha: float) -> list[Judgement]:
-    """Decide one family of claims together (steps 2-4): Holm per direction over the family's testable claims."""
+def bh_levels(p_values: Sequence[float], alpha: float) -> np.ndarray:
+    """The levels of Benjamini-Hochberg's step-up procedure, in the input's order, with the property of
+    `holm_levels`: ``p < level`` exactly where BH rejects. With the ``m`` finite p-values sorted ascending, let
+    ``k`` be the largest step with ``p_(k) < k α / m`` (0 if none): the rejected hypotheses get ``k α / m`` (the
+    false-coverage-adjusted level of Benjamini and Yekutieli's selected intervals), every other
+    ``(k + 1) α / m``, which its p-value does not beat (``p_(j) >= j α / m`` for every ``j > k``)."""
+    p, order = _ascending(p_values)
+    levels = np.full(p.shape, math.nan)
+    m = len(order)
+    if m == 0:
+        return levels
+    below = np.flatnonzero(p[order] < alpha * np.arange(1, m + 1) / m)
+    k = int(below[-1]) + 1 if len(below) else 0
+    levels[order[:k]] = k * alpha / m
+    levels[order[k:]] = min(k + 1, m) * alpha / m
+    return levels
+
+
+def bh_correction(p_values: Sequence[float]) -> np.ndarray:
+    """Benjamini-Hochberg's adjusted p-values ``min(1, min_{j >= i} m p_(j) / j)``: reject where ``p̃ < α`` (the
+    decisions of `bh_levels`). NaN entries stay NaN and do not count in ``m``."""
+    p, order = _ascending(p_values)
+    adjusted = np.full(p.shape, math.nan)
+    m = len(order)
+    scaled = m * p[order] / np.arange(1, m + 1)
+    adjusted[order] = np.minimum(1.0, np.minimum.accumulate(scaled[::-1])[::-1])
+    return adjusted
+
+
+CORRECTIONS = {"holm": (holm_levels, holm_correction), "bh": (bh_levels, bh_correction)}
+"""A multiplicity rule's (levels, adjusted p-values) by name."""
+
+
+def judge_claims(tests: Sequence[DifferenceTest], margins: Sequence[float], alpha: float,
+                 correction: str = "holm") -> list[Judgement]:
+    """Decide one family of claims together (steps 2-4): Holm (or, with ``correction="bh"``,
+    Benjamini-Hochberg) per direction over the family's testable claims."""
+    levels_of, adjust = CORRECTIONS[correction]
     p_greater = [t.one_sided_p(True) for t in tests]
     p_less = [t.one_sided_p(False) for t in tests]
-    level_greater, level_less = holm_levels(p_greater, alpha), holm_levels(p_less, alpha)
-    adjusted_greater, adjusted_less = holm_correction(p_greater), holm_correction(p_less)
+    level_greater, level_less = levels_of(p_greater, alpha), levels_of(p_less, alpha)
+    adjusted_greater, adjusted_less = adjust(p_greater), adjust(p_less)
     judgements = []
     for i, (test, margin) in enumerate(zip(tests, margins, strict=True)):
         low, high = test.bound(level_greater[i], lower=True), test.bound(level_less[i], lower=False)
@@ -252,6 +297,12 @@ def _power(effect: float, spread: float, n: int, level: float, independent: bool
     scale = spread * math.sqrt(2.0 / n) if independent else spread / math.sqrt(n)
     critical = stats.t.ppf(1.0 - level, dof)
     return float(stats.nct.sf(critical, dof, abs(effect) / scale))
+
+
+def power(effect: float, spread: float, n: int, level: float, independent: bool = False) -> float:
+    """The chance that the one-sided t-test at ``level`` with ``n`` seeds a side detects a true difference
+    ``effect`` at seed standard deviation ``spread`` (0 for fewer than 2 seeds)."""
+    return _power(effect, spread, n, level, independent)
 
 
 def seeds_needed(effect: float, spread: float, level: float, independent: bool = False) -> float:
@@ -289,7 +340,89 @@ def minimum_detectable_effect(spread: float, n: int, level: float, independent: 
         return 0.0
     dof = 2 * n - 2 if independent else n - 1
     scale = spread * math.sqrt(2.0 / n) if independent else spread / math.sqrt(n)
+    return float(_detectable_noncentrality(dof, level) * scale)
+
+
+@functools.lru_cache(maxsize=1024)
+def _detectable_noncentrality(dof: int, level: float) -> float:
+    """The noncentrality at which the one-sided t-test at ``level`` reaches `POWER` (a function of the degrees
+    of freedom and the level only, so cached: a claim set has a handful of each)."""
     critical = stats.t.ppf(1.0 - level, dof)
     # Power rises monotonically in the noncentrality; bracket and solve power(nc) = POWER.
-    noncentrality = brentq(lambda nc: stats.nct.sf(critical, dof, nc) - POWER, 0.0, 1e3)
-    return float(noncentrality * scale)
+    return float(brentq(lambda nc: stats.nct.sf(critical, dof, nc) - POWER, 0.0, 1e3))
+
+
+# --------------------------------------------------------------------------------------------------------------
+# The claim set's own error: identical methods, simulated
+
+
+def _holm_levels_by_row(p: np.ndarray, alpha: float) -> np.ndarray:
+    """`holm_levels` of every row of ``p [reps, m]`` at once (every entry finite)."""
+    m = p.shape[1]
+    order = np.argsort(p, axis=1, kind="mergesort")
+    steps = alpha / (m - np.arange(m))
+    rejected = np.cumprod(np.take_along_axis(p, order, axis=1) < steps, axis=1).astype(bool)
+    count = rejected.sum(axis=1)
+    stop = alpha / (m - np.minimum(count, m - 1))
+    levels = np.empty_like(p)
+    np.put_along_axis(levels, order, np.where(rejected, steps, stop[:, None]), axis=1)
+    return levels
+
+
+def false_decisions(reference: np.ndarray, others: np.ndarray, margins: Sequence[float], alpha: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Per replication, how many claims of one family come out ``held`` and how many ``contradicted`` under the
+    rule (paired t-tests, Holm per direction, the margin's interval condition), vectorised over replications.
+
+    ``reference [reps, n]`` are the reference method's per-seed values, ``others [reps, m, n]`` each other
+    method's on the same seeds, ``margins [m]`` each claim's margin. Equal to running `judge_claims` on each
+    replication (tests/test_statistics.py checks it), about a thousand times faster."""
+    n = reference.shape[-1]
+    d = reference[:, None, :] - others
+    mean = d.mean(axis=-1)
+    se = d.std(axis=-1, ddof=1) / math.sqrt(n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = mean / se
+    low = mean - stats.t.ppf(1.0 - _holm_levels_by_row(stats.t.sf(t, n - 1), alpha), n - 1) * se
+    high = mean + stats.t.ppf(1.0 - _holm_levels_by_row(stats.t.cdf(t, n - 1), alpha), n - 1) * se
+    margin = np.asarray(margins, dtype=float)[None, :]
+    held = low > 0
+    contradicted = ~held & np.isfinite(margin) & (margin > 0) & (high < -margin)
+    return held.sum(axis=1), contradicted.sum(axis=1)
+
+
+@dataclass(frozen=True)
+class NullDecisions:
+    """What identical methods give on a claim set: the mean number of false ``held`` and ``contradicted``
+    verdicts per replication, the probability of at least one of each, and the 95th percentile of each count
+    (an observed count above it is more than chance gives, at 5 %)."""
+
+    claims: int
+    reps: int
+    expected_held: float
+    expected_contradicted: float
+    p_any_held: float
+    p_any_contradicted: float
+    held_95: int = 0
+    contradicted_95: int = 0
+
+
+def simulate_identical_methods(families: Sequence[tuple[int, Sequence[float]]], alpha: float, reps: int,
+                               rng: np.random.Generator) -> NullDecisions:
+    """The rule on a claim set where every method is the same: ``families`` lists each family of claims (one
+    Holm family) as (seeds, each claim's margin in units of the seed std). Each replication draws the
+    reference's and every other method's per-seed values from one standard normal, so the methods share
+    nothing but their distribution, and counts the verdicts over all families (`false_decisions`)."""
+    held, contradicted = np.zeros(reps, dtype=np.int64), np.zeros(reps, dtype=np.int64)
+    claims = 0
+    for n, margins in families:
+        if n < 2 or not len(margins):
+            continue
+        claims += len(margins)
+        h, c = false_decisions(rng.standard_normal((reps, n)), rng.standard_normal((reps, len(margins), n)),
+                               margins, alpha)
+        held += h
+        contradicted += c
+    return NullDecisions(claims, reps, float(held.mean()), float(contradicted.mean()), float((held > 0).mean()),
+                         float((contradicted > 0).mean()), int(np.quantile(held, 0.95, method="higher")),
+                         int(np.quantile(contradicted, 0.95, method="higher")))

@@ -37,7 +37,7 @@ from benchmark.common.errors import ConfigError
 from benchmark.common.executors import Executor, LocalExecutor
 from benchmark.common.io import remove_interrupted_writes
 from benchmark.common.progress import progress_bar
-from benchmark.common.provenance import library_versions
+from benchmark.common.provenance import cpu_capability, library_versions
 from benchmark.data.config import CollectConfig
 from benchmark.data.store import (
     MANIFEST_NAME,
@@ -137,6 +137,8 @@ def run_job(job: CollectionJob, position: int = 0) -> dict[str, dict[str, Any]]:
         rng = seeding.rng(job.seed, "collect", task.task_id, "trajectories")
         arrays = select_trajectories(experience, job.config.n_trajectories, rng)
         entries[task.task_id] = write_task_dataset(job.store, TaskDataset(task=task, arrays=arrays))
+        # Where the data was drawn: another instruction set rounds the SAC updates otherwise (docs/statistics.md).
+        entries[task.task_id]["cpu_capability"] = cpu_capability()
         if batch is not None:
             entries[task.task_id]["batch"] = batch
     return entries

@@ -56,6 +56,9 @@ class ProfileConfig:
     """Encoder steps on the synthetic identifiability testbed (`benchmark.testbed`): its
     own size, the same in every profile but smoke, so a profile's table is the testbed's (docs/protocol.md,
     "CATAL's readings")."""
+    familywise: str = "holm"
+    """The multiplicity rule over every testable paper claim at once, reported beside the per-group rule
+    (``holm`` or ``bh``, Benjamini-Hochberg; docs/statistics.md, "Two multiplicity rules")."""
 
 
 @dataclass(frozen=True)
@@ -160,6 +163,8 @@ def _validate_profile(profile: ProfileConfig, where: str, source: str,
                       families: tuple[str, ...] = tuple(FAMILIES)) -> ProfileConfig:
     """Range checks that types alone do not express; probe factors are checked against ``families``."""
     _require(profile.seed >= 0, f"{where}.seed", "must be a non-negative integer", profile.seed, source)
+    _require(profile.familywise in ("holm", "bh"), f"{where}.familywise", "must be 'holm' or 'bh'",
+             profile.familywise, source)
     splits = profile.splits
     for name in ("n_train", "n_recombination", "n_id", "n_ood"):
         _require(getattr(splits, name) >= 0, f"{where}.splits.{name}", "must be a non-negative integer",

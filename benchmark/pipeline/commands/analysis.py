@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import argparse
 import json
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 from benchmark.common.errors import CatalBenchError, ConfigError
@@ -31,20 +31,6 @@ def _test_run_scores(name: str):
 
     episodes = _episode_scores(name)
     return run_scores(episodes[episodes["setting"].isin(TEST_SETS)], source=str(results_dir(name) / "scores.csv"))
-
-
-def _random_policy_scores(name: str, families: Iterable[str],
-                          task_sets: Sequence[str] = TEST_SETS) -> dict[str, float]:
-    """Per family, the random policy's mean return over its tasks of ``task_sets`` (over the test tasks: the 0
-    of min-max normalisation)."""
-    import pandas as pd
-
-    low = {}
-    for family in families:
-        frame = pd.read_csv(results_dir(name) / "random_rollouts" / f"{family}.csv")
-        sets = frame["task_id"].str.split("/").str[1]
-        low[family] = float(frame.loc[sets.isin(task_sets), "return"].mean())
-    return low
 
 
 def _run_codes(params, name: str, profile):
@@ -100,6 +86,7 @@ def cmd_statistics(args: argparse.Namespace) -> int:
     import pandas as pd
 
     from benchmark.analysis.claims import FIG3_SETS, REFERENCE_POLICIES
+    from benchmark.analysis.signal import carries_behaviour
     from benchmark.analysis.statistics import (
         Normalisation,
         StatisticsConfig,
@@ -109,21 +96,22 @@ def cmd_statistics(args: argparse.Namespace) -> int:
     )
     from benchmark.analysis.tables import run_scores
 
-    params, name, profile = selected_profile(args)
+    _params, name, profile = selected_profile(args)
     root = results_dir(name)
     episodes = _episode_scores(name)
     # The test settings, plus Fig. 3's probe sets: its claims are return comparisons like the tables'.
     scores = run_scores(episodes[episodes["setting"].isin((*TEST_SETS, *FIG3_SETS))],
                         source=str(root / "scores.csv"))
-    settings = sorted(set(scores["setting"]))
-    random_policy = {(family, setting): value for setting in settings
-                     for family, value in _random_policy_scores(name, params.families, [setting]).items()
-                     if not pd.isna(value)}
-    with_references = set(REFERENCE_POLICIES) <= set(scores["method"])
-    normalisation = (Normalisation(kind="reference-policies",
-                                   random_policy=_random_policy_scores(name, params.families)) if with_references
-                     else Normalisation(low=_random_policy_scores(name, params.families)))
-    config = StatisticsConfig(seed=profile.seed, normalisation=normalisation, random_policy=random_policy)
+    # Whether each family's data carries behaviour is the signal stage's finding (docs/statistics.md).
+    signal_path = root / "signal.csv"
+    if not signal_path.exists():
+        raise ConfigError("signal", "not found; run the signal stage first", source=str(signal_path))
+    signal = pd.read_csv(signal_path)
+    behaviour = {r.family: carries_behaviour(r) for r in signal.itertuples(index=False)}
+    # Without both reference policies no cell is testable, whatever the scale: every claim is untestable.
+    kind = "reference-policies" if set(REFERENCE_POLICIES) <= set(scores["method"]) else "none"
+    config = StatisticsConfig(seed=profile.seed, normalisation=Normalisation(kind=kind),
+                              data_carries_behaviour=behaviour, familywise=profile.familywise)
     result = compute_statistics(scores, config)
     for path in write_statistics(result, root / "statistics"):
         print(path)
@@ -154,7 +142,7 @@ def cmd_disentanglement(args: argparse.Namespace) -> int:
     return 0
 
 
-FIGURES = ("fig2", "fig3", "fig4", "fig5", "fig6", "aggregate")
+FIGURES = ("fig2", "fig3", "fig4", "fig5", "fig6", "aggregate", "inference")
 
 
 def cmd_figure(args: argparse.Namespace) -> int:
@@ -178,6 +166,10 @@ def cmd_figure(args: argparse.Namespace) -> int:
     elif args.name == "fig5":
         curves = pd.read_csv(root / "curves.csv").rename(columns={"setting": "set"})
         paths = figures.figure5(curves, out)
+    elif args.name == "inference":
+        from benchmark.analysis.inference import method_means, relative_columns
+
+        paths = figures.figure_inference(method_means(relative_columns(pd.read_csv(root / "inference.csv"))), out)
     elif args.name == "aggregate":
         statistics = root / "statistics"
         paths = figures.figure_aggregate(pd.read_csv(statistics / "stats_iqm.csv"),
@@ -193,7 +185,18 @@ def cmd_report(args: argparse.Namespace) -> int:
     import pandas as pd
 
     from benchmark.analysis.disentanglement import RUN_SCORE_COLUMNS
-    from benchmark.analysis.report import IDENTIFIABILITY_COLUMNS, StatisticsOutputs, report_markdown
+    from benchmark.analysis.report import (
+        IDENTIFIABILITY_COLUMNS,
+        INFERENCE_COLUMNS,
+        StatisticsOutputs,
+        report_markdown,
+    )
+    from benchmark.analysis.statistics import (
+        CLAIMS_COLUMNS,
+        NULL_COLUMNS,
+        TESTABILITY_COLUMNS,
+        null_decisions_from_row,
+    )
     from benchmark.analysis.tables import SCORE_RULE
     from benchmark.common.provenance import library_versions
 
@@ -213,17 +216,22 @@ def cmd_report(args: argparse.Namespace) -> int:
                                   f"version of the suite: rerun its stage (dvc repro {stage})")
         return frame
 
-    statistics = StatisticsOutputs(claims=read("statistics/claims.csv"),
-                                   aggregate=read("statistics/stats_aggregate.csv"),
+    claims = read_current("statistics/claims.csv", CLAIMS_COLUMNS, "statistics", na_values=("nan", ""))
+    null = read_current("statistics/stats_null.csv", NULL_COLUMNS, "statistics").iloc[0]
+    statistics = StatisticsOutputs(claims=claims, aggregate=read("statistics/stats_aggregate.csv"),
                                    improvement=read("statistics/stats_improvement.csv"),
-                                   iqm=read("statistics/stats_iqm.csv"), seeds=read("statistics/stats_seeds.csv"))
+                                   iqm=read("statistics/stats_iqm.csv"), seeds=read("statistics/stats_seeds.csv"),
+                                   testability=read_current("statistics/stats_testability.csv",
+                                                            TESTABILITY_COLUMNS, "statistics"),
+                                   null=null_decisions_from_row(null))
     versions = pd.read_csv(root / "scores.csv", nrows=1).filter(like="_version").iloc[0]
     versions = {k.removesuffix("_version"): str(v) for k, v in versions.items()} or library_versions()
     text = report_markdown(name, profile, params.families, params.methods, tables, statistics, versions,
                            SCORE_RULE, read_current("disentanglement.csv", RUN_SCORE_COLUMNS, "disentanglement"),
                            read("figure_claims.csv"), read("signal.csv"),
                            read_current("identifiability.csv", IDENTIFIABILITY_COLUMNS, "identifiability",
-                                        na_values=("nan", "")))
+                                        na_values=("nan", "")),
+                           read_current("inference.csv", INFERENCE_COLUMNS, "inference"))
     atomic_write_text(root / "REPORT.md", text)
     print(root / "REPORT.md")
     return 0

@@ -1,5 +1,6 @@
-"""Commands of the training layer: ``train`` and ``evaluate`` one run, ``run-cell`` a whole grid cell, and
-``method-sources``, the cell stage's record of each method's own files."""
+"""Commands of the training layer: ``train`` and ``evaluate`` one run, ``run-cell`` a whole grid cell,
+``inference`` (each run's decodability and usage of its code), and ``method-sources``, the cell stage's record of
+each method's own files."""
 
 from __future__ import annotations
 
@@ -112,6 +113,39 @@ def cmd_run_cell(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_inference(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from benchmark.analysis.statistics import frame_csv
+    from benchmark.common.executors import executor_from_args
+    from benchmark.common.io import atomic_write_text
+    from benchmark.common.progress import progress
+    from benchmark.pipeline.inference import decodability_columns, measure_unit
+    from benchmark.tasks.families import get_family
+
+    params, name, profile = selected_profile(args)
+    families = given(args.family, list(params.families))
+    units = [(str(args.params), name, str(results_dir(name)), family, method)
+             for family in families for method in params.methods]
+    rows = []
+    with executor_from_args(args, profile.workers, gpus_per_task=gpu_share(profile.metatrain.device)) as executor:
+        for _index, unit_rows in progress(executor.imap_unordered(measure_unit, units), total=len(units),
+                                          desc="runs measured (family x method)"):
+            rows += unit_rows
+    factors = list(dict.fromkeys(n for f in families for n in get_family(f, where="family").factor_names))
+    columns = ["family", "method", "seed", "score_own", "score_deranged", "score_mean",
+               *decodability_columns(factors)]
+    # Units finish in any order; the file lists them in the grid's order, so its bytes do not depend on it.
+    order = {unit[3:]: i for i, unit in enumerate(units)}
+    frame = pd.DataFrame(rows, columns=columns)
+    frame = frame.assign(_unit=[order[key] for key in zip(frame["family"], frame["method"], strict=True)]) \
+        .sort_values(["_unit", "seed"], kind="mergesort").drop(columns="_unit")
+    out = results_dir(name) / "inference.csv"
+    atomic_write_text(out, frame_csv(frame.reset_index(drop=True)))
+    print(out)
+    return 0
+
+
 def cmd_method_sources(args: argparse.Namespace) -> int:
     from benchmark.pipeline.method_sources import write_method_sources
 
@@ -169,6 +203,19 @@ def register(commands: argparse._SubParsersAction) -> None:
                           "files (off by default; never changes a result)")
     add_executor_arguments(sub)
     sub.set_defaults(run=cmd_run_cell)
+
+    sub = with_profile(commands.add_parser(
+        "inference", help="each run's decodability of the true factors from its code, and how much its policy "
+                          "uses the code: results/<profile>/inference.csv",
+        description="For every run of the grid: the leave-one-task-out R² of the true factors from the code the "
+                    "policy sees (ridge and k-NN probes, on the test and the training tasks' offline contexts, "
+                    "per factor and mean), and the test score with the run's own codes, with a fixed "
+                    "derangement of the test tasks' codes, and with the mean code (docs/protocol.md, \"Where "
+                    "task inference breaks\"). Reads finished runs; trains nothing."))
+    sub.add_argument("--family", type=family_name, action="append",
+                     help="only this family (repeatable; default: every family in params.yaml)")
+    add_executor_arguments(sub)
+    sub.set_defaults(run=cmd_inference)
 
     text = ("write results/<profile>/method_sources.json: each method's own source files and their digest (the "
             "cell stage's plug-in dep)")
