@@ -114,3 +114,29 @@ def test_the_command_writes_each_arm_and_a_summary_and_rewrites_the_same_bytes(t
     first = out.read_bytes()
     assert main(argv) == 0
     assert out.read_bytes() == first
+
+
+def test_the_budget_study_measures_each_point_and_shares_the_profiles_own_point(tmp_path, tiny_profile,
+                                                                                 monkeypatch, capsys):
+    from benchmark.analysis.figures import figure_budget
+    from benchmark.pipeline import budget_study
+    from benchmark.pipeline.commands.pilots import BUDGET_RESOURCES
+
+    assert BUDGET_RESOURCES == tuple(budget_study.RESOURCES)
+    monkeypatch.setitem(budget_study.RESOURCES, "meta_steps", ("metatrain.meta_steps", (40, 80)))
+    monkeypatch.setitem(budget_study.RESOURCES, "context_size", ("metatrain.context_size", (32,)))
+    points, runs = budget_study.budget_study("hopper-params", tiny_profile, ["meta_steps", "context_size"],
+                                             ["focal", "task-blind", "oracle"], tmp_path, progress=lambda _: None)
+    assert list(points.columns) == list(budget_study.POINT_COLUMNS)
+    assert list(zip(points["resource"], points["value"], strict=True)) == [
+        ("meta_steps", 40), ("meta_steps", 80), ("context_size", 32)]
+    # meta_steps 40 and context_size 32 are both the profile's own point: one set of runs, the same numbers.
+    own = points[points["value"].isin([40, 32])].drop(columns=["resource", "value"]).reset_index(drop=True)
+    pd.testing.assert_series_equal(own.iloc[0], own.iloc[1], check_names=False)
+    assert (points["core_minutes"] > 0).all() and points["reference_gap"].map(math.isfinite).all()
+    assert len(runs) == 3 * 3  # points x methods, one seed (the smoke profile's)
+    assert len(list((tmp_path / "runs" / "hopper-params").iterdir())) == 2  # two distinct points trained
+    assert all(p.stat().st_size > 0 for p in figure_budget(points, tmp_path))
+    # The study measures against the references: without them the command refuses in one line.
+    assert main(["budget-study", "hopper-params", "--method", "focal", "--out-dir", str(tmp_path)]) == 2
+    assert "include task-blind" in capsys.readouterr().err

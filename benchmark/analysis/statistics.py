@@ -614,13 +614,13 @@ def compare_to_reference(scores: pd.DataFrame, config: StatisticsConfig | None =
         result.loc[paper, "verdict_all_claims"] = familywise["verdict"].to_numpy()
     # Power at the first (strictest) Holm step of the claim's own family, at the paper's standardised effect
     # read in our units (its effect size times the two methods' pooled seed std).
-    decided = result["testable"].to_numpy(dtype=bool) if len(result) else np.zeros(0, dtype=bool)
-    sizes = result[decided].groupby(["group", *config.holm_by], sort=False)["verdict"].transform("size")
+    tested = result["testable"].to_numpy(dtype=bool) if len(result) else np.zeros(0, dtype=bool)
+    sizes = result[tested].groupby(["group", *config.holm_by], sort=False)["verdict"].transform("size")
     group_sizes = sizes.reindex(result.index)
     untested = {"seeds_needed": math.nan, "power_at_paper_effect": math.nan, "min_detectable": math.nan}
     power_rows = [_power_columns(test, effect_size * spread, config.alpha / size) if keep else untested
                   for test, effect_size, spread, size, keep in zip(tests, result["paper_effect_size"],
-                                                                   result["_method_spread"], group_sizes, decided,
+                                                                   result["_method_spread"], group_sizes, tested,
                                                                    strict=True)]
     for column in untested:
         result[column] = [row[column] for row in power_rows]

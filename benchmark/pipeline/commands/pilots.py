@@ -105,6 +105,41 @@ def cmd_method_pilot(args: argparse.Namespace) -> int:
     return 0
 
 
+BUDGET_DIR = Path("results/budget")
+"""Where ``budget-study`` writes ``budget.csv`` (one row per point), ``budget_runs.csv`` (every run measured) and
+the figure ``budget.png`` / ``.pdf``, with its stores and runs below ``work/`` (kept, so a killed study resumes)."""
+BUDGET_RESOURCES = ("n_train", "pretrain_steps", "meta_steps", "n_trajectories", "context_size", "data_draw")
+"""`benchmark.pipeline.budget_study.RESOURCES`' names, here so that ``--help`` does not import torch (a test
+keeps the two equal)."""
+
+
+def cmd_budget_study(args: argparse.Namespace) -> int:
+    from benchmark.analysis import figures
+    from benchmark.analysis.statistics import frame_csv
+    from benchmark.common.console import format_table
+    from benchmark.pipeline.budget_study import budget_study
+    from benchmark.pipeline.config import load_params
+
+    params = load_params(args.params)
+    profile = params.selected(args.profile)
+    methods = given(args.method, list(params.methods))
+    for name in ("task-blind", "oracle"):
+        if name not in methods:
+            raise ConfigError("--method", f"the study measures against the references: include {name}",
+                              got=",".join(methods))
+    out_dir = Path(given(args.out_dir, BUDGET_DIR))
+    points, runs = budget_study(args.family, profile, given(args.resource, list(BUDGET_RESOURCES)), methods,
+                                out_dir / "work")
+    atomic_write_text(out_dir / "budget.csv", frame_csv(points))
+    atomic_write_text(out_dir / "budget_runs.csv", frame_csv(runs))
+    for path in figures.figure_budget(points, out_dir):
+        print(path)
+    print(out_dir / "budget.csv")
+    print(format_table(list(points.columns), [[_cell(v) for v in row] for row in points.itertuples(index=False)]),
+          end="")
+    return 0
+
+
 def _cell(value: object) -> str:
     return f"{value:.3g}" if isinstance(value, float) else str(value)
 
@@ -158,3 +193,23 @@ def register(commands: argparse._SubParsersAction) -> None:
     sub.add_argument("--seeds", type=positive_int, default=3, help="seeds per arm (default: %(default)s)")
     sub.add_argument("--out-dir", type=text_value, help=f"output directory (default: {METHOD_PILOT_DIR})")
     sub.set_defaults(run=cmd_method_pilot)
+
+    sub = commands.add_parser(
+        "budget-study", help="which resource buys task inference per core-minute (one resource at a time)",
+        description="Around a profile (default: mini), vary one resource at a time (training tasks, encoder "
+                    "steps, BRAC steps, trajectories per task, context size, the data draw), train every method "
+                    "of the grid on FAMILY at each point on the point's own data, and measure the references' "
+                    "gap and the mean over all methods of decodability, usage of the code and gain over "
+                    f"task-blind, with the core-minutes each point cost. Writes {BUDGET_DIR}/budget.csv, "
+                    "budget_runs.csv and budget.png / .pdf; a killed study resumes from work/.")
+    sub.add_argument("family", choices=list(FAMILIES), metavar="FAMILY", help=f"one of: {', '.join(FAMILIES)}")
+    sub.add_argument("--resource", choices=BUDGET_RESOURCES, action="append",
+                     help="only this resource (repeatable; default: every one)")
+    sub.add_argument("--method", action="append",
+                     help="only this method of the grid (repeatable; default: params.yaml's methods; the two "
+                          "references are required)")
+    sub.add_argument("--params", type=text_value, default=DEFAULT_PARAMS, help="params file (default: %(default)s)")
+    sub.add_argument("--profile", type=text_value, default="mini",
+                     help="the profile the study varies around (default: %(default)s)")
+    sub.add_argument("--out-dir", type=text_value, help=f"output directory (default: {BUDGET_DIR})")
+    sub.set_defaults(run=cmd_budget_study)
