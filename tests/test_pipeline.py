@@ -90,7 +90,8 @@ def test_smoke_pipeline_end_to_end(tmp_path):
             assert (project / "paper_figures" / "smoke" / f"{figure}.{fmt}").stat().st_size > 0
     assert "## The figures' claims on task codes, measured" in report and "## Disentanglement of the task codes" in report
     signal = (results / "signal.csv").read_text().splitlines()
-    assert signal[0] == "family,random,zero_action,data,task_blind,oracle,methods_mean,seed_std,spread_over_noise"
+    assert signal[0] == ("family,random,zero_action,data,task_blind,oracle,methods_mean,seed_std,spread_over_noise,"
+                         "reference_noise")
     assert len(signal) == 1 + 5 and (results / "zero_rollouts" / "ant-dir.csv").exists()
     header = (results / "scores.csv").read_text().splitlines()[0]
     assert header.startswith("method,family,setting,seed,task_id,episode,return") and "mujoco_version" in header

@@ -26,13 +26,13 @@ def _signal(rows):
 def test_the_signal_section_flags_a_family_where_knowing_the_task_does_not_pay():
     signal = _signal([
         # data beats random and zero action by 2x noise, oracle beats task-blind by 3 noise units
-        ("hopper-params", 10.0, 20.0, 80.0, 100.0, 130.0, 115.0, 10.0, 2.5),
+        ("hopper-params", 10.0, 20.0, 80.0, 100.0, 130.0, 115.0, 10.0, 2.5, 10.0),
         # oracle = task-blind: this family does not test task inference
-        ("ant-dir", 0.0, 0.0, 50.0, 40.0, 41.0, 40.5, 5.0, 0.3),
+        ("ant-dir", 0.0, 0.0, 50.0, 40.0, 41.0, 40.5, 5.0, 0.3, 5.0),
     ])
     text = "\n".join(_signal_section(signal))
-    assert "| hopper | 10.0 | 20.0 | 80.0 | 100.0 | 130.0 | 115.0 | 10.0 | 2.5 |" in text
-    assert "| ant | 0.0 | 0.0 | 50.0 | 40.0 | 41.0 | 40.5 | 5.0 | 0.3 |" in text
+    assert "| hopper | 10.0 | 20.0 | 80.0 | 100.0 | 130.0 | 115.0 | 10.0 | 2.5 | 3.0 |" in text
+    assert "| ant | 0.0 | 0.0 | 50.0 | 40.0 | 41.0 | 40.5 | 5.0 | 0.3 | 0.2 |" in text
     flag = next(line for line in text.splitlines() if "oracle does not beat task-blind" in line)
     assert flag.startswith("- ant:")
 

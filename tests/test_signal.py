@@ -43,6 +43,7 @@ def test_the_signal_table_reads_every_reference_from_its_file(tmp_path):
     assert (row.task_blind, row.oracle, row.methods_mean) == (21.0, 61.0, 36.0)
     assert row.seed_std == pytest.approx(math.sqrt(2))
     assert row.spread_over_noise == pytest.approx(10.0 / math.sqrt(2))
+    assert row.reference_noise == pytest.approx(math.sqrt(2))  # the references' own: task-blind's and oracle's
     assert signal_flags(frame) == []
 
 

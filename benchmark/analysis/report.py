@@ -168,15 +168,17 @@ def _signal_section(signal: pd.DataFrame) -> list[str]:
              "task-blind), and if the methods differ by more than seed noise. Random, zero action and offline "
              "data: mean returns on the training tasks; task-blind, oracle and the methods' mean: mean scores "
              "on the recombination, ID and OOD test tasks. Seed noise: the median over grid entries of the "
-             "seeds' standard deviation; the spread is in units of it (signal.csv). The gap between the "
-             "references, in units of their own seed noise, is in the next section, per setting.", "",
+             "seeds' standard deviation; the methods' spread is in units of it. The references' gap is in units "
+             "of their own pooled seed std (signal.csv); the next section gives it per setting.", "",
              "| family | random | zero action | offline data | task-blind | oracle | methods' mean | seed std | "
-             "spread / noise |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "spread / noise | (oracle − task-blind) / references' std |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in signal.itertuples(index=False):
+        gap = ((r.oracle - r.task_blind) / r.reference_noise if r.reference_noise and r.reference_noise > 0
+               else math.nan)
         lines.append(f"| {family_short_name(r.family)} | {_fmt(r.random)} | {_fmt(r.zero_action)} | {_fmt(r.data)} | "
                      f"{_fmt(r.task_blind)} | {_fmt(r.oracle)} | {_fmt(r.methods_mean)} | {_fmt(r.seed_std)} | "
-                     f"{_fmt(r.spread_over_noise)} |")
+                     f"{_fmt(r.spread_over_noise)} | {_fmt(gap)} |")
     lines.append("")
     flags = signal_flags(signal, {f: family_short_name(f) for f in signal["family"]})
     lines += [f"- {line}" for line in flags] or [

@@ -13,7 +13,8 @@ still Ant scored as much as the paper's best method; docs/decisions/ has the rec
 
 ``seed_std`` is the seed noise: the median, over every grid entry with two seeds or more (methods and both
 references), of the standard deviation of its runs' scores. ``spread_over_noise`` is (best - worst method mean)
-/ ``seed_std`` over the paper's methods. `signal_flags` says in words what the numbers mean, for the report.
+/ ``seed_std`` over the paper's methods. ``reference_noise`` is the two references' own pooled seed std: the
+unit in which their gap is judged ("knowing the task pays"), so that no method's spread enters it. `signal_flags` says in words what the numbers mean, for the report.
 Names of the references are passed in: this layer never imports the method registry.
 """
 
@@ -33,7 +34,7 @@ from benchmark.data.store import read_store_manifest
 from benchmark.tasks.manifest import TEST_SETS, TRAIN_SET
 
 SIGNAL_COLUMNS = ("family", "random", "zero_action", "data", "task_blind", "oracle", "methods_mean", "seed_std",
-                  "spread_over_noise")
+                  "spread_over_noise", "reference_noise")
 NOISE_MULTIPLE = 2.0
 """A difference counts only when it is at least this many seed standard deviations (docs/protocol.md, "Signal check")."""
 ROLLOUT_DIRS = {"random": "random_rollouts", "zero_action": "zero_rollouts"}
@@ -91,6 +92,9 @@ def signal_frame(results_root: str | os.PathLike[str], families: Sequence[str], 
         row["seed_std"] = float(stds.median()) if len(stds) else math.nan
         spread = float(method_means.max() - method_means.min()) if len(method_means) else math.nan
         row["spread_over_noise"] = spread / row["seed_std"] if row["seed_std"] and row["seed_std"] > 0 else math.nan
+        variances = [runs.loc[m].var(ddof=1) if m in means.index and len(runs.loc[m]) > 1 else math.nan
+                     for m in (task_blind, oracle)]
+        row["reference_noise"] = float(math.sqrt(sum(variances) / 2))
         rows.append(row)
     return pd.DataFrame(rows, columns=list(SIGNAL_COLUMNS))
 
@@ -106,8 +110,9 @@ def carries_behaviour(row: Any) -> bool:
 
 
 def tests_task_inference(row: Any) -> bool:
-    """On a `signal_frame` row's family, the oracle beats task-blind beyond noise: knowing the task pays."""
-    return _beats(row.oracle, row.task_blind, row.seed_std)
+    """On a `signal_frame` row's family, the oracle beats task-blind by `NOISE_MULTIPLE` x the references' own
+    seed noise: knowing the task pays."""
+    return _beats(row.oracle, row.task_blind, row.reference_noise)
 
 
 def signal_flags(signal: pd.DataFrame, short_names: Mapping[str, str] | None = None) -> list[str]:
@@ -129,8 +134,8 @@ def signal_flags(signal: pd.DataFrame, short_names: Mapping[str, str] | None = N
          f"the offline data does not beat both the random and the zero-action policy by {NOISE_MULTIPLE:g}x the "
          "seed noise: it carries little behaviour to learn from"),
         (tests_task_inference,
-         f"the oracle does not beat task-blind by {NOISE_MULTIPLE:g}x the seed noise: the family does not test "
-         "task inference at these sizes"),
+         f"the oracle does not beat task-blind by {NOISE_MULTIPLE:g}x the references' own seed noise: the family "
+         "does not test task inference at these sizes"),
         (lambda r: _beats(r.methods_mean, r.task_blind, r.seed_std),
          f"the methods' mean does not beat task-blind by {NOISE_MULTIPLE:g}x the seed noise: no method shows "
          "task inference there on average"),

@@ -191,6 +191,7 @@ def cmd_report(args: argparse.Namespace) -> int:
         StatisticsOutputs,
         report_markdown,
     )
+    from benchmark.analysis.signal import SIGNAL_COLUMNS
     from benchmark.analysis.statistics import (
         CLAIMS_COLUMNS,
         NULL_COLUMNS,
@@ -228,7 +229,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     versions = {k.removesuffix("_version"): str(v) for k, v in versions.items()} or library_versions()
     text = report_markdown(name, profile, params.families, params.methods, tables, statistics, versions,
                            SCORE_RULE, read_current("disentanglement.csv", RUN_SCORE_COLUMNS, "disentanglement"),
-                           read("figure_claims.csv"), read("signal.csv"),
+                           read("figure_claims.csv"), read_current("signal.csv", SIGNAL_COLUMNS, "signal"),
                            read_current("identifiability.csv", IDENTIFIABILITY_COLUMNS, "identifiability",
                                         na_values=("nan", "")),
                            read_current("inference.csv", INFERENCE_COLUMNS, "inference"))
