@@ -38,8 +38,10 @@ class PEARLConfig:
     """Size of z. oyster: latent_size 5."""
     hidden_sizes: tuple[int, ...] = (200, 200, 200)
     """Encoder MLP widths. oyster: 3 x 200 (``launch_experiment.py``: net_size 200 for the encoder)."""
-    kl_lambda: float = 0.1
-    """Weight of the KL to the prior. oyster: kl_lambda 0.1."""
+    kl_lambda: float = 0.1 / 25
+    """Weight of the KL to the prior: oyster's 0.1 at oyster's reward scale 5, which makes its TD loss (the rest
+    of the encoder's loss) 25x larger; the shared BRAC scales rewards by 1, so 0.1 / 25 keeps oyster's balance
+    (docs/decisions/0021-pearl-td-kl-balance.md)."""
     prior_std: float = 1.0
     """Std of the prior N(0, prior_std^2 I). oyster: 1; FOCAL-ICLR's copy of PEARL uses 0.05."""
     use_next_obs: bool = True

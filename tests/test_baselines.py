@@ -179,7 +179,7 @@ def test_pearl_trains_through_the_critic_with_its_kl_in_meta_training() -> None:
     torch.manual_seed(0)
     model = OfflinePEARL(dataclasses.replace(PEARLConfig(), hidden_sizes=(16,)), OBS_DIM, ACTION_DIM)
     (objective,) = model.objectives()
-    assert objective.phase == Phase.META_TRAINING and objective.weights == {"kl": 0.1}
+    assert objective.phase == Phase.META_TRAINING and objective.weights == {"kl": 0.1 / 25}  # oyster's balance at reward scale 1 (decision 0021)
     assert {id(p) for p in model.critic_parameters()} == {id(p) for p in model.parameters()}
     batch = _batch()
     mean_code, sampled = model.encode(batch), model.encode(batch, sample=True)
