@@ -74,7 +74,7 @@ def _sign_sentence(claims: pd.DataFrame) -> str:
 
 
 def _tested(claims: pd.DataFrame) -> pd.Series:
-    """The claims tested in a testable cell (``reason`` empty)."""
+    """The claims that were tested: in a testable cell (every verdict but ``untestable``)."""
     return claims["verdict"] != UNTESTABLE
 
 
