@@ -40,7 +40,7 @@ CAVEAT_SIMULATOR = (
     "paper's: compare orderings and differences.")
 CAVEAT_PROFILE = {
     "smoke": "This is the **smoke** profile: tiny sizes that exercise every code path in minutes. Its numbers "
-             "say nothing about the methods; every verdict is expected to be inconclusive.",
+             "say nothing about the methods; with one seed every claim is untestable.",
     "mini": "This is the **mini** profile, sized for 2 CPU cores in about two hours: far fewer tasks, SAC steps, "
             "trajectories and BRAC steps than the paper. Verdicts are about these sizes only.",
     "paper": "This is the **paper** profile: the paper's task counts, trajectories and seeds.",
