@@ -33,10 +33,10 @@ def test_the_command_names_every_study_of_the_module():
 
 def test_a_probe_draws_nothing_so_a_probed_run_ends_where_the_plain_run_does(tmp_path, tiny_profile):
     profile = method_pilot.pilot_profile(tiny_profile)
-    tasks = method_pilot._tasks("hopper-params", profile)
-    store, _ = method_pilot._store("hopper-params", profile, "shared", tmp_path, tasks, progress=lambda _: None)
+    tasks = method_pilot.pilot_tasks("hopper-params", profile)
+    store, _ = method_pilot.pilot_store("hopper-params", profile, "shared", tmp_path, tasks, progress=lambda _: None)
     train = [t for t in tasks if t.set == "train"]
-    config = method_pilot._method_config("hopper-params", profile, "catal", {})
+    config = method_pilot.pilot_method_config("hopper-params", profile, "catal", {})
     trainers = [build_trainer("catal", config, tasks, store, profile.metatrain, 0, 0, tmp_path / name,
                               profile.curve_sets) for name in ("probed", "plain")]
     probed, plain = trainers

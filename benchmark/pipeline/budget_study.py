@@ -32,7 +32,7 @@ from benchmark.data.collect import collect, finished_tasks
 from benchmark.data.store import read_store_manifest
 from benchmark.pipeline.config import ProfileConfig
 from benchmark.pipeline.inference import measure_run
-from benchmark.pipeline.method_pilot import _method_config, _tasks, pilot_profile
+from benchmark.pipeline.method_pilot import pilot_method_config, pilot_profile, pilot_tasks
 from benchmark.pipeline.runs import build_trainer, evaluate_run, identity_digest, is_evaluated, load_trained
 
 RESOURCES: dict[str, tuple[str, tuple[int, ...]]] = {
@@ -101,7 +101,7 @@ def run_point(family: str, profile: ProfileConfig, resource: str, value: int, me
     """Train, evaluate and measure every method at one point; its `POINT_COLUMNS` row and its runs' rows."""
     work_dir = Path(work_dir)
     point = point_profile(profile, resource, value)
-    tasks = _tasks(family, point)
+    tasks = pilot_tasks(family, point)
     store = work_dir / "stores" / f"{family}-{_data_key(point)}"
     store.mkdir(parents=True, exist_ok=True)
     if len(finished_tasks(store, point.collect, tasks, point.seed)) == len(tasks):  # collected earlier
@@ -112,7 +112,7 @@ def run_point(family: str, profile: ProfileConfig, resource: str, value: int, me
     data_return = float(np.mean([manifest["tasks"][t.task_id]["mean_return"] for t in tasks if t.set == "train"]))
     rows = []
     for method in methods:
-        config = _method_config(family, point, method, {})
+        config = pilot_method_config(family, point, method, {})
         for seed in range(point.seeds):
             run_dir = work_dir / "runs" / family / _point_key(point) / method / f"seed{seed}"
             trainer = build_trainer(method, config, tasks, store, point.metatrain, point.seed, seed, run_dir,

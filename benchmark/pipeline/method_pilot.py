@@ -113,12 +113,13 @@ def pilot_profile(profile: ProfileConfig) -> ProfileConfig:
                                collect=dataclasses.replace(profile.collect, workers=1), metatrain=metatrain)
 
 
-def _tasks(family: str, profile: ProfileConfig) -> list[Task]:
+def pilot_tasks(family: str, profile: ProfileConfig) -> list[Task]:
+    """The family's tasks of the profile's split (a pilot's profile has no probe sets)."""
     from benchmark.tasks.families import get_family
     return build_family_tasks(get_family(family, where="family"), profile.splits, seed=profile.seed)
 
 
-def _store(family: str, profile: ProfileConfig, collector: str, work_dir: Path, tasks: Sequence[Task],
+def pilot_store(family: str, profile: ProfileConfig, collector: str, work_dir: Path, tasks: Sequence[Task],
            progress: Callable[[str], None]) -> tuple[Path, float]:
     """The collector's store (collected, or resumed, below ``work_dir``) and its data's mean training return."""
     store = work_dir / collector / "store"
@@ -142,7 +143,9 @@ def policy_code_decodability(encoder: Any, data: Any, tasks: Sequence[Task], con
     return mean_decodability(codes, _factors(tasks, rows), np.asarray(rows))
 
 
-def _method_config(family: str, profile: ProfileConfig, method: str, overrides: Mapping[str, object]) -> Any:
+def pilot_method_config(family: str, profile: ProfileConfig, method: str, overrides: Mapping[str, object]) -> Any:
+    """The method's config as the profile runs it on ``family`` (its reference settings there), with
+    ``overrides``."""
     return parse_method_config(method, {**profile.method_configs.get(method, {}), **overrides},
                                where=f"method_configs.{method}", family=family)
 
@@ -151,17 +154,17 @@ def run_arms(study: str, family: str, profile: ProfileConfig, seeds: int, work_d
              progress: Callable[[str], None] = print) -> pd.DataFrame:
     """Train and score every arm of ``study`` for ``seeds`` seeds (`ARM_COLUMNS`)."""
     work_dir, profile = Path(work_dir), pilot_profile(profile)
-    tasks = _tasks(family, profile)
+    tasks = pilot_tasks(family, profile)
     train = [t for t in tasks if t.set == TRAIN_SET]
     test = [t for t in tasks if t.set != TRAIN_SET]
     stores: dict[str, tuple[Path, float]] = {}
     rows = []
     for arm in STUDIES[study]:
         if arm.collector not in stores:
-            stores[arm.collector] = _store(family, profile, arm.collector, work_dir, tasks, progress)
+            stores[arm.collector] = pilot_store(family, profile, arm.collector, work_dir, tasks, progress)
         store, data_return = stores[arm.collector]
         overrides = dict(arm.method_overrides)
-        method_config = _method_config(family, profile, arm.method, overrides)
+        method_config = pilot_method_config(family, profile, arm.method, overrides)
         config = dataclasses.replace(profile.metatrain, brac=dataclasses.replace(profile.metatrain.brac,
                                                                                  reward_scale=arm.reward_scale))
         for seed in range(seeds):
@@ -252,10 +255,10 @@ def encoder_convergence(family: str, profile: ProfileConfig, seeds: int, work_di
     """The probes of each method's long run (`CONVERGENCE_COLUMNS`; module docstring), on the shared
     collector's data. Each method and seed is a unit kept in ``work_dir/convergence`` under its identity."""
     work_dir, base = Path(work_dir), pilot_profile(profile)
-    tasks = _tasks(family, base)
+    tasks = pilot_tasks(family, base)
     train = [t for t in tasks if t.set == TRAIN_SET]
     test = [t for t in tasks if t.set != TRAIN_SET]
-    store, _ = _store(family, base, "shared", work_dir, tasks, progress)
+    store, _ = pilot_store(family, base, "shared", work_dir, tasks, progress)
     rows: list[dict[str, object]] = []
     for method in methods:
         for seed in range(seeds):
@@ -266,10 +269,10 @@ def encoder_convergence(family: str, profile: ProfileConfig, seeds: int, work_di
 def _convergence_unit(family: str, base: ProfileConfig, method: str, seed: int, tasks: Sequence[Task],
                       train: Sequence[Task], test: Sequence[Task], store: Path, work_dir: Path,
                       progress: Callable[[str], None]) -> list[dict[str, object]]:
-    probe_config = _method_config(family, base, method, {})
+    probe_config = pilot_method_config(family, base, method, {})
     through_critic = _trains_through_critic(method, probe_config, train, store, base)
     profile = _convergence_profile(base, method, through_critic)
-    method_config = _method_config(family, profile, method, {})
+    method_config = pilot_method_config(family, profile, method, {})
     identity = {"method": method, "method_config": dataclasses.asdict(method_config) if method_config else None,
                 "metatrain": dataclasses.asdict(profile.metatrain), "collect": dataclasses.asdict(profile.collect),
                 "seed": seed, "probes": [ENCODER_PROBES, META_PROBES, LOSS_WINDOW],
