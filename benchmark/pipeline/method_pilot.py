@@ -16,8 +16,9 @@ departures"). Each is a fixed list of arms, so a study is rerun exactly by namin
 - ``encoder-convergence``: how far each method's encoder is from its own convergence at the profile's budget.
   One run per method and seed with ``CONVERGENCE_MULTIPLE`` times the encoder steps (and BRAC steps, where the
   encoder trains through the critic) is probed along the way: the logged losses and the decodability of the
-  policy's code on the training and the test tasks. The first ``pretrain_steps`` iterations are those of a
-  run at the profile's budget, because a probe draws nothing at random.
+  policy's code on the training and the test tasks. A probe draws nothing at random, so the first
+  ``pretrain_steps`` encoder steps are those of a run at the profile's budget, except where a generator phase
+  precedes them (CORRO's CVAE), which is stretched by the same multiple.
 
 The data: the profile's split without probe sets (mini: 8 training and 4 + 4 + 4 test tasks) and its
 collection config, with the arm's collector; each collector's store and the runs stay below ``work_dir``, so a
