@@ -118,9 +118,10 @@ class Normalisation:
     IQM of raw returns would be decided by the family with the largest scale. Every family ``f`` gets an
     ``offset_f`` and a ``scale_f`` and ``normalised = (score − offset_f) / scale_f``:
 
-    - ``min-max`` (default): ``offset = low_f``, ``scale = high_f − low_f``, so ``low_f`` maps to 0 and
-      ``high_f`` to 1. ``low`` should be the random policy's score (rliable's and D4RL's convention); where a
-      family has no entry the lowest run score of the family is used. ``high`` defaults to the highest run score
+    - ``min-max`` (the class's default; the statistics stage uses ``reference-policies``): ``offset = low_f``,
+      ``scale = high_f − low_f``, so ``low_f`` maps to 0 and ``high_f`` to 1. rliable and D4RL put the random
+      policy at ``low``; this suite does not, because on some families the random policy beats every method
+      (docs/statistics.md). Where a family has no entry the lowest run score of the family is used. ``high`` defaults to the highest run score
       of the family (the "best observed"). Observed bounds come from every run of the family in the frame, all
       methods and settings, so ID and OOD of one family share one scale.
     - ``z-score``: ``offset`` and ``scale`` are the mean and population standard deviation (ddof 0) of all runs
