@@ -9,8 +9,9 @@ decodability over the oracle's, the cost of a deranged code and the gain over ta
 pooled seed std. Never one method's rank. ``core_minutes`` is the CPU time of the point's collection and runs
 (each recorded beside its store or run, so a resumed study still counts work done earlier).
 
-Stores are shared between points with the same data (split, collection and root seed), runs are per point; a
-killed study resumes from them.
+Stores are shared between points with the same data (split, collection and root seed), and runs between points
+with the same sizes (every resource's own value at the profile's is one point, trained once); a killed study
+resumes from both.
 """
 
 from __future__ import annotations
