@@ -18,7 +18,7 @@ could read from them linearly, whatever the axes: it is the link between "the co
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -32,19 +32,27 @@ def leave_task_out_r2(codes: np.ndarray, factors: np.ndarray, tasks: Sequence[ob
                       alpha: float = RIDGE_ALPHA) -> np.ndarray:
     """Per factor, the leave-one-task-out ridge R² of ``factors [M, F]`` from ``codes [M, L]`` (module
     docstring); ``tasks [M]`` names each row's task."""
+    def ridge(x: np.ndarray, train_v: np.ndarray, query: np.ndarray) -> np.ndarray:
+        gram = x.T @ x + alpha * len(x) * np.eye(x.shape[1])
+        target_mean = train_v.mean(axis=0)
+        return query @ np.linalg.solve(gram, x.T @ (train_v - target_mean)) + target_mean
+
+    return _out_of_fold_r2(codes, factors, tasks, ridge)
+
+
+def _out_of_fold_r2(codes: np.ndarray, factors: np.ndarray, tasks: Sequence[object] | np.ndarray,
+                    predict: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]) -> np.ndarray:
+    """The folds both probes share: each task's rows are predicted by ``predict(x, train_factors, query)`` from
+    every other task's, with the codes standardised on those rows; then `_r2` over all rows."""
     z, v, groups = _rows(codes, factors, tasks)
     distinct = np.unique(groups)
     predicted = np.empty_like(v)
     for task in distinct:
         held = groups == task
-        train_z, train_v = z[~held], v[~held]
+        train_z = z[~held]
         mean, scale = train_z.mean(axis=0), train_z.std(axis=0)
         scale = np.where(scale > 0, scale, 1.0)
-        x = (train_z - mean) / scale
-        gram = x.T @ x + alpha * len(x) * np.eye(x.shape[1])
-        target_mean = train_v.mean(axis=0)
-        weights = np.linalg.solve(gram, x.T @ (train_v - target_mean))
-        predicted[held] = ((z[held] - mean) / scale) @ weights + target_mean
+        predicted[held] = predict((train_z - mean) / scale, v[~held], (z[held] - mean) / scale)
     return _r2(v, predicted, distinct.size)
 
 
@@ -92,21 +100,14 @@ def leave_task_out_knn_r2(codes: np.ndarray, factors: np.ndarray, tasks: Sequenc
                           neighbours: int = KNN_NEIGHBOURS) -> np.ndarray:
     """Per factor, the leave-one-task-out R² of a k-nearest-neighbour read-out: each held-out row is predicted
     by the mean factors of its ``neighbours`` nearest rows of the other tasks (and of every row tied with the
-    farthest of them), in codes standardised on those rows. A read-out that any smooth function of the code allows, where the ridge probe needs a linear one; the
-    same folds, R² and NaN rule as `leave_task_out_r2`."""
-    z, v, groups = _rows(codes, factors, tasks)
-    distinct = np.unique(groups)
-    predicted = np.empty_like(v)
-    for task in distinct:
-        held = groups == task
-        train_z, train_v = z[~held], v[~held]
-        mean, scale = train_z.mean(axis=0), train_z.std(axis=0)
-        scale = np.where(scale > 0, scale, 1.0)
-        x, query = (train_z - mean) / scale, (z[held] - mean) / scale
+    farthest of them), in codes standardised on those rows: a read-out that any smooth function of the code
+    allows, where the ridge probe needs a linear one; the same folds, R² and NaN rule as `leave_task_out_r2`."""
+    def nearest(x: np.ndarray, train_v: np.ndarray, query: np.ndarray) -> np.ndarray:
         distances = ((query[:, None, :] - x[None, :, :]) ** 2).sum(axis=-1)
         # Every row as near as the k-th nearest counts, so that ties (a constant code) average over all of
         # them instead of over whichever rows come first.
-        kth = np.partition(distances, min(neighbours, len(x)) - 1, axis=1)[:, min(neighbours, len(x)) - 1]
-        weights = (distances <= kth[:, None]).astype(np.float64)
-        predicted[held] = weights @ train_v / weights.sum(axis=1, keepdims=True)
-    return _r2(v, predicted, distinct.size)
+        k = min(neighbours, len(x)) - 1
+        weights = (distances <= np.partition(distances, k, axis=1)[:, k][:, None]).astype(np.float64)
+        return weights @ train_v / weights.sum(axis=1, keepdims=True)
+
+    return _out_of_fold_r2(codes, factors, tasks, nearest)

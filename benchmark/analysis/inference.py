@@ -27,6 +27,7 @@ import numpy as np
 import pandas as pd
 
 from benchmark.analysis.signal import NOISE_MULTIPLE
+from benchmark.analysis.verdicts import pooled_seed_std
 
 ID_COLUMNS = ("family", "method", "seed")
 SCORE_COLUMNS = ("score_own", "score_deranged", "score_mean")
@@ -39,10 +40,7 @@ CARRIES_TASK = 0.5
 def references_noise(frame: pd.DataFrame, family: str, task_blind: str, oracle: str) -> float:
     """The two references' pooled seed std of the run score on ``family`` (NaN without 2 seeds of each)."""
     rows = frame[frame["family"] == family]
-    spreads = [rows.loc[rows["method"] == m, "score_own"] for m in (task_blind, oracle)]
-    if min(len(s) for s in spreads) < 2:
-        return math.nan
-    return math.sqrt((spreads[0].var(ddof=1) + spreads[1].var(ddof=1)) / 2)
+    return pooled_seed_std(*(rows.loc[rows["method"] == m, "score_own"] for m in (task_blind, oracle)))
 
 
 def relative_columns(frame: pd.DataFrame, task_blind: str = "task-blind", oracle: str = "oracle") -> pd.DataFrame:

@@ -29,6 +29,7 @@ from typing import Any
 import pandas as pd
 
 from benchmark.analysis.tables import run_scores
+from benchmark.analysis.verdicts import pooled_seed_std
 from benchmark.common.io import atomic_write_text, csv_text
 from benchmark.data.store import read_store_manifest
 from benchmark.tasks.manifest import TEST_SETS, TRAIN_SET
@@ -92,9 +93,8 @@ def signal_frame(results_root: str | os.PathLike[str], families: Sequence[str], 
         row["seed_std"] = float(stds.median()) if len(stds) else math.nan
         spread = float(method_means.max() - method_means.min()) if len(method_means) else math.nan
         row["spread_over_noise"] = spread / row["seed_std"] if row["seed_std"] and row["seed_std"] > 0 else math.nan
-        variances = [runs.loc[m].var(ddof=1) if m in means.index and len(runs.loc[m]) > 1 else math.nan
-                     for m in (task_blind, oracle)]
-        row["reference_noise"] = float(math.sqrt(sum(variances) / 2))
+        row["reference_noise"] = pooled_seed_std(*(runs.loc[m] if m in means.index else []
+                                                   for m in (task_blind, oracle)))
         rows.append(row)
     return pd.DataFrame(rows, columns=list(SIGNAL_COLUMNS))
 

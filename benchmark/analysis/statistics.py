@@ -75,6 +75,7 @@ from benchmark.analysis.verdicts import (
     difference_test,
     judge_claims,
     minimum_detectable_effect,
+    pooled_seed_std,
     power,
     seeds_needed,
     simulate_identical_methods,
@@ -432,17 +433,14 @@ def _cell_means(frame: pd.DataFrame) -> pd.Series:
 def _reference_gaps(frame: pd.DataFrame) -> dict[tuple[str, str], tuple[float, float]]:
     """(family, setting) -> (mean(oracle) − mean(task-blind), the two references' pooled seed std); NaN where
     either has fewer than 2 seeds or did not run."""
-    references = frame[frame["method"].isin(REFERENCE_POLICIES)]
-    moments = references.groupby(["family", "setting", "method"])["score"].agg(["mean", "var", "count"])
+    scores = {key: group["score"] for key, group in
+              frame[frame["method"].isin(REFERENCE_POLICIES)].groupby(["family", "setting", "method"])}
     gaps = {}
     for family, setting in frame[["family", "setting"]].drop_duplicates().itertuples(index=False, name=None):
-        blind, oracle = (moments.loc[(family, setting, m)] if (family, setting, m) in moments.index else None
-                         for m in (TASK_BLIND, ORACLE))
-        if blind is None or oracle is None or min(blind["count"], oracle["count"]) < 2:
-            gaps[(family, setting)] = (math.nan, math.nan)
-        else:
-            gaps[(family, setting)] = (float(oracle["mean"] - blind["mean"]),
-                                       math.sqrt((blind["var"] + oracle["var"]) / 2))
+        blind, oracle = (scores.get((family, setting, m), pd.Series(dtype=float)) for m in (TASK_BLIND, ORACLE))
+        noise = pooled_seed_std(blind, oracle)
+        gaps[(family, setting)] = ((float(oracle.mean() - blind.mean()), noise) if math.isfinite(noise)
+                                   else (math.nan, math.nan))
     return gaps
 
 
@@ -600,7 +598,7 @@ def compare_to_reference(scores: pd.DataFrame, config: StatisticsConfig | None =
                     "prob_superiority": float(_superiority(x, y)),
                     "paper_difference": published_effect(family, setting, other, published),
                     "paper_effect_size": published_standardised_effect(family, setting, other, published),
-                    "_method_spread": _pooled_std(x, y),
+                    "_method_spread": pooled_seed_std(x, y),
                 })
     result = pd.DataFrame(rows)
     for column in (*COMPARISON_COLUMNS, "_method_spread"):
@@ -626,14 +624,6 @@ def compare_to_reference(scores: pd.DataFrame, config: StatisticsConfig | None =
     for column in untested:
         result[column] = [row[column] for row in power_rows]
     return sort_frame(result.loc[:, list(COMPARISON_COLUMNS)])
-
-
-def _pooled_std(x: np.ndarray, y: np.ndarray) -> float:
-    """The two methods' pooled seed standard deviation (NaN with fewer than 2 seeds on a side): the unit in
-    which the paper's standardised effect is read here."""
-    if min(len(x), len(y)) < 2:
-        return math.nan
-    return math.sqrt((float(np.var(x, ddof=1)) + float(np.var(y, ddof=1))) / 2)
 
 
 NORMALISATION_COLUMNS = ("family", "setting", "kind", "offset", "scale")

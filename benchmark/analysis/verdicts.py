@@ -117,6 +117,15 @@ class DifferenceTest:
         return self.difference - half if lower else self.difference + half
 
 
+def pooled_seed_std(a: Sequence[float], b: Sequence[float]) -> float:
+    """sqrt((s_a² + s_b²) / 2), the two samples' seed standard deviations pooled with equal weight (NaN with
+    fewer than 2 values on a side): the unit of the references' gap and of the paper's effect sizes here."""
+    x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if min(len(x), len(y)) < 2:
+        return math.nan
+    return math.sqrt((float(np.var(x, ddof=1)) + float(np.var(y, ddof=1))) / 2)
+
+
 def paired_by_seed(seeds_a: Sequence[int], seeds_b: Sequence[int]) -> bool:
     """Pair when both sides ran exactly the same seeds: in this suite seed k of every method draws its network
     initialisation, batches and noise from the method-independent stream ("metatrain", family, k) and its

@@ -59,13 +59,19 @@ def normalised_factors(tasks: Sequence[Task], rows: Sequence[int]) -> np.ndarray
                     dtype=np.float64)
 
 
+def policy_codes(encoder: TaskEncoder, data: Any, context_size: int) -> tuple[np.ndarray, np.ndarray]:
+    """The code the policy sees (`TaskEncoder.policy_input`) of each task's offline data cut into disjoint
+    contexts, ``[M, L]``, and each code's task row in ``data``, ``[M]``."""
+    rows, z = offline_context_codes(encoder, data, context_size)
+    return encoder.policy_input(z).detach().cpu().numpy(), np.asarray(rows)
+
+
 def code_decodability(encoder: TaskEncoder, data: Any, tasks: Sequence[Task], context_size: int,
                       contexts: str) -> dict[str, float]:
     """`decodability_columns` of one set of tasks (``contexts``: ``test`` or ``train``), from the policy's code
     on each task's offline data cut into disjoint contexts."""
-    rows, z = offline_context_codes(encoder, data, context_size)
-    codes = encoder.policy_input(z).detach().cpu().numpy()
-    factors, groups = normalised_factors(tasks, rows), np.asarray(rows)
+    codes, groups = policy_codes(encoder, data, context_size)
+    factors = normalised_factors(tasks, groups)
     out = {}
     for probe, read_out in PROBES.items():
         r2 = read_out(codes, factors, groups)

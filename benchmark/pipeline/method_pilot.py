@@ -41,9 +41,9 @@ import pandas as pd
 from benchmark.analysis.decodability import mean_decodability
 from benchmark.common.io import atomic_write_text
 from benchmark.data.collect import collect
-from benchmark.learning.evaluation import offline_context_codes
 from benchmark.learning.registry import parse_method_config
 from benchmark.pipeline.config import ProfileConfig
+from benchmark.pipeline.inference import policy_codes
 from benchmark.pipeline.runs import build_trainer, evaluate_run, load_data, training_code_digest
 from benchmark.tasks.manifest import TEST_SETS, TRAIN_SET, Task
 from benchmark.tasks.splits import build_family_tasks
@@ -131,17 +131,14 @@ def pilot_store(family: str, profile: ProfileConfig, collector: str, work_dir: P
     return store, float(np.mean([manifest["tasks"][t.task_id]["mean_return"] for t in train]))
 
 
-def _factors(tasks: Sequence[Task], rows: Sequence[int]) -> np.ndarray:
-    names = tasks[0].spec.factor_names
-    return np.array([[tasks[r].factors[n] for n in names] for r in rows], dtype=np.float64)
-
-
 def policy_code_decodability(encoder: Any, data: Any, tasks: Sequence[Task], context_size: int) -> float:
-    """The mean leave-one-task-out R² of ``tasks``' factors from the policy's code (`TaskEncoder.policy_input`)
-    on each task's offline data cut into disjoint contexts; ``data`` holds the tasks' data in that order."""
-    rows, z = offline_context_codes(encoder, data, context_size)
-    codes = encoder.policy_input(z).detach().cpu().numpy()
-    return mean_decodability(codes, _factors(tasks, rows), np.asarray(rows))
+    """The mean leave-one-task-out ridge R² of ``tasks``' raw factors (as ``disentanglement.csv`` reads them, not
+    the inference stage's normalised axis) from the policy's code (`benchmark.pipeline.inference.policy_codes`);
+    ``data`` holds the tasks' data in that order."""
+    codes, rows = policy_codes(encoder, data, context_size)
+    names = tasks[0].spec.factor_names
+    factors = np.array([[tasks[r].factors[n] for n in names] for r in rows], dtype=np.float64)
+    return mean_decodability(codes, factors, rows)
 
 
 def pilot_method_config(family: str, profile: ProfileConfig, method: str, overrides: Mapping[str, object]) -> Any:

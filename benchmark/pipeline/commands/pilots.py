@@ -144,6 +144,13 @@ def _cell(value: object) -> str:
     return f"{value:.3g}" if isinstance(value, float) else str(value)
 
 
+def _with_pilot_profile(sub: argparse.ArgumentParser, what: str) -> None:
+    """``--params`` and ``--profile`` of a command measured around a profile: mini unless named (not the params
+    file's selected profile, which is smoke)."""
+    sub.add_argument("--params", type=text_value, default=DEFAULT_PARAMS, help="params file (default: %(default)s)")
+    sub.add_argument("--profile", type=text_value, default="mini", help=f"{what} (default: %(default)s)")
+
+
 def register(commands: argparse._SubParsersAction) -> None:
     sub = commands.add_parser(
         "reference-pilot", help="does a family need task inference at a given size? (reference policies only)",
@@ -186,10 +193,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     sub.add_argument("study", choices=METHOD_PILOT_STUDIES, metavar="STUDY",
                      help=f"one of: {', '.join(METHOD_PILOT_STUDIES)}")
     sub.add_argument("family", choices=list(FAMILIES), metavar="FAMILY", help=f"one of: {', '.join(FAMILIES)}")
-    sub.add_argument("--params", type=text_value, default=DEFAULT_PARAMS, help="params file (default: %(default)s)")
-    sub.add_argument("--profile", type=text_value, default="mini",
-                     help="the profile whose split, collection and training sizes the pilot runs (default: "
-                          "%(default)s)")
+    _with_pilot_profile(sub, "the profile whose split, collection and training sizes the pilot runs")
     sub.add_argument("--seeds", type=positive_int, default=3, help="seeds per arm (default: %(default)s)")
     sub.add_argument("--out-dir", type=text_value, help=f"output directory (default: {METHOD_PILOT_DIR})")
     sub.set_defaults(run=cmd_method_pilot)
@@ -208,8 +212,6 @@ def register(commands: argparse._SubParsersAction) -> None:
     sub.add_argument("--method", action="append",
                      help="only this method of the grid (repeatable; default: params.yaml's methods; the two "
                           "references are required)")
-    sub.add_argument("--params", type=text_value, default=DEFAULT_PARAMS, help="params file (default: %(default)s)")
-    sub.add_argument("--profile", type=text_value, default="mini",
-                     help="the profile the study varies around (default: %(default)s)")
+    _with_pilot_profile(sub, "the profile the study varies around")
     sub.add_argument("--out-dir", type=text_value, help=f"output directory (default: {BUDGET_DIR})")
     sub.set_defaults(run=cmd_budget_study)
