@@ -11,7 +11,7 @@ export PATH := $(abspath $(BIN)):$(PATH)
 # dvc under PROFILE: params.yaml's profile is set for the command and restored after it (no tracked file changes).
 DVC := $(BIN)/python -m benchmark with-profile $(PROFILE) -- $(BIN)/dvc
 
-.PHONY: help install install-ray test bench replicate tasks rollouts collect cells table1 table2 stats figures fig2 fig3 fig4 fig5 fig6 disentanglement inference report verify lock clean
+.PHONY: help install install-ray test bench replicate tasks rollouts collect cells table1 table2 stats figures fig2 fig3 fig4 fig5 fig6 disentanglement inference report paper-shapes gpu-check verify lock clean
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | column -t -s "$$(printf '\t')"
@@ -77,6 +77,9 @@ inference: $(INSTALLED)  ## where task inference breaks: each run's decodability
 
 report: $(INSTALLED)  ## results/PROFILE/REPORT.md: the paper beside ours, claim by claim
 	$(DVC) repro report
+
+paper-shapes: $(INSTALLED)  ## the whole pipeline at the paper profile's shapes with its step counts cut, through the report
+	$(BIN)/python -m benchmark with-profile paper-shapes -- $(BIN)/dvc repro
 
 verify: $(INSTALLED)  ## run the smoke profile twice from clean and compare the sha256 of every output file
 	$(BIN)/python -m benchmark use-profile smoke

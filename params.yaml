@@ -144,7 +144,7 @@ profiles:
       task-blind: {}
       oracle: {}
 
-  paper:
+  paper: &paper
     seed: 0
     splits:
       n_train: 20
@@ -162,7 +162,7 @@ profiles:
         velocity-mass-friction: {families: [halfcheetah-vel], vary: [velocity, mass, friction], n_tasks: 8}
     rollout:
       episodes_per_task: 3
-    collect:
+    collect: &paper_collect
       collector: per-task      # per-task | shared (one task-conditioned SAC per family)
       sac_steps: 100000
       warmup_steps: 5000
@@ -176,7 +176,7 @@ profiles:
     curve_sets: [recombination, id, ood]
     identifiability_steps: 2000
     familywise: holm
-    metatrain:
+    metatrain: &paper_metatrain
       pretrain_steps: 10000
       behaviour_steps: 10000
       meta_steps: 100000
@@ -192,7 +192,7 @@ profiles:
       device: cpu              # cpu | cuda | cuda:N
       seed_batch: 1            # seeds of a method trained together with stacked weights (for a GPU)
       brac: {hidden_sizes: [256, 256]}
-    method_configs:
+    method_configs: &paper_method_configs
       pearl: {}
       focal: {}
       corro: {}
@@ -204,3 +204,25 @@ profiles:
       catal-icr: {}
       task-blind: {}
       oracle: {}
+
+  # The paper's shapes at a fraction of its steps (`make paper-shapes`): made from `paper` by YAML merge keys,
+  # so every size not named here (task counts, trajectories, seeds, batches, networks, probe sets) is paper's and
+  # cannot drift from it. 200 trajectories of a 200-step horizon need 40k environment steps per task, so SAC keeps
+  # them and cuts its updates: 40k warm-up steps, then 1000 updates. docs/performance.md, "The paper profile".
+  paper-shapes:
+    <<: *paper
+    collect:
+      <<: *paper_collect
+      sac_steps: 41000
+      warmup_steps: 40000
+    identifiability_steps: 100
+    metatrain:
+      <<: *paper_metatrain
+      pretrain_steps: 40
+      behaviour_steps: 40
+      meta_steps: 60
+      eval_every: 30
+      checkpoint_every: 30
+    method_configs:
+      <<: *paper_method_configs
+      corro: {generator_steps: 40}

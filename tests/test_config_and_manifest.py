@@ -76,6 +76,37 @@ def test_bad_params_are_refused(tmp_path, mutate, message):
     assert str(path) in str(info.value)
 
 
+def test_too_few_sac_steps_are_refused_unless_every_family_can_end_its_episodes_early(tmp_path):
+    """200-step episodes that never end early need n_trajectories x 200 steps; walker's falls may need fewer, and
+    the collector refuses a task that completed too few."""
+    def short(families):
+        def mutate(raw):
+            raw["families"] = families
+            raw["profiles"]["smoke"]["collect"].update(sac_steps=300, warmup_steps=200, n_trajectories=2)
+        return mutate
+    with pytest.raises(ConfigError, match=r"profiles\.smoke\.collect\.sac_steps: must be at least n_trajectories x 200"):
+        load_params(write_params(tmp_path, short(["walker-params", "hopper-params"])))
+    assert load_params(write_params(tmp_path, short(["walker-params"]))).profiles["smoke"].collect.sac_steps == 300
+
+
+def test_a_derived_profile_merges_its_parent_and_overrides_only_what_it_names(tmp_path):
+    """YAML merge keys: ``paper-shapes`` is ``paper`` with step counts cut, so every size it does not name is
+    paper's (and cannot drift); a key repeated beside the merge is an override, a key repeated twice is refused."""
+    params = load_params(REPO / "params.yaml")
+    paper, shapes = params.profiles["paper"], params.profiles["paper-shapes"]
+    assert shapes.splits == paper.splits and shapes.seeds == paper.seeds == 5
+    assert shapes.collect.n_trajectories == 200 and shapes.collect.sac == paper.collect.sac
+    assert (shapes.metatrain.meta_batch_tasks, shapes.metatrain.batch_per_task, shapes.metatrain.brac) == (
+        paper.metatrain.meta_batch_tasks, paper.metatrain.batch_per_task, paper.metatrain.brac)
+    assert shapes.metatrain.meta_steps < paper.metatrain.meta_steps
+    assert shapes.collect.sac_steps - shapes.collect.warmup_steps < paper.collect.sac_steps
+    path = tmp_path / "params.yaml"
+    text = (REPO / "params.yaml").read_text()
+    path.write_text(text.replace("      meta_steps: 60\n", "      meta_steps: 60\n      meta_steps: 70\n"))
+    with pytest.raises(ConfigError, match=r"duplicate key 'meta_steps'"):
+        load_params(path)
+
+
 def test_unparsable_and_missing_params(tmp_path):
     path = tmp_path / "params.yaml"
     path.write_text("profile: [smoke\n")

@@ -177,7 +177,7 @@ def test_the_synthetic_testbed_keeps_its_own_size_unless_the_profile_sets_one() 
     assert profile_training(ProfileConfig(identifiability_steps=20)).steps == 20
     params = load_params("params.yaml")
     assert {name: p.identifiability_steps for name, p in params.profiles.items()} == {
-        "smoke": 20, "mini": 2000, "paper": 2000}
+        "smoke": 20, "mini": 2000, "paper": 2000, "paper-shapes": 100}
 
 
 def test_the_sweep_command_scores_each_variant_and_maps_every_latent_dimension_to_the_factors(tmp_path):

@@ -1,7 +1,7 @@
 """Reading YAML files strictly: a duplicate key is refused, and a syntax error names the file, line and column.
 
 PyYAML's safe loader keeps the last of two equal keys without a word, so a params file that sets a value twice
-silently runs with the second. Its syntax errors span several lines and name ``<unicode string>``. Both are
+silently runs with the second. A key that overrides one merged in with ``<<`` is not a repeat. Its syntax errors span several lines and name ``<unicode string>``. Both are
 turned into one `ConfigError` line here.
 """
 
@@ -15,6 +15,11 @@ import yaml
 from benchmark.common.errors import ConfigError
 
 
+MERGE_TAG = "tag:yaml.org,2002:merge"
+"""YAML's merge key ``<<``: a profile derived from another (``paper-shapes`` from ``paper``) merges its sections
+and overrides some values, so the two cannot drift apart."""
+
+
 class _StrictLoader(yaml.SafeLoader):
     """The safe loader, refusing a mapping that repeats a key."""
 
@@ -22,6 +27,8 @@ class _StrictLoader(yaml.SafeLoader):
 def _construct_mapping(loader: _StrictLoader, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
     seen: dict[Any, yaml.Node] = {}
     for key_node, _ in node.value:
+        if key_node.tag == MERGE_TAG:  # ``<<: *anchor``: the explicit keys beside it override the merged ones
+            continue
         key = loader.construct_object(key_node, deep=deep)
         if key in seen:
             raise yaml.constructor.ConstructorError(

@@ -198,10 +198,13 @@ def _validate_profile(profile: ProfileConfig, where: str, source: str,
              "must be 'cpu', 'cuda' or 'cuda:N'", collect.device, source)
     _require(collect.workers >= 0, f"{where}.collect.workers", "must be 0 (one per core) or more", collect.workers,
              source)
-    # Every episode lasts at most HORIZON steps, so this many steps always complete enough trajectories.
-    _require(collect.sac_steps >= collect.n_trajectories * HORIZON, f"{where}.collect.sac_steps",
-             f"must be at least n_trajectories x {HORIZON} = {collect.n_trajectories * HORIZON} so that SAC "
-             f"completes enough trajectories", collect.sac_steps, source)
+    # Every episode lasts at most HORIZON steps, so this many steps always complete enough trajectories; on a
+    # family whose episodes never end early fewer steps never do. A grid of families that can end early
+    # (walker's falls) may need fewer, and the collector refuses a task that completed too few, naming the field.
+    if not all(_ends_early(family) for family in families):
+        _require(collect.sac_steps >= collect.n_trajectories * HORIZON, f"{where}.collect.sac_steps",
+                 f"must be at least n_trajectories x {HORIZON} = {collect.n_trajectories * HORIZON} so that SAC "
+                 f"completes enough trajectories", collect.sac_steps, source)
     metatrain = profile.metatrain
     for name in ("meta_batch_tasks", "context_size", "batch_per_task", "eval_every", "eval_episodes",
                  "score_last_k", "checkpoint_every", "log_every", "torch_threads", "meta_steps"):
@@ -228,6 +231,11 @@ def _validate_profile(profile: ProfileConfig, where: str, source: str,
     _require(profile.rollout.episodes_per_task >= 1, f"{where}.rollout.episodes_per_task", "must be at least 1",
              profile.rollout.episodes_per_task, source)
     return profile
+
+
+def _ends_early(family: str) -> bool:
+    """Whether ``family``'s episodes can end before HORIZON (a family that does not say so is taken not to)."""
+    return bool(FAMILIES[family].env_kwargs.get("terminate_when_unhealthy", False))
 
 
 def _check_probe_factors(probe: ProbeConfig, where: str, source: str, families: tuple[str, ...]) -> None:

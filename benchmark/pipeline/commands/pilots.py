@@ -6,11 +6,15 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from benchmark.common.errors import ConfigError
 from benchmark.common.io import atomic_write_text
 from benchmark.pipeline.commands.common import DEFAULT_PARAMS, given, positive_int, text_value
 from benchmark.tasks.families import FAMILIES
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 PILOT_DIR = Path("results/pilots/reference-pilot")
 """Where ``reference-pilot`` writes: ``<family>-<overrides>[-<sizes>].csv`` (the sizes that differ from the
@@ -130,6 +134,8 @@ def cmd_budget_study(args: argparse.Namespace) -> int:
     out_dir = Path(given(args.out_dir, BUDGET_DIR))
     points, runs = budget_study(args.family, profile, given(args.resource, list(BUDGET_RESOURCES)), methods,
                                 out_dir / "work")
+    points = _merged(out_dir / "budget.csv", points)
+    runs = _merged(out_dir / "budget_runs.csv", runs)
     atomic_write_text(out_dir / "budget.csv", frame_csv(points))
     atomic_write_text(out_dir / "budget_runs.csv", frame_csv(runs))
     for path in figures.figure_budget(points, out_dir):
@@ -138,6 +144,25 @@ def cmd_budget_study(args: argparse.Namespace) -> int:
     print(format_table(list(points.columns), [[_cell(v) for v in row] for row in points.itertuples(index=False)]),
           end="")
     return 0
+
+
+def _merged(path: Path, fresh: pd.DataFrame) -> pd.DataFrame:
+    """``fresh`` rows with the rows already in ``path`` of every (family, resource) this invocation did not study,
+    so that resources studied in separate invocations (one per core) accumulate in one file; a file with other
+    columns is replaced, not merged."""
+    import pandas as pd
+
+    if not path.exists():
+        return fresh
+    earlier = pd.read_csv(path)
+    if list(earlier.columns) != list(fresh.columns):
+        return fresh
+    done = set(zip(fresh["family"], fresh["resource"]))
+    kept = earlier[[key not in done for key in zip(earlier["family"], earlier["resource"])]]
+    merged = pd.concat([kept, fresh], ignore_index=True) if len(kept) else fresh
+    order = merged["resource"].map(BUDGET_RESOURCES.index)
+    return merged.assign(_order=order).sort_values(["family", "_order", "value"], kind="stable").drop(
+        columns="_order").reset_index(drop=True)
 
 
 def _cell(value: object) -> str:
