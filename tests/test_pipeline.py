@@ -10,9 +10,7 @@ same stages in a fraction of the time.
 
 from __future__ import annotations
 
-import hashlib
 import json
-import os
 import re
 import shutil
 import subprocess
@@ -21,52 +19,15 @@ from pathlib import Path
 
 import pytest
 import yaml
+from dvc_project import dvc, make_project, tree_hashes
 from repo_paths import REPO
 
-COPIED = ("benchmark", "catal", "baselines", "dvc.yaml", "params.yaml", ".dvcignore", "results/testbed-selection")
 pytestmark = pytest.mark.slow
-
-
-def dvc(project: Path, *args: str, pythonpath: Path | None = None) -> subprocess.CompletedProcess:
-    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "OMP_NUM_THREADS": "1",
-           "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
-    if pythonpath is not None:  # a user's own package, outside the project
-        env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(pythonpath), os.environ.get("PYTHONPATH")]))
-    result = subprocess.run([str(Path(sys.executable).parent / "dvc"), *args], cwd=project, env=env,
-                            capture_output=True, text=True)
-    assert result.returncode == 0, f"dvc {' '.join(args)} failed:\n{result.stdout}\n{result.stderr}"
-    return result
-
-
-def make_project(root: Path, mutate_params=None) -> Path:
-    project = root / "project"
-    project.mkdir()
-    for name in COPIED:
-        source = REPO / name
-        if source.is_dir():
-            shutil.copytree(source, project / name, ignore=shutil.ignore_patterns("__pycache__"))
-            continue
-        (project / name).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy(source, project / name)
-    if mutate_params is not None:
-        params = yaml.safe_load((project / "params.yaml").read_text())
-        mutate_params(params)
-        (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    subprocess.run(["git", "init", "-q"], cwd=project, check=True)
-    dvc(project, "init", "-q")
-    dvc(project, "config", "core.analytics", "false")
-    dvc(project, "config", "core.site_cache_dir", str(root / "site-cache"))
-    return project
 
 
 def small_grid(params: dict) -> None:
     params["families"] = ["hopper-params"]
     params["methods"] = ["focal", "catal"]
-
-
-def tree_hashes(directory: Path) -> dict[str, str]:
-    return {str(p.relative_to(directory)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(directory.rglob("*")) if p.is_file()}
 
 
 def without_single_ablations(params: dict) -> None:
@@ -172,7 +133,7 @@ def test_two_runs_from_clean_are_byte_identical_and_reruns_are_granular(tmp_path
 def write_readme_plugin(package: Path) -> Path:
     """The README's example method and its registration, as the module ``mymethods.mean_decoder``."""
     readme = (REPO / "README.md").read_text()
-    blocks = re.findall(r"```python\n(.*?)```", readme, flags=re.S)
+    blocks = re.findall(r"```python\n(.*?)```", readme, flags=re.DOTALL)
     method = next(b for b in blocks if b.startswith("# mymethods/mean_decoder.py"))
     registration = next(b for b in blocks if "register(MethodSpec(" in b)
     (package / "mymethods").mkdir(parents=True)

@@ -1,0 +1,64 @@
+"""``cost``: each stage's predicted core-hours and wall-clock for a profile on an executor, from units measured on
+this machine (``--measure``; `benchmark.pipeline.cost_model`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from benchmark.common.io import atomic_write_text
+from benchmark.pipeline.commands.common import given, positive_int, selected_profile, text_value, with_profile
+
+EXECUTOR_NAMES = ("local", "ray", "slurm")
+"""`benchmark.pipeline.cost_model.EXECUTORS`, here for ``--help`` (the same tuple; a test keeps them equal)."""
+
+
+def cmd_cost(args: argparse.Namespace) -> int:
+    from benchmark.common.console import format_table
+    from benchmark.pipeline.cost_model import predict, read_units, resources, units_path
+
+    params, name, _ = selected_profile(args)
+    path = Path(given(args.units, units_path(name)))
+    if args.measure:
+        from benchmark.pipeline.commands.testbed import SELECTION_DIR
+        from benchmark.pipeline.config import check_method_configs
+        from benchmark.pipeline.cost_measure import measure_units
+        from benchmark.pipeline.testbed_selection import read_selection
+
+        check_method_configs(params)
+        settings = read_selection(Path(SELECTION_DIR)).settings
+        units = measure_units(params, name, list(params.families), list(params.methods), settings)
+        atomic_write_text(path, json.dumps(units, indent=1, sort_keys=True) + "\n")
+        print(path)
+    units = read_units(path, name)
+    stages = predict(params, name, units, args.executor, args.workers)
+    rows = [[s.stage, s.jobs, round(s.core_hours, 3), round(s.wall_hours, 3)] for s in stages]
+    rows.append(["total", sum(s.jobs for s in stages), round(sum(s.core_hours for s in stages), 3),
+                 round(sum(s.wall_hours for s in stages), 3)])
+    workers = f"{args.workers} workers" if args.workers else "default workers"
+    print(f"profile {name} on {args.executor} ({workers}), from {path} "
+          f"(measured on {units['machine']['cpu']}, {units['machine']['cpu_capability']}):")
+    print(format_table(["stage", "jobs", "core-hours", "wall-clock hours"], rows), end="")
+    print(", ".join(f"{k.replace('_', ' ')}: {v:.0f}" for k, v in resources(units, params, name).items()))
+    return 0
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    sub = commands.add_parser(
+        "cost", help="predict each stage's core-hours and wall-clock for a profile from measured units",
+        description="Predict the core-hours and wall-clock of every stage of dvc.yaml for the profile on an "
+                    "executor, from unit costs (a collection step, each method's training step, an evaluation "
+                    "step, a checkpoint, process start-up) measured on this machine at the profile's shapes. "
+                    "--measure measures them first (minutes) and writes results/cost/units-<profile>.json. "
+                    "docs/performance.md, 'The cost model'.")
+    with_profile(sub)
+    sub.add_argument("--executor", choices=EXECUTOR_NAMES, default="local",
+                     help="local: this machine's process pool; ray: a cluster of --workers cores; slurm: an array "
+                          "job, --workers jobs at a time (default: %(default)s)")
+    sub.add_argument("--workers", type=positive_int,
+                     help="parallel workers (default: local and ray, the profile's workers or this machine's "
+                          "cores; slurm, one per job)")
+    sub.add_argument("--measure", action="store_true", help="measure the units at the profile's shapes first")
+    sub.add_argument("--units", type=text_value, help="units file (default: results/cost/units-<profile>.json)")
+    sub.set_defaults(run=cmd_cost)

@@ -1,0 +1,221 @@
+"""The cost model's units, measured on this machine at a profile's shapes (`benchmark.pipeline.cost_model` reads them).
+
+Every unit is timed on the suite's own components, each measurement in a fresh process (so its peak memory is its
+own): a batch of the profile's collector at three short step counts, from which a linear fit gives the cost of a
+warm-up step, of a step with SAC's updates and the batch's fixed cost; a short run of every method at the profile's
+meta-batch and network sizes, timed iteration by iteration (the median per phase, so that checkpoints and the
+curve's evaluation do not count as steps), with a checkpoint's time and size; an evaluation step per family; and
+the synthetic testbed's cost per encoder step per method. Per-step costs of the methods are measured on one family
+(the grid's first) and used for all: the families differ in the first layer's width only.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import multiprocessing
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from benchmark.data.config import CollectConfig
+from benchmark.pipeline.config import Params, ProfileConfig
+from benchmark.pipeline.cost_model import UNITS_FORMAT
+from benchmark.tasks.families import HORIZON
+from benchmark.tasks.manifest import TRAIN_SET, Task
+
+STEPS_PER_PHASE = 30
+"""Iterations of each phase in a method's timed run: enough for a stable median at every profile's sizes."""
+COLLECT_POINTS = {"per-task": (400, 200), "shared": (200, 50)}
+"""(warm-up steps W, SAC steps U) of the collector's timed batches: (W, W+U), (W, W+2U) and (2W, 2W+U)."""
+
+
+def _peak_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _family_tasks(family: str, profile: ProfileConfig) -> list[Task]:
+    from benchmark.tasks.families import get_family
+    from benchmark.tasks.splits import build_family_tasks
+    return build_family_tasks(get_family(family, where="family"), profile.splits, seed=profile.seed)
+
+
+def _collect_batch(family: str, profile: ProfileConfig, warmup: int, steps: int) -> dict[str, float]:
+    """One batch of the profile's collector (per-task: ``batch_tasks`` tasks; shared: every task of the family)
+    for ``steps`` environment steps, ``warmup`` of them random; keeping one trajectory per task."""
+    from benchmark.data.collect import plan_jobs, run_job
+
+    config = dataclasses.replace(profile.collect, sac_steps=steps, warmup_steps=warmup, n_trajectories=1, workers=1)
+    tasks = _family_tasks(family, profile)
+    with tempfile.TemporaryDirectory() as store:
+        job = plan_jobs(tasks, config, profile.seed, store)[0]
+        start = time.perf_counter()
+        run_job(job)
+        seconds = time.perf_counter() - start
+    return {"seconds": seconds, "tasks": len(job.tasks), "peak_mb": _peak_mb()}
+
+
+def _measurement_store(family: str, profile: ProfileConfig, store: str) -> tuple[list[Task], float]:
+    """A small store of random-action data for the timed runs: ``meta_batch_tasks`` training tasks and four test
+    tasks, two trajectories each (a step's cost does not depend on how much data a task has); with the store's
+    MB per stored transition (of a family whose episodes do not end early, an upper bound elsewhere)."""
+    from benchmark.data.collect import collect
+
+    tasks = _family_tasks(family, profile)
+    train = [t for t in tasks if t.set == TRAIN_SET][:profile.metatrain.meta_batch_tasks]
+    test = [t for t in tasks if t.set in profile.curve_sets][:4]
+    config = CollectConfig(collector="per-task", sac_steps=2 * HORIZON + 1, warmup_steps=2 * HORIZON, n_trajectories=2,
+                           batch_tasks=8, workers=1, sac=profile.collect.sac)
+    collect([*train, *test], config, seed=profile.seed, store=store, log=lambda _: None)
+    stored = sum(path.stat().st_size for path in Path(store).glob("*.npz"))
+    return [*train, *test], stored / 2**20 / (len(train) + len(test)) / (config.n_trajectories * HORIZON)
+
+
+def _timed_run(family: str, profile: ProfileConfig, method: str, method_overrides: dict[str, object],
+               store: str, tasks: Sequence[Task]) -> dict[str, Any]:
+    """A method's short run at the profile's sizes: the median seconds per iteration of each phase, a checkpoint's
+    seconds and bytes, the evaluation's seconds per environment step, and the phases' lengths at the profile's own
+    step counts."""
+    import torch
+
+    from benchmark.learning.evaluation import Evaluator
+    from benchmark.learning.registry import parse_method_config
+    from benchmark.learning.training import phase_schedule
+    from benchmark.pipeline.runs import build_trainer, load_data
+
+    own = parse_method_config(method, method_overrides, family=family)
+    short_overrides = dict(method_overrides)
+    if "generator_steps" in {f.name for f in dataclasses.fields(own)}:
+        short_overrides["generator_steps"] = STEPS_PER_PHASE
+    short = dataclasses.replace(profile.metatrain, pretrain_steps=STEPS_PER_PHASE, behaviour_steps=STEPS_PER_PHASE,
+                                meta_steps=STEPS_PER_PHASE, eval_every=10 * STEPS_PER_PHASE,
+                                checkpoint_every=10 * STEPS_PER_PHASE)
+    with tempfile.TemporaryDirectory() as run_dir:
+        trainer = build_trainer(method, parse_method_config(method, short_overrides, family=family), tasks, store,
+                                short, profile.seed, 0, run_dir, profile.curve_sets)
+        lengths = {s.name: s.stop - s.start for s in phase_schedule(trainer.encoder, profile.metatrain)}
+        if "generator_steps" in short_overrides:
+            lengths = {name: (own.generator_steps if name.startswith("generator:") else n)
+                       for name, n in lengths.items()}
+        times: dict[str, list[float]] = {}
+        last = [time.perf_counter()]
+
+        def tick(iteration: int) -> None:
+            now = time.perf_counter()
+            times.setdefault(trainer.phase_at(iteration - 1).name, []).append(now - last[0])
+            last[0] = time.perf_counter()
+
+        trainer.train(on_iteration=tick)
+        saves = []
+        for _ in range(3):
+            start = time.perf_counter()
+            trainer.save_checkpoint()
+            saves.append(time.perf_counter() - start)
+        checkpoint_bytes = (Path(run_dir) / "checkpoint.pt").stat().st_size
+        test = [t for t in tasks if t.set != TRAIN_SET]
+        evaluator = Evaluator(load_data(store, test, short.device, method), 1, 0, short.context_size)
+        start = time.perf_counter()
+        result = evaluator.run(trainer.encoder, trainer.brac)
+        eval_seconds = time.perf_counter() - start
+    steps = sum(e.length for e in result.episodes)
+    return {"step_s": {name: statistics.median(v) for name, v in times.items()}, "phase_lengths": lengths,
+            "checkpoint_s": statistics.median(saves), "checkpoint_mb": checkpoint_bytes / 2**20,
+            "eval_step_s": eval_seconds / steps, "eval_slots": len(result.episodes), "peak_mb": _peak_mb(),
+            "torch_threads": torch.get_num_threads()}
+
+
+def _testbed_seconds(method: str, steps: int, settings: dict[str, object]) -> float:
+    """One seed of ``method`` on every held-out testbed instance at ``steps`` encoder steps (and the stage's own
+    curve cadence), timed."""
+    from benchmark.testbed.table import identifiability_table
+    from benchmark.testbed.training import TestbedTraining
+
+    start = time.perf_counter()
+    identifiability_table([method], [0], TestbedTraining(steps=steps), {method: settings})
+    return time.perf_counter() - start
+
+
+def _startup_seconds(command: Sequence[str]) -> float:
+    """The median wall time of ``command`` (a process start with its imports), over three runs."""
+    runs = []
+    for _ in range(3):
+        start = time.perf_counter()
+        subprocess.run(command, check=True, capture_output=True)
+        runs.append(time.perf_counter() - start)
+    return statistics.median(runs)
+
+
+def _in_fresh_process(function: Callable[..., Any], *args: Any) -> Any:
+    """``function(*args)`` in a new process: its peak memory is its own, and its imports start cold as a stage's."""
+    context = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(max_workers=1, mp_context=context) as pool:
+        return pool.submit(function, *args).result()
+
+
+def measure_units(params: Params, profile_name: str, families: Sequence[str], methods: Sequence[str],
+                  selection_settings: dict[str, dict[str, object]],
+                  progress: Callable[[str], None] = print) -> dict[str, Any]:
+    """Every unit of the cost model at ``profile_name``'s shapes (module docstring), as the units file's content."""
+    from benchmark.common.provenance import cpu_capability
+    from benchmark.testbed.table import SYNTHETIC_SEEDS
+    from benchmark.testbed.training import has_encoder_phase
+
+    profile = params.selected(profile_name)
+    bin_dir = Path(sys.executable).parent
+    units: dict[str, Any] = {
+        "format": UNITS_FORMAT, "profile": profile_name,
+        "machine": {"cpu": platform.processor() or platform.machine(), "cpu_capability": cpu_capability(),
+                    "python": platform.python_version()},
+        "startup_s": {"light": _startup_seconds([sys.executable, "-m", "benchmark", "--help"]),
+                      "heavy": _startup_seconds([sys.executable, "-c", "import benchmark.pipeline.runs"]),
+                      "dvc": _startup_seconds([str(bin_dir / "dvc"), "--version"])},
+        "collect": {}, "methods": {}, "eval_step_s": {}, "testbed_step_s": {}, "store_mb_per_transition": {},
+        "synthetic_seeds": SYNTHETIC_SEEDS}
+    progress(f"cost: process start-up {units['startup_s']}")
+    warmup, updates = COLLECT_POINTS[profile.collect.collector]
+    for family in families:
+        points = [(warmup, warmup + updates), (warmup, warmup + 2 * updates), (2 * warmup, 2 * warmup + updates)]
+        a, b, c = (_in_fresh_process(_collect_batch, family, profile, w, s) for w, s in points)
+        # Differences of timed batches: a noisy machine can make one negative at small step counts; a cost is not.
+        step = max(0.0, (b["seconds"] - a["seconds"]) / updates)
+        warm = max(0.0, (c["seconds"] - a["seconds"]) / warmup)
+        units["collect"][family] = {
+            "collector": profile.collect.collector, "batch_tasks": a["tasks"], "sac_step_s": step,
+            "warmup_step_s": warm, "fixed_s": max(0.0, a["seconds"] - warmup * warm - updates * step),
+            "peak_mb": max(a["peak_mb"], b["peak_mb"], c["peak_mb"])}
+        progress(f"cost: {family} collection {units['collect'][family]}")
+    with tempfile.TemporaryDirectory() as store:
+        reference = families[0]
+        tasks, units["store_mb_per_transition"][reference] = _in_fresh_process(_measurement_store, reference,
+                                                                                profile, store)
+        for method in methods:
+            units["methods"][method] = _in_fresh_process(_timed_run, reference, profile, method,
+                                                         dict(profile.method_configs.get(method, {})), store, tasks)
+            progress(f"cost: {method} {units['methods'][method]['step_s']}")
+    for family in families[1:]:
+        with tempfile.TemporaryDirectory() as store:
+            tasks, units["store_mb_per_transition"][family] = _in_fresh_process(_measurement_store, family,
+                                                                             profile, store)
+            units["eval_step_s"][family] = _in_fresh_process(_timed_run, family, profile, "task-blind", {}, store,
+                                                             tasks)["eval_step_s"]
+    units["eval_step_s"][families[0]] = units["methods"].get("task-blind", next(iter(units["methods"].values())))[
+        "eval_step_s"]
+    steps = profile.identifiability_steps
+    for method in methods:
+        if not has_encoder_phase(method):
+            continue
+        few, more = max(1, steps // 20), max(2, steps // 5)
+        settings = selection_settings.get(method, {})
+        shorter = _in_fresh_process(_testbed_seconds, method, few, settings)
+        longer = _in_fresh_process(_testbed_seconds, method, more, settings)
+        per_step = max(0.0, (longer - shorter) / (more - few))
+        units["testbed_step_s"][method] = {"per_step_s": per_step, "fixed_s": max(0.0, shorter - few * per_step)}
+    progress(f"cost: testbed {units['testbed_step_s']}")
+    return units

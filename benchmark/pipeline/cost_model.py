@@ -1,0 +1,185 @@
+"""The cost model: each stage's core-hours and wall-clock for a profile on an executor, from units measured on this
+machine (`benchmark.pipeline.cost_measure`, ``python -m benchmark cost --measure``). docs/performance.md, "The
+cost model", states what it counts and what it leaves out.
+
+A stage is a list of jobs (a collection batch, a run, an inference unit), each a sum of measured unit costs times
+the profile's counts; its wall-clock is the process start-up plus the longest-first schedule of its jobs on the
+executor's workers. DVC runs the stages one after another, so the profile's wall-clock is their sum. Light: no
+torch, so that a prediction runs anywhere in a second.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from benchmark.common.errors import ConfigError
+from benchmark.pipeline.config import Params
+from benchmark.tasks.families import HORIZON
+from benchmark.tasks.manifest import TEST_SETS, TRAIN_SET
+
+UNITS_DIR = Path("results/cost")
+"""Where ``cost --measure`` writes ``units-<profile>.json``."""
+UNITS_FORMAT = 1
+"""The units file's layout version (`read_units` refuses another)."""
+EXECUTORS = ("local", "ray", "slurm")
+LIGHT_STAGES = ("method-sources", "aggregate", "tables", "statistics", "disentanglement", "fig2", "fig3", "fig4",
+                "fig5", "fig6", "aggregate-figure", "inference-figure", "signal", "report")
+"""dvc.yaml's stages that read results and train nothing: each costs its process start-up (their work is
+seconds)."""
+
+
+@dataclass(frozen=True)
+class StageCost:
+    """One stage (a per-family stage summed over the families): its jobs, core-hours and wall-clock hours."""
+
+    stage: str
+    jobs: int
+    core_hours: float
+    wall_hours: float
+
+
+def units_path(profile_name: str) -> Path:
+    return UNITS_DIR / f"units-{profile_name}.json"
+
+
+def read_units(path: str | os.PathLike[str], profile_name: str) -> dict[str, Any]:
+    """A units file, refused in one line if it is missing, of another layout or measured for another profile."""
+    source = str(path)
+    try:
+        units = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError("units", f"no measured units: run `python -m benchmark cost --measure --profile "
+                          f"{profile_name}` first", source=source) from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ConfigError("units", f"cannot be read ({exc.__class__.__name__})", source=source) from None
+    if not isinstance(units, dict) or units.get("format") != UNITS_FORMAT:
+        raise ConfigError("format", f"must be {UNITS_FORMAT}", got=units.get("format") if isinstance(units, dict)
+                          else units, source=source)
+    if units.get("profile") != profile_name:
+        raise ConfigError("profile", "the units were measured at another profile's shapes",
+                          got=units.get("profile"), allowed=[profile_name], source=source)
+    return units
+
+
+def makespan(jobs: Sequence[float], workers: int) -> float:
+    """Seconds for ``jobs`` on ``workers`` when the longest is always started first on the least busy worker."""
+    loads = [0.0] * max(1, min(workers, len(jobs)) if jobs else 1)
+    for job in sorted(jobs, reverse=True):
+        loads[loads.index(min(loads))] += job
+    return max(loads)
+
+
+def _family_tasks(params: Params, profile_name: str, family: str) -> list[Any]:
+    from benchmark.tasks.families import get_family
+    from benchmark.tasks.splits import build_family_tasks
+    profile = params.selected(profile_name)
+    return build_family_tasks(get_family(family, where="family"), profile.splits, seed=profile.seed)
+
+
+def run_seconds(units: dict[str, Any], params: Params, profile_name: str, method: str, family: str,
+                tasks: Sequence[Any]) -> float:
+    """One run: its phases' steps, checkpoints, learning-curve evaluations and final evaluation."""
+    profile = params.selected(profile_name)
+    config = profile.metatrain
+    measured = units["methods"][method]
+    steps = sum(n * measured["step_s"].get(phase, 0.0) for phase, n in measured["phase_lengths"].items())
+    iterations = sum(measured["phase_lengths"].values())
+    checkpoints = iterations / config.checkpoint_every + len(measured["phase_lengths"])
+    episode = HORIZON * units["eval_step_s"][family]
+    curve_slots = sum(t.set in profile.curve_sets for t in tasks) * config.eval_episodes
+    final_slots = sum(t.set != TRAIN_SET for t in tasks) * config.eval_episodes
+    curve_points = math.ceil(config.meta_steps / config.eval_every)
+    return steps + checkpoints * measured["checkpoint_s"] + (curve_points * curve_slots + final_slots) * episode
+
+
+def collection_jobs(units: dict[str, Any], params: Params, profile_name: str, family: str,
+                    n_tasks: int) -> list[float]:
+    """Seconds of each collection batch of ``family``: the measured batch's fit at the profile's step counts."""
+    collect = params.selected(profile_name).collect
+    measured = units["collect"][family]
+    batch = (measured["fixed_s"] + collect.warmup_steps * measured["warmup_step_s"]
+             + (collect.sac_steps - collect.warmup_steps) * measured["sac_step_s"])
+    if collect.collector == "shared":
+        return [batch]
+    sizes = [min(collect.batch_tasks, n_tasks - start) for start in range(0, n_tasks, collect.batch_tasks)]
+    return [batch * size / measured["batch_tasks"] for size in sizes]
+
+
+def predict(params: Params, profile_name: str, units: dict[str, Any], executor: str = "local",
+            workers: int | None = None) -> list[StageCost]:
+    """Every stage of dvc.yaml for ``profile_name`` on ``executor`` with ``workers`` (local: this machine's cores;
+    ray: the cluster's cores; slurm: the array's concurrent jobs, by default one per job)."""
+    if executor not in EXECUTORS:
+        raise ConfigError("--executor", "unknown executor", got=executor, allowed=EXECUTORS)
+    profile = params.selected(profile_name)
+    start = units["startup_s"]
+    light, heavy = start["dvc"] + start["light"], start["dvc"] + start["heavy"]
+    per_job = heavy - start["dvc"] if executor == "slurm" else 0.0  # each array job is a fresh process
+    cores = os.cpu_count() or 1
+
+    def slots(configured: int, jobs: int) -> int:
+        if executor == "slurm" and workers is None:
+            return max(1, jobs)
+        return workers or configured or cores
+
+    stages: dict[str, list[tuple[list[float], int, float]]] = {}
+
+    def add(name: str, jobs: list[float], n_workers: int, startup: float) -> None:
+        stages.setdefault(name, []).append(([j + per_job for j in jobs], n_workers, startup))
+
+    inference: list[float] = []
+    for family in params.families:
+        tasks = _family_tasks(params, profile_name, family)
+        env_step = units["collect"][family]["warmup_step_s"] / units["collect"][family]["batch_tasks"]
+        rollout = len(tasks) * profile.rollout.episodes_per_task * HORIZON * env_step
+        add("tasks", [0.0], 1, light)
+        add("rollouts", [rollout, rollout], 1, 2 * light)
+        jobs = collection_jobs(units, params, profile_name, family, len(tasks))
+        add("collect", jobs, slots(profile.collect.workers, len(jobs)), heavy)
+        runs = [run_seconds(units, params, profile_name, m, family, tasks) for m in params.methods
+                for _ in range(profile.seeds)]
+        add("cells", runs, slots(profile.workers, len(runs)), heavy)
+        test_slots = sum(t.set in TEST_SETS for t in tasks) * profile.metatrain.eval_episodes
+        swapped = 2 * test_slots * HORIZON * units["eval_step_s"][family]  # a deranged and a mean code
+        inference += [swapped] * (len(params.methods) * profile.seeds)
+    add("inference", inference, slots(0, len(inference)), heavy)  # one stage: every run's unit in one pool
+    pretraining = 0.0
+    for method in params.methods:
+        measured = units["methods"][method]
+        encoder_phases = [p for p in measured["phase_lengths"] if p == "encoder" or p.startswith("generator:")]
+        if "encoder" in encoder_phases:
+            pretraining += profile.seeds * len(params.families) * sum(
+                measured["phase_lengths"][p] * measured["step_s"].get(p, 0.0) for p in encoder_phases)
+    testbed = sum(units["synthetic_seeds"] * (m["per_step_s"] * profile.identifiability_steps + m["fixed_s"])
+                  for name, m in units["testbed_step_s"].items() if name in params.methods)
+    add("identifiability", [pretraining + testbed], 1, heavy)
+    for name in LIGHT_STAGES:
+        add(name, [0.0], 1, light)
+    return [StageCost(name, sum(len(jobs) for jobs, _, _ in parts),
+                      sum(sum(jobs) + startup for jobs, _, startup in parts) / 3600.0,
+                      sum(makespan(jobs, n) + startup for jobs, n, startup in parts) / 3600.0)
+            for name, parts in _grouped(stages).items()]
+
+
+def _grouped(stages: dict[str, list[tuple[list[float], int, float]]]) -> dict[str, list[tuple[list[float], int, float]]]:
+    """The light stages as one row (each is a start-up), the others as they are."""
+    grouped = {k: v for k, v in stages.items() if k not in LIGHT_STAGES}
+    grouped["light stages"] = [part for k in LIGHT_STAGES for part in stages.get(k, [])]
+    return grouped
+
+
+def resources(units: dict[str, Any], params: Params, profile_name: str) -> dict[str, float]:
+    """Peak memory per collection worker and per run, one checkpoint's size and the store's size (MB)."""
+    profile = params.selected(profile_name)
+    store_mb = sum(len(_family_tasks(params, profile_name, family)) * profile.collect.n_trajectories * HORIZON
+                   * units["store_mb_per_transition"][family] for family in params.families)
+    return {"collection_worker_peak_mb": max(c["peak_mb"] for c in units["collect"].values()),
+            "run_peak_mb": max(m["peak_mb"] for m in units["methods"].values()),
+            "checkpoint_mb": max(m["checkpoint_mb"] for m in units["methods"].values()),
+            "store_mb_at_most": store_mb}

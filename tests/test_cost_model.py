@@ -1,0 +1,128 @@
+"""The cost model (`benchmark.pipeline.cost_model`): the schedule, how predictions follow the profile's counts, the
+refusals of a bad units file, and the measurement itself on one family."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import subprocess
+import sys
+
+import pytest
+from repo_paths import REPO
+
+from benchmark.common.errors import ConfigError
+from benchmark.pipeline.config import load_params
+from benchmark.pipeline.cost_model import UNITS_FORMAT, makespan, predict, read_units, resources
+
+FAMILIES = ("halfcheetah-vel", "ant-dir", "hopper-params", "walker-params", "dmc-cheetah-vel")
+
+
+def flat_units(profile: str = "smoke", step: float = 1e-3) -> dict:
+    """Units in which every step of everything costs ``step`` seconds and nothing else costs anything."""
+    params = load_params(REPO / "params.yaml")
+    phases = {"pearl": ["behaviour", "meta"], "task-blind": ["behaviour", "meta"], "oracle": ["behaviour", "meta"],
+              "corro": ["generator:generator", "encoder", "behaviour", "meta"]}
+    config = params.selected(profile).metatrain
+    lengths = {"generator:generator": 20, "encoder": config.pretrain_steps, "behaviour": config.behaviour_steps,
+               "meta": config.meta_steps}
+    methods = {}
+    for name in params.methods:
+        names = phases.get(name, ["encoder", "behaviour", "meta"])
+        methods[name] = {"step_s": dict.fromkeys(names, step), "phase_lengths": {p: lengths[p] for p in names},
+                         "checkpoint_s": 0.0, "checkpoint_mb": 1.0, "eval_step_s": step, "peak_mb": 500.0}
+    return {"format": UNITS_FORMAT, "profile": profile, "machine": {"cpu": "x", "cpu_capability": "y"},
+            "startup_s": {"light": 0.0, "heavy": 0.0, "dvc": 0.0},
+            "collect": {f: {"collector": "per-task", "batch_tasks": 4, "sac_step_s": step, "warmup_step_s": step,
+                            "fixed_s": 0.0, "peak_mb": 400.0} for f in FAMILIES},
+            "methods": methods, "eval_step_s": dict.fromkeys(FAMILIES, step),
+            "testbed_step_s": {"focal": {"per_step_s": step, "fixed_s": 0.0}}, "synthetic_seeds": 2,
+            "store_mb_per_transition": dict.fromkeys(FAMILIES, 1e-4)}
+
+
+def by_stage(stages) -> dict:
+    return {s.stage: s for s in stages}
+
+
+def test_the_longest_job_first_schedule():
+    assert makespan([3.0, 3.0, 2.0, 2.0, 2.0], 2) == 7.0  # longest first: 3+2+2 | 3+2 (the optimum, 6, is not)
+    assert makespan([5.0], 4) == 5.0 and makespan([1.0] * 8, 8) == 1.0 and makespan([], 3) == 0.0
+    assert makespan([4.0, 3.0, 3.0], 2) == 6.0
+
+
+def test_predictions_follow_the_profile_counts_and_the_executor():
+    params = load_params(REPO / "params.yaml")
+    units = flat_units()
+    base = by_stage(predict(params, "smoke", units, "local", 2))
+    # Twice the BRAC steps: the cells' step cost grows by the meta phase's share exactly.
+    doubled = copy.deepcopy(units)
+    for m in doubled["methods"].values():
+        m["phase_lengths"]["meta"] *= 2
+    more = by_stage(predict(params, "smoke", doubled, "local", 2))
+    runs = len(params.methods) * len(params.families) * params.selected("smoke").seeds
+    extra = runs * params.selected("smoke").metatrain.meta_steps * 1e-3 / 3600
+    assert more["cells"].core_hours == pytest.approx(base["cells"].core_hours + extra)
+    # Workers change the wall-clock, never the core-hours; one slurm job per run makes the cells as long as a run.
+    one = by_stage(predict(params, "smoke", units, "local", 1))
+    assert one["cells"].core_hours == pytest.approx(base["cells"].core_hours)
+    assert one["cells"].wall_hours == pytest.approx(one["cells"].core_hours)
+    assert base["cells"].wall_hours < one["cells"].wall_hours
+    array = by_stage(predict(params, "smoke", units, "slurm"))
+    assert array["cells"].wall_hours < base["cells"].wall_hours and array["cells"].jobs == runs
+    # The identifiability stage: the synthetic testbed at the profile's steps, 2 seeds, plus every pretraining.
+    testbed = 2 * params.selected("smoke").identifiability_steps * 1e-3 / 3600
+    assert base["identifiability"].core_hours > testbed
+    assert resources(units, params, "smoke")["run_peak_mb"] == 500.0
+
+
+def test_a_bad_units_file_is_refused_in_one_line(tmp_path):
+    with pytest.raises(ConfigError, match="run `python -m benchmark cost --measure --profile mini` first"):
+        read_units(tmp_path / "absent.json", "mini")
+    path = tmp_path / "units.json"
+    path.write_text(json.dumps(flat_units()))
+    with pytest.raises(ConfigError, match=r"profile: the units were measured at another profile's shapes \(got 'smoke'\)"):
+        read_units(path, "mini")
+    path.write_text(json.dumps({**flat_units(), "format": 0}))
+    with pytest.raises(ConfigError, match=r"format: must be 1 \(got 0\)"):
+        read_units(path, "smoke")
+    path.write_text("{")
+    with pytest.raises(ConfigError, match="cannot be read"):
+        read_units(path, "smoke")
+
+
+def test_the_cost_command_prints_every_stage_without_torch(tmp_path):
+    path = tmp_path / "units-smoke.json"
+    path.write_text(json.dumps(flat_units()))
+    code = ("import sys\nfrom benchmark.pipeline.cli import main\n"
+            f"code = main(['cost', '--profile', 'smoke', '--units', {str(path)!r}, '--executor', 'ray', '--workers', '64'])\n"
+            "assert code == 0\nprint('torch' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True).stdout
+    for stage in ("collect", "cells", "inference", "identifiability", "light stages", "total"):
+        assert f"\n{stage} " in out
+    assert "profile smoke on ray (64 workers)" in out and out.strip().endswith("False")
+
+
+@pytest.mark.slow
+def test_measuring_the_units_on_one_family(tmp_path):
+    """The real measurement at smoke's shapes, on one family with two methods (a pretrained encoder and a
+    reference): every unit is positive and the prediction runs on it."""
+    from benchmark.pipeline.cost_measure import measure_units
+
+    params = load_params(REPO / "params.yaml")
+    params = dataclasses.replace(params, families=("hopper-params",), methods=("focal", "task-blind"))
+    units = measure_units(params, "smoke", ["hopper-params"], ["focal", "task-blind"], {}, progress=lambda _: None)
+    assert units["collect"]["hopper-params"]["batch_tasks"] == 4
+    assert set(units["methods"]["focal"]["step_s"]) == {"encoder", "behaviour", "meta"}
+    assert all(v > 0 for v in units["methods"]["focal"]["step_s"].values())
+    assert units["methods"]["focal"]["phase_lengths"] == {"encoder": 20, "behaviour": 20, "meta": 40}
+    assert units["eval_step_s"]["hopper-params"] > 0 and units["testbed_step_s"]["focal"]["per_step_s"] >= 0
+    assert units["startup_s"]["heavy"] > units["startup_s"]["light"] > 0
+    stages = by_stage(predict(params, "smoke", units, "local", 2))
+    assert stages["cells"].jobs == 2 and stages["cells"].core_hours > 0
+
+
+def test_the_command_offers_the_model_executors():
+    from benchmark.pipeline.commands.cost import EXECUTOR_NAMES
+    from benchmark.pipeline.cost_model import EXECUTORS
+    assert EXECUTOR_NAMES == EXECUTORS
