@@ -246,3 +246,15 @@ def test_an_imported_store_is_replaced_only_with_force(reference_store, tmp_path
     assert store_bytes(store) == store_bytes(reference_store), "with --force, the collector's own bytes"
     assert build_parser().parse_args(["collect", "--force"]).force
     assert not build_parser().parse_args(["collect"]).force
+
+
+@pytest.mark.cuda
+@pytest.mark.skipif(not __import__("torch").cuda.is_available(), reason="needs a CUDA device")
+@pytest.mark.parametrize("collector", ["per-task", "shared"])
+def test_both_collectors_run_on_a_gpu(tmp_path, collector):
+    """SAC's updates on ``collect.device: cuda``: the data is written and the device recorded with it."""
+    config = dataclasses.replace(TINY, device="cuda", collector=collector)
+    manifest = collect(hopper_tasks(2), config, seed=5, store=tmp_path, log=lambda _: None)
+    assert manifest["collector"]["device"] == "cuda"
+    for task in hopper_tasks(2):
+        assert len(load_task_dataset(tmp_path, task).episode_bounds()) == TINY.n_trajectories

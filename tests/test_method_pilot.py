@@ -125,8 +125,11 @@ def test_the_budget_study_measures_each_point_and_shares_the_profiles_own_point(
     assert BUDGET_RESOURCES == tuple(budget_study.RESOURCES)
     monkeypatch.setitem(budget_study.RESOURCES, "meta_steps", ("metatrain.meta_steps", (40, 80)))
     monkeypatch.setitem(budget_study.RESOURCES, "context_size", ("metatrain.context_size", (32,)))
+    heard = []
     points, runs = budget_study.budget_study("hopper-params", tiny_profile, ["meta_steps", "context_size"],
-                                             ["focal", "task-blind", "oracle"], tmp_path, progress=lambda _: None)
+                                             ["focal", "task-blind", "oracle"], tmp_path, progress=lambda _: None,
+                                             on_point=lambda row, frame: heard.append((row, frame)))
+    assert [len(row) for row, _ in heard] == [1, 1, 1] and [len(frame) for _, frame in heard] == [3, 3, 3]
     assert list(points.columns) == list(budget_study.POINT_COLUMNS)
     assert list(zip(points["resource"], points["value"], strict=True)) == [
         ("meta_steps", 40), ("meta_steps", 80), ("context_size", 32)]
@@ -140,3 +143,20 @@ def test_the_budget_study_measures_each_point_and_shares_the_profiles_own_point(
     # The study measures against the references: without them the command refuses in one line.
     assert main(["budget-study", "hopper-params", "--method", "focal", "--out-dir", str(tmp_path)]) == 2
     assert "include task-blind" in capsys.readouterr().err
+
+
+def test_budget_points_accumulate_in_one_file_point_by_point(tmp_path):
+    """Points finished one by one, and resources studied by separate invocations, merge into budget.csv: a
+    point studied again replaces its row, the others stay, in the study's resource order."""
+    from benchmark.pipeline.commands.pilots import _merged
+
+    def rows(*points):
+        return pd.DataFrame([{"family": "hopper-params", "resource": r, "value": v, "gain": g} for r, v, g in points])
+
+    path = tmp_path / "budget.csv"
+    rows(("meta_steps", 2500, 0.1), ("meta_steps", 5000, 0.2), ("n_train", 8, 0.3)).to_csv(path, index=False)
+    merged = _merged(path, rows(("meta_steps", 5000, 0.9), ("n_train", 16, 0.4)))
+    assert list(merged.itertuples(index=False, name=None)) == [
+        ("hopper-params", "n_train", 8, 0.3), ("hopper-params", "n_train", 16, 0.4),
+        ("hopper-params", "meta_steps", 2500, 0.1), ("hopper-params", "meta_steps", 5000, 0.9)]
+    assert _merged(tmp_path / "absent.csv", rows(("n_train", 8, 0.3))).shape == (1, 4)

@@ -136,6 +136,7 @@ def test_a_gpu_device_on_a_machine_without_one_is_a_config_error(hopper, tmp_pat
         runs_of(hopper, tmp_path, config=dataclasses.replace(FIFTY_STEPS, device="cuda"), seeds=[0])
 
 
+@pytest.mark.cuda
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
 @pytest.mark.parametrize("method", list(METHODS))
 def test_every_training_path_runs_on_a_gpu(hopper, tmp_path, method):

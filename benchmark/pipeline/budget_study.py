@@ -145,14 +145,19 @@ def run_point(family: str, profile: ProfileConfig, resource: str, value: int, me
 
 
 def budget_study(family: str, profile: ProfileConfig, resources: Sequence[str], methods: Sequence[str],
-                 work_dir: str | Path, progress: Callable[[str], None] = print) -> tuple[pd.DataFrame, pd.DataFrame]:
+                 work_dir: str | Path, progress: Callable[[str], None] = print,
+                 on_point: Callable[[pd.DataFrame, pd.DataFrame], None] | None = None
+                 ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Every point of ``resources`` (each resource's points, in `RESOURCES` order): (`POINT_COLUMNS` rows, run
     rows). The profile's own value of each resource is one of its points; those points are one set of runs,
-    trained once and listed under every resource."""
+    trained once and listed under every resource. ``on_point(row, runs)`` hears each point as it finishes, so
+    that a study stopped part-way has published the points it finished."""
     points, runs = [], []
     for resource in resources:
         for value in RESOURCES[resource][1]:
             row, frame = run_point(family, profile, resource, value, methods, work_dir, progress)
             points.append(row)
             runs.append(frame)
+            if on_point is not None:
+                on_point(pd.DataFrame([row], columns=list(POINT_COLUMNS)), frame)
     return pd.DataFrame(points, columns=list(POINT_COLUMNS)), pd.concat(runs, ignore_index=True)

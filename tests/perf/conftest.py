@@ -37,6 +37,20 @@ def measure_matmul_peak(size: int = 1024, repeats: int = 20) -> float:
     return 2.0 * size**3 / best
 
 
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--bench-device", default="cpu",
+                     help="where the stacked-seed and collector benchmarks run: cpu (default) or cuda (make gpu-check)")
+
+
+@pytest.fixture(scope="session")
+def bench_device(request: pytest.FixtureRequest) -> str:
+    """``--bench-device``: the device of the stacked-seed and collector cases; cuda is skipped without a GPU."""
+    device = request.config.getoption("--bench-device")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        pytest.skip("--bench-device cuda: no CUDA device here")
+    return device
+
+
 @pytest.fixture(scope="session")
 def matmul_peak() -> float:
     """The machine's single-thread float32 matmul peak in FLOP/s, measured once per session."""

@@ -8,6 +8,8 @@ step, on one core) and the fraction of the single-thread matmul peak measured in
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -27,7 +29,7 @@ from benchmark.tasks.manifest import make_task
 OBS_DIM, ACT_DIM, EPISODE = 17, 6, 200
 
 
-def synthetic_data(n_tasks: int, n_transitions: int) -> MultiTaskData:
+def synthetic_data(n_tasks: int, n_transitions: int, device: str = "cpu") -> MultiTaskData:
     """Offline data of the right shapes: BRAC's speed does not depend on the values."""
     from benchmark.data.store import TaskDataset
 
@@ -44,7 +46,7 @@ def synthetic_data(n_tasks: int, n_transitions: int) -> MultiTaskData:
             "next_obs": rng.normal(size=(n_transitions, OBS_DIM)).astype(np.float32),
             "terminated": np.zeros(n_transitions, dtype=bool), "truncated": truncated,
             "episode": np.repeat(np.arange(n_transitions // EPISODE, dtype=np.int32), EPISODE)}))
-    return MultiTaskData(datasets)
+    return MultiTaskData(datasets, device)
 
 
 def linear_flop(sizes, rows: int) -> int:
@@ -70,15 +72,17 @@ def brac_update_flop(config: BRACConfig, z_dim: int, rows: int) -> int:
 
 
 
-def catal_trainer(profile_name: str, data: MultiTaskData, seed: int) -> MetaTrainer:
-    """CATAL's trainer at a profile's sizes on synthetic data, its networks initialised from ``seed``."""
+def catal_trainer(profile_name: str, data: MultiTaskData, seed: int, device: str = "cpu") -> MetaTrainer:
+    """CATAL's trainer at a profile's sizes on synthetic data (on ``device``), its networks initialised from
+    ``seed``."""
     profile = load_params(REPO / "params.yaml").selected(profile_name)
     torch.manual_seed(seed)
     encoder = build_encoder("catal", OBS_DIM, ACT_DIM, parse_method_config("catal", profile.method_configs.get("catal")))
     brac = BRAC(OBS_DIM, ACT_DIM, encoder.policy_input_dim, data.n_tasks, profile.metatrain.brac)
-    return MetaTrainer(encoder, brac, data, data, profile.metatrain, seed=seed,
-                       noise_generator=torch.Generator().manual_seed(seed), eval_seed=1, run_dir=f"unused{seed}",
-                       identity={"bench": profile_name, "seed_index": seed})
+    config = dataclasses.replace(profile.metatrain, device=device)
+    return MetaTrainer(encoder.to(device), brac.to(device), data, data, config, seed=seed,
+                       noise_generator=torch.Generator(device).manual_seed(seed), eval_seed=1,
+                       run_dir=f"unused{seed}", identity={"bench": profile_name, "seed_index": seed})
 
 
 @pytest.mark.parametrize("profile_name", ["smoke", "paper"])
@@ -101,22 +105,29 @@ def test_brac_update_with_context(benchmark, matmul_peak: float, profile_name: s
 
 @pytest.mark.parametrize("profile_name", ["mini", "paper"])
 @pytest.mark.parametrize("seeds", [0, 1, 3, 5], ids=["separate", "stacked-1", "stacked-3", "stacked-5"])
-def test_stacked_seeds_update(benchmark, matmul_peak: float, profile_name: str, seeds: int) -> None:
-    """One BRAC meta-step of CATAL for S stacked seeds (``seeds`` = 0: one ordinary, unstacked run)."""
+def test_stacked_seeds_update(benchmark, matmul_peak: float, bench_device: str, profile_name: str,
+                              seeds: int) -> None:
+    """One BRAC meta-step of CATAL for S stacked seeds (``seeds`` = 0: one ordinary, unstacked run), on
+    ``--bench-device``."""
     torch.set_num_threads(1)
-    data = synthetic_data(16, 2 * EPISODE)
-    members = [catal_trainer(profile_name, data, seed) for seed in range(max(seeds, 1))]
+    data = synthetic_data(16, 2 * EPISODE, bench_device)
+    members = [catal_trainer(profile_name, data, seed, bench_device) for seed in range(max(seeds, 1))]
     trainer = members[0] if seeds == 0 else StackedSeedsTrainer(members)
     trainer._set_trainable(trainer.schedule[-1])
     config = trainer.config
     benchmark.group = f"stacked-seeds-{profile_name}"
-    benchmark.pedantic(trainer._meta_step, rounds=15 if profile_name == "paper" else 60, warmup_rounds=2)
+    def step() -> None:
+        trainer._meta_step()
+        if bench_device.startswith("cuda"):  # the kernels run asynchronously: time them, not their launch
+            torch.cuda.synchronize()
+
+    benchmark.pedantic(step, rounds=15 if profile_name == "paper" else 60, warmup_rounds=2)
     seconds = benchmark.stats.stats.median
     s = max(seeds, 1)
     flop = s * brac_update_flop(config.brac, trainer.encoder.policy_input_dim,
                                 config.meta_batch_tasks * config.batch_per_task)
     benchmark.extra_info.update({
-        "profile": profile_name, "stacked_seeds": seeds, "seed_updates_per_s_per_core": s / seconds,
+        "profile": profile_name, "device": bench_device, "stacked_seeds": seeds, "seed_updates_per_s_per_core": s / seconds,
         "flop_per_step": flop, "matmul_peak": matmul_peak, "fraction_of_peak": flop / seconds / matmul_peak,
     })
 

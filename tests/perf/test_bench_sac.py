@@ -63,24 +63,33 @@ def update_matmul_flop(obs_dim: int, act_dim: int, hidden: Sequence[int], batch:
     return target + critic_step + actor_step
 
 
-def random_batch(k: int, b: int) -> tuple[torch.Tensor, ...]:
+def random_batch(k: int, b: int, device: str = "cpu") -> tuple[torch.Tensor, ...]:
     g = torch.Generator().manual_seed(0)
-    return (torch.randn(k, b, OBS_DIM, generator=g), torch.rand(k, b, ACT_DIM, generator=g) * 2 - 1,
-            torch.randn(k, b, generator=g), torch.randn(k, b, OBS_DIM, generator=g), torch.zeros(k, b))
+    batch = (torch.randn(k, b, OBS_DIM, generator=g), torch.rand(k, b, ACT_DIM, generator=g) * 2 - 1,
+             torch.randn(k, b, generator=g), torch.randn(k, b, OBS_DIM, generator=g), torch.zeros(k, b))
+    return tuple(t.to(device) for t in batch)
 
 
 @pytest.mark.parametrize("n_agents", AGENTS)
-def test_batched_sac_update(benchmark, matmul_peak: float, matmul_peak_meter, n_agents: int) -> None:
-    agent = BatchedSAC(OBS_DIM, ACT_DIM, list(range(n_agents)), CONFIG)
-    batch = random_batch(n_agents, CONFIG.batch_size)
+def test_batched_sac_update(benchmark, matmul_peak: float, matmul_peak_meter, bench_device: str,
+                            n_agents: int) -> None:
+    agent = BatchedSAC(OBS_DIM, ACT_DIM, list(range(n_agents)), CONFIG, device=bench_device)
+    batch = random_batch(n_agents, CONFIG.batch_size, bench_device)
+
+    def update() -> None:
+        agent.update(*batch)
+        if bench_device.startswith("cuda"):  # time the kernels, not their launch
+            torch.cuda.synchronize()
+
     benchmark.group = "sac-update"
     rounds = max(10, 160 // n_agents)
-    benchmark.pedantic(agent.update, args=batch, rounds=rounds, warmup_rounds=3, iterations=1)
+    benchmark.pedantic(update, rounds=rounds, warmup_rounds=3, iterations=1)
     peak_now = matmul_peak_meter()
     seconds = benchmark.stats.stats.median
     flop = n_agents * update_matmul_flop(OBS_DIM, ACT_DIM, CONFIG.hidden_sizes, CONFIG.batch_size)
     benchmark.extra_info.update({
         "n_agents": n_agents,
+        "device": bench_device,
         "updates_per_s": 1.0 / seconds,
         "agent_updates_per_s": n_agents / seconds,
         "flop_per_update": flop,
@@ -92,7 +101,7 @@ def test_batched_sac_update(benchmark, matmul_peak: float, matmul_peak_meter, n_
 
 
 @pytest.mark.parametrize("n_agents", AGENTS)
-def test_collector_env_steps_per_core(benchmark, n_agents: int) -> None:
+def test_collector_env_steps_per_core(benchmark, bench_device: str, n_agents: int) -> None:
     family = get_family("halfcheetah-vel")
     tasks = [make_task(family.name, "train", i, {**family.defaults(), "velocity": 0.5 + 0.1 * i})
              for i in range(n_agents)]
@@ -101,13 +110,14 @@ def test_collector_env_steps_per_core(benchmark, n_agents: int) -> None:
 
     def collect() -> None:
         train_sac(tasks, CONFIG, warmup + measured, warmup, seeds=list(range(n_agents)),
-                  on_step=lambda steps: marks.__setitem__(steps, time.perf_counter()))
+                  on_step=lambda steps: marks.__setitem__(steps, time.perf_counter()), device=bench_device)
 
     benchmark.group = "sac-collector"
     benchmark.pedantic(collect, rounds=1, iterations=1)
     seconds = marks[warmup + measured] - marks[warmup]
     benchmark.extra_info.update({
         "n_agents": n_agents,
+        "device": bench_device,
         "steps_after_warmup": measured,
         # One process with one torch thread: the rate is per core.
         "env_steps_per_s_per_core": n_agents * measured / seconds,

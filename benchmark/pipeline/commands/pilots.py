@@ -118,6 +118,8 @@ keeps the two equal)."""
 
 
 def cmd_budget_study(args: argparse.Namespace) -> int:
+    import pandas as pd
+
     from benchmark.analysis import figures
     from benchmark.analysis.statistics import frame_csv
     from benchmark.common.console import format_table
@@ -132,14 +134,18 @@ def cmd_budget_study(args: argparse.Namespace) -> int:
             raise ConfigError("--method", f"the study measures against the references: include {name}",
                               got=",".join(methods))
     out_dir = Path(given(args.out_dir, BUDGET_DIR))
-    points, runs = budget_study(args.family, profile, given(args.resource, list(BUDGET_RESOURCES)), methods,
-                                out_dir / "work")
-    points = _merged(out_dir / "budget.csv", points)
-    runs = _merged(out_dir / "budget_runs.csv", runs)
-    atomic_write_text(out_dir / "budget.csv", frame_csv(points))
-    atomic_write_text(out_dir / "budget_runs.csv", frame_csv(runs))
-    for path in figures.figure_budget(points, out_dir):
-        print(path)
+
+    def publish(point: pd.DataFrame, point_runs: pd.DataFrame) -> None:
+        merged = _merged(out_dir / "budget.csv", point)
+        atomic_write_text(out_dir / "budget.csv", frame_csv(merged))
+        atomic_write_text(out_dir / "budget_runs.csv", frame_csv(_merged(out_dir / "budget_runs.csv", point_runs)))
+        figures.figure_budget(merged, out_dir)
+
+    budget_study(args.family, profile, given(args.resource, list(BUDGET_RESOURCES)), methods, out_dir / "work",
+                 on_point=publish)
+    points = pd.read_csv(out_dir / "budget.csv")
+    for suffix in ("png", "pdf"):
+        print(out_dir / f"budget.{suffix}")
     print(out_dir / "budget.csv")
     print(format_table(list(points.columns), [[_cell(v) for v in row] for row in points.itertuples(index=False)]),
           end="")
@@ -147,9 +153,9 @@ def cmd_budget_study(args: argparse.Namespace) -> int:
 
 
 def _merged(path: Path, fresh: pd.DataFrame) -> pd.DataFrame:
-    """``fresh`` rows with the rows already in ``path`` of every (family, resource) this invocation did not study,
-    so that resources studied in separate invocations (one per core) accumulate in one file; a file with other
-    columns is replaced, not merged."""
+    """``fresh`` rows with the rows already in ``path`` of every other point (family, resource, value), so that
+    points finished one by one, and resources studied in separate invocations (one per core), accumulate in one
+    file; a file with other columns is replaced, not merged."""
     import pandas as pd
 
     if not path.exists():
@@ -157,8 +163,9 @@ def _merged(path: Path, fresh: pd.DataFrame) -> pd.DataFrame:
     earlier = pd.read_csv(path)
     if list(earlier.columns) != list(fresh.columns):
         return fresh
-    done = set(zip(fresh["family"], fresh["resource"]))
-    kept = earlier[[key not in done for key in zip(earlier["family"], earlier["resource"])]]
+    key = ["family", "resource", "value"]
+    done = set(fresh[key].itertuples(index=False, name=None))
+    kept = earlier[[point not in done for point in earlier[key].itertuples(index=False, name=None)]]
     merged = pd.concat([kept, fresh], ignore_index=True) if len(kept) else fresh
     order = merged["resource"].map(BUDGET_RESOURCES.index)
     return merged.assign(_order=order).sort_values(["family", "_order", "value"], kind="stable").drop(

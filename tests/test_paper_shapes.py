@@ -1,0 +1,75 @@
+"""The paper profile's shapes, through the whole pipeline: a change that breaks them fails here, not weeks into a
+GPU run.
+
+`make paper-shapes` runs the ``paper-shapes`` profile (params.yaml: ``paper`` with its step counts cut) on the whole
+grid. This is its reduced version, within the test budget: one family, one method of each kind (an encoder trained
+through the critic, a contrastive encoder with a generator phase, CATAL, both references), two seeds (the
+statistics' minimum; paper: 5), and SAC cut to 100 updates per task. What it keeps is what can break at the paper's
+size: 20 tasks per set and the probe set, 200 trajectories per task, meta-batches of 16 tasks x 64 transitions,
+2 x 256 networks, 3 evaluation episodes per task. The family is walker, whose random-policy episodes end in about
+20 steps when it falls: 200 trajectories then cost about 4k environment steps per task, where the 200-step
+families need 40k (docs/performance.md, "The paper profile").
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+from dvc_project import dvc, make_project
+
+from benchmark.data.store import load_task_dataset, read_store_manifest
+from benchmark.tasks.manifest import read_manifest
+
+pytestmark = pytest.mark.slow
+
+PROFILE = "paper-shapes"
+FAMILY = "walker-params"
+METHODS = ["pearl", "corro", "catal", "task-blind", "oracle"]
+
+
+def reduced(params: dict) -> None:
+    params["profile"] = PROFILE
+    params["families"] = [FAMILY]
+    params["methods"] = METHODS
+    profile = params["profiles"][PROFILE]
+    profile["seeds"] = 2
+    profile["collect"].update(sac_steps=8100, warmup_steps=8000)
+
+
+def test_the_paper_profile_runs_at_its_shapes_through_the_report(tmp_path):
+    project = make_project(tmp_path, reduced)
+    dvc(project, "repro")
+    results = project / "results" / PROFILE
+
+    tasks = read_manifest(results / "tasks" / f"{FAMILY}.csv")
+    counts = {name: sum(t.set == name for t in tasks) for name in ("train", "recombination", "id", "ood")}
+    assert counts == {"train": 20, "recombination": 20, "id": 20, "ood": 20}
+    assert sum(t.set == "probe-mass-scale" for t in tasks) == 3
+
+    store = results / "datasets" / FAMILY
+    assert sorted(read_store_manifest(store)["tasks"]) == sorted(t.task_id for t in tasks)
+    for task in tasks:  # every task's data: 200 whole trajectories, each ending where its episode ended
+        data = load_task_dataset(store, task)
+        bounds = data.episode_bounds()
+        assert len(bounds) == 200
+        assert all(0 < stop - start <= 200 for start, stop in bounds)
+
+    for method in METHODS:
+        for seed in (0, 1):
+            run = results / "runs" / FAMILY / method / f"seed{seed}"
+            identity = json.loads((run / "run.json").read_text())["identity"]["metatrain"]
+            assert (identity["meta_batch_tasks"], identity["batch_per_task"], identity["context_size"]) == (16, 64, 64)
+            brac = torch.load(run / "checkpoint.pt", weights_only=False)["brac"]
+            widths = {v.shape[0] for k, v in brac.items() if k.startswith("actor.net.") and k.endswith("bias")}
+            assert 256 in widths, widths
+
+    scores = pd.read_csv(results / "scores.csv")
+    # 60 test tasks and 3 probe tasks, 3 episodes each, for every method and seed.
+    assert len(scores) == len(METHODS) * 2 * (60 + 3) * 3 and np.isfinite(scores["return"]).all()
+    report = (results / "REPORT.md").read_text()
+    assert f"# Replication report: profile `{PROFILE}`" in report and "## Where task inference breaks" in report
+    assert (project / "paper_figures" / PROFILE / "fig5.png").stat().st_size > 0
