@@ -81,6 +81,9 @@ report: $(INSTALLED)  ## results/PROFILE/REPORT.md: the paper beside ours, claim
 paper-shapes: $(INSTALLED)  ## the whole pipeline at the paper profile's shapes with its step counts cut, through the report
 	$(BIN)/python -m benchmark with-profile paper-shapes -- $(BIN)/dvc repro
 
+gpu-check: $(TEST_INSTALLED)  ## CUDA tests, stacked-seed and collector benchmarks, a paper-shapes cell on the GPU: results/gpu-check/
+	$(BIN)/python tools/gpu_check.py
+
 verify: $(INSTALLED)  ## run the smoke profile twice from clean and compare the sha256 of every output file
 	$(BIN)/python -m benchmark use-profile smoke
 	rm -rf results/smoke paper_figures/smoke && $(BIN)/dvc repro --force

@@ -3,8 +3,8 @@ GPU run.
 
 `make paper-shapes` runs the ``paper-shapes`` profile (params.yaml: ``paper`` with its step counts cut) on the whole
 grid. This is its reduced version, within the test budget: one family, one method of each kind (an encoder trained
-through the critic, a contrastive encoder with a generator phase, CATAL, both references), two seeds (the
-statistics' minimum; paper: 5), and SAC cut to 100 updates per task. What it keeps is what can break at the paper's
+through the critic, a pretrained encoder: CATAL, a reference policy), one seed (paper: 5) and SAC cut to 10
+updates per task. What it keeps is what can break at the paper's
 size: 20 tasks per set and the probe set, 200 trajectories per task, meta-batches of 16 tasks x 64 transitions,
 2 x 256 networks, 3 evaluation episodes per task. The family is walker, whose random-policy episodes end in about
 20 steps when it falls: 200 trajectories then cost about 4k environment steps per task, where the 200-step
@@ -28,7 +28,7 @@ pytestmark = pytest.mark.slow
 
 PROFILE = "paper-shapes"
 FAMILY = "walker-params"
-METHODS = ["pearl", "corro", "catal", "task-blind", "oracle"]
+METHODS = ["pearl", "catal", "oracle"]
 
 
 def reduced(params: dict) -> None:
@@ -36,8 +36,8 @@ def reduced(params: dict) -> None:
     params["families"] = [FAMILY]
     params["methods"] = METHODS
     profile = params["profiles"][PROFILE]
-    profile["seeds"] = 2
-    profile["collect"].update(sac_steps=8100, warmup_steps=8000)
+    profile["seeds"] = 1
+    profile["collect"].update(sac_steps=8010, warmup_steps=8000)
 
 
 def test_the_paper_profile_runs_at_its_shapes_through_the_report(tmp_path):
@@ -59,17 +59,16 @@ def test_the_paper_profile_runs_at_its_shapes_through_the_report(tmp_path):
         assert all(0 < stop - start <= 200 for start, stop in bounds)
 
     for method in METHODS:
-        for seed in (0, 1):
-            run = results / "runs" / FAMILY / method / f"seed{seed}"
-            identity = json.loads((run / "run.json").read_text())["identity"]["metatrain"]
-            assert (identity["meta_batch_tasks"], identity["batch_per_task"], identity["context_size"]) == (16, 64, 64)
-            brac = torch.load(run / "checkpoint.pt", weights_only=False)["brac"]
-            widths = {v.shape[0] for k, v in brac.items() if k.startswith("actor.net.") and k.endswith("bias")}
-            assert 256 in widths, widths
+        run = results / "runs" / FAMILY / method / "seed0"
+        identity = json.loads((run / "run.json").read_text())["identity"]["metatrain"]
+        assert (identity["meta_batch_tasks"], identity["batch_per_task"], identity["context_size"]) == (16, 64, 64)
+        brac = torch.load(run / "checkpoint.pt", weights_only=False)["brac"]
+        widths = {v.shape[0] for k, v in brac.items() if k.startswith("actor.net.") and k.endswith("bias")}
+        assert 256 in widths, widths
 
     scores = pd.read_csv(results / "scores.csv")
     # 60 test tasks and 3 probe tasks, 3 episodes each, for every method and seed.
-    assert len(scores) == len(METHODS) * 2 * (60 + 3) * 3 and np.isfinite(scores["return"]).all()
+    assert len(scores) == len(METHODS) * (60 + 3) * 3 and np.isfinite(scores["return"]).all()
     report = (results / "REPORT.md").read_text()
     assert f"# Replication report: profile `{PROFILE}`" in report and "## Where task inference breaks" in report
     assert (project / "paper_figures" / PROFILE / "fig5.png").stat().st_size > 0

@@ -40,13 +40,15 @@ RESOURCES: dict[str, tuple[str, tuple[int, ...]]] = {
     "n_train": ("splits.n_train", (8, 16, 24)),
     "pretrain_steps": ("metatrain.pretrain_steps", (500, 2000, 8000)),
     "meta_steps": ("metatrain.meta_steps", (2500, 5000, 10000)),
-    "n_trajectories": ("collect.n_trajectories", (20, 50, 100)),
+    "n_trajectories": ("collect.n_trajectories", (10, 20, 50)),
     "context_size": ("metatrain.context_size", (64, 128, 256)),
     "data_draw": ("seed", (0, 1)),
 }
 """Resource -> (the profile field it sets, its points). ``data_draw`` is the profile's root seed: every method
 seed shares one dataset per family, so the draw is a source of variance no method seed samples. BRAC steps stop at
-4x mini's: a mini run at 10x (25 000) costs about 10x the core-minutes, beyond any mini that fits its budget."""
+4x mini's: a mini run at 10x (25 000) costs about 10x the core-minutes, beyond any mini that fits its budget.
+Trajectories stop at 50: a collector of mini's 12k steps per task completes 60 episodes of 200 steps, so 100 would
+need more SAC steps, which is another resource (the data's quality)."""
 
 POINT_COLUMNS = ("family", "resource", "value", "methods", "seeds", "core_minutes", "data_return",
                  "reference_gap", "oracle_std", "blind_std", "noise", "decodability_vs_oracle",
