@@ -1,7 +1,8 @@
 """The cost model's units, measured on this machine at a profile's shapes (`benchmark.pipeline.cost_model` reads them).
 
-Every unit is timed on the suite's own components, each measurement in a fresh process (so its peak memory is its
-own): a batch of the profile's collector at three short step counts, from which a linear fit gives the cost of a
+Every unit is timed on the suite's own components in CPU seconds (one torch thread per process: a core's time, which
+another process on the machine does not inflate as it does the wall-clock), each measurement in a fresh process (so
+its peak memory is its own), process start-up included: a batch of the profile's collector at three short step counts, from which a linear fit gives the cost of a
 warm-up step, of a step with SAC's updates and the batch's fixed cost; a short run of every method at the profile's
 meta-batch and network sizes, timed iteration by iteration (the median per phase, so that checkpoints and the
 curve's evaluation do not count as steps), with a checkpoint's time and size; an evaluation step per family; and
@@ -56,9 +57,9 @@ def _collect_batch(family: str, profile: ProfileConfig, warmup: int, steps: int)
     tasks = _family_tasks(family, profile)
     with tempfile.TemporaryDirectory() as store:
         job = plan_jobs(tasks, config, profile.seed, store)[0]
-        start = time.perf_counter()
+        start = time.process_time()
         run_job(job)
-        seconds = time.perf_counter() - start
+        seconds = time.process_time() - start
     return {"seconds": seconds, "tasks": len(job.tasks), "peak_mb": _peak_mb()}
 
 
@@ -105,25 +106,25 @@ def _timed_run(family: str, profile: ProfileConfig, method: str, method_override
             lengths = {name: (own.generator_steps if name.startswith("generator:") else n)
                        for name, n in lengths.items()}
         times: dict[str, list[float]] = {}
-        last = [time.perf_counter()]
+        last = [time.process_time()]
 
         def tick(iteration: int) -> None:
-            now = time.perf_counter()
+            now = time.process_time()
             times.setdefault(trainer.phase_at(iteration - 1).name, []).append(now - last[0])
-            last[0] = time.perf_counter()
+            last[0] = time.process_time()
 
         trainer.train(on_iteration=tick)
         saves = []
         for _ in range(3):
-            start = time.perf_counter()
+            start = time.process_time()
             trainer.save_checkpoint()
-            saves.append(time.perf_counter() - start)
+            saves.append(time.process_time() - start)
         checkpoint_bytes = (Path(run_dir) / "checkpoint.pt").stat().st_size
         test = [t for t in tasks if t.set != TRAIN_SET]
         evaluator = Evaluator(load_data(store, test, short.device, method), 1, 0, short.context_size)
-        start = time.perf_counter()
+        start = time.process_time()
         result = evaluator.run(trainer.encoder, trainer.brac)
-        eval_seconds = time.perf_counter() - start
+        eval_seconds = time.process_time() - start
     steps = sum(e.length for e in result.episodes)
     return {"step_s": {name: statistics.median(v) for name, v in times.items()}, "phase_lengths": lengths,
             "checkpoint_s": statistics.median(saves), "checkpoint_mb": checkpoint_bytes / 2**20,
@@ -137,18 +138,19 @@ def _testbed_seconds(method: str, steps: int, settings: dict[str, object]) -> fl
     from benchmark.testbed.table import identifiability_table
     from benchmark.testbed.training import TestbedTraining
 
-    start = time.perf_counter()
+    start = time.process_time()
     identifiability_table([method], [0], TestbedTraining(steps=steps), {method: settings})
-    return time.perf_counter() - start
+    return time.process_time() - start
 
 
 def _startup_seconds(command: Sequence[str]) -> float:
-    """The median wall time of ``command`` (a process start with its imports), over three runs."""
+    """The median CPU seconds (user and system) of ``command``, a process start with its imports, over three runs."""
     runs = []
     for _ in range(3):
-        start = time.perf_counter()
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         subprocess.run(command, check=True, capture_output=True)
-        runs.append(time.perf_counter() - start)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        runs.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
     return statistics.median(runs)
 
 
