@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 import pandas as pd
 import pytest
 
@@ -74,3 +76,38 @@ def test_a_pilot_at_other_sizes_gets_its_own_file_and_work_directory():
 
     assert sizes_label(PilotSizes()) == ""
     assert sizes_label(PilotSizes(sac_steps=12000, meta_steps=2500)) == "sac_steps=12000-meta_steps=2500"
+
+
+def test_the_paper_pilots_learning_curve_reads_the_episodes_that_end_in_each_window():
+    from benchmark.pipeline.paper_pilot import learning_curve
+
+    # Three episodes of 4, 3 and 3 steps, rewards 1 / 2 / 3 per step; the last one cut by the budget.
+    rewards = np.array([1, 1, 1, 1, 2, 2, 2, 3, 3, 3], dtype=np.float32)
+    truncated = np.zeros(10, bool)
+    truncated[[3, 6]] = True
+    rows = learning_curve({"rewards": rewards, "terminated": np.zeros(10, bool), "truncated": truncated},
+                          window=5, target_speed=True)
+    assert rows[0] == {"env_steps": 5, "episodes": 1, "mean_return": 4.0, "target_speed": 1.0}
+    assert rows[1] == {"env_steps": 10, "episodes": 1, "mean_return": 6.0, "target_speed": 2.0}
+
+
+def test_the_paper_pilot_collects_its_five_tasks_both_ways_and_resumes(tmp_path):
+    from benchmark.analysis.figures import figure_paper_pilot
+    from benchmark.data.config import SACConfig
+    from benchmark.pipeline.paper_pilot import COLLECTORS, paper_pilot, pilot_tasks
+
+    tasks = pilot_tasks()
+    assert [t.family for t, _ in tasks] == ["ant-dir", "ant-dir", "walker-params", "walker-params", "halfcheetah-vel"]
+    assert [t.factors["direction"] for t, _ in tasks[:2]] == pytest.approx([0.0, np.pi])
+    low, high = tasks[2][0].factors, tasks[3][0].factors
+    assert all(low[name] < high[name] for name in low)
+    config = SACConfig(hidden_sizes=(16, 16), batch_size=16)
+    rows = paper_pilot(tmp_path, config, steps=450, warmup=400, window=200, progress=lambda _: None)
+    assert set(rows["collector"]) == set(COLLECTORS) and rows["task_id"].nunique() == 5
+    assert len(rows) == 5 * len(COLLECTORS) * 2  # two whole windows of 200 steps
+    ant = rows[rows["family"] == "ant-dir"]
+    assert ant["target_speed"].notna().all() and rows[rows["family"] != "ant-dir"]["target_speed"].isna().all()
+    again = paper_pilot(tmp_path, config, steps=450, warmup=400, window=200,
+                        progress=lambda line: pytest.fail(f"retrained: {line}"))
+    pd.testing.assert_frame_equal(rows, again)
+    assert all(p.stat().st_size > 0 for p in figure_paper_pilot(rows, tmp_path))

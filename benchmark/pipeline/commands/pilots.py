@@ -1,5 +1,7 @@
-"""Pilots behind protocol choices: ``reference-pilot`` (reference policies only) and ``method-pilot`` (the
-methods' encoders under the protocol: the collector's channel, PEARL's TD-to-KL balance, encoder convergence)."""
+"""Pilots behind protocol choices: ``reference-pilot`` (reference policies only), ``method-pilot`` (the methods'
+encoders under the protocol: the collector's channel, PEARL's TD-to-KL balance, encoder convergence),
+``budget-study`` (which resource buys task inference per core-minute) and ``paper-pilot`` (the data at the paper's
+budget)."""
 
 from __future__ import annotations
 
@@ -172,6 +174,34 @@ def _merged(path: Path, fresh: pd.DataFrame) -> pd.DataFrame:
         columns="_order").reset_index(drop=True)
 
 
+PAPER_PILOT_DIR = Path("results/paper-pilot")
+"""Where ``paper-pilot`` writes ``data.csv`` and ``data.png`` / ``.pdf``, with each finished unit below ``work/``."""
+
+
+def cmd_paper_pilot(args: argparse.Namespace) -> int:
+    import torch
+
+    from benchmark.analysis import figures
+    from benchmark.analysis.statistics import frame_csv
+    from benchmark.pipeline.config import load_params
+    from benchmark.pipeline.paper_pilot import paper_pilot
+
+    profile = load_params(args.params).selected("paper")
+    collect = profile.collect
+    steps = given(args.steps, collect.sac_steps)
+    if steps <= collect.warmup_steps:
+        raise ConfigError("--steps", f"must exceed the paper profile's {collect.warmup_steps} warm-up steps",
+                          got=steps)
+    torch.set_num_threads(collect.torch_threads)
+    out_dir = Path(given(args.out_dir, PAPER_PILOT_DIR))
+    rows = paper_pilot(out_dir / "work", collect.sac, steps, collect.warmup_steps, args.window, profile.seed)
+    atomic_write_text(out_dir / "data.csv", frame_csv(rows))
+    for path in figures.figure_paper_pilot(rows, out_dir):
+        print(path)
+    print(out_dir / "data.csv")
+    return 0
+
+
 def _cell(value: object) -> str:
     return f"{value:.3g}" if isinstance(value, float) else str(value)
 
@@ -247,3 +277,17 @@ def register(commands: argparse._SubParsersAction) -> None:
     _with_pilot_profile(sub, "the profile the study varies around")
     sub.add_argument("--out-dir", type=text_value, help=f"output directory (default: {BUDGET_DIR})")
     sub.set_defaults(run=cmd_budget_study)
+
+    sub = commands.add_parser(
+        "paper-pilot", help="does the paper profile's data carry behaviour? per-task SAC at its budget on 5 tasks",
+        description="Collect ant-dir's two opposite directions, walker-params at its two extremes and one "
+                    "halfcheetah-vel task with the paper profile's per-task SAC at its steps, and with the shared "
+                    "collector at the same environment steps; write the learning curve of the data's return per "
+                    "task (ant-dir: its speed along the target) to "
+                    f"{PAPER_PILOT_DIR}/data.csv with a figure. A killed pilot resumes by family and collector.")
+    sub.add_argument("--params", type=text_value, default=DEFAULT_PARAMS, help="params file (default: %(default)s)")
+    sub.add_argument("--steps", type=positive_int, help="environment steps per task (default: the paper profile's)")
+    sub.add_argument("--window", type=positive_int, default=5000,
+                     help="environment steps per point of the learning curve (default: %(default)s)")
+    sub.add_argument("--out-dir", type=text_value, help=f"output directory (default: {PAPER_PILOT_DIR})")
+    sub.set_defaults(run=cmd_paper_pilot)

@@ -1,0 +1,108 @@
+"""The data pilot at the paper's budget: does per-task SAC at the paper profile's 100k steps give data with
+behaviour where mini's collector does not?
+
+Five tasks: ant-dir's two opposite directions (0 and π), walker-params at its training range's two extremes (every
+factor at the low end, every factor at the high end) and one halfcheetah-vel task (the middle of its velocity
+range) as a control. Each family's tasks are collected twice at the same environment steps: by the paper's
+per-task SAC (`train_sac`, the paper profile's SAC) and by the shared collector (`train_shared_sac`, one update per
+environment step, so both make as many updates as steps). The learning curve is read from the experience itself:
+the mean return of the episodes ending in each window of environment steps and, for ant-dir, the mean speed along
+the target direction (its reward per step is that speed, `benchmark.tasks.envs.target_direction_reward`).
+
+Resumable by unit (a family under a collector): a unit's rows are kept in the work directory once it finishes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from benchmark.common import seeding
+from benchmark.common.io import atomic_write_text
+from benchmark.data.config import SACConfig
+from benchmark.tasks.families import get_family
+from benchmark.tasks.manifest import TRAIN_SET, Task, make_task
+
+COLLECTORS = ("per-task", "shared")
+COLUMNS = ("family", "task_id", "label", "collector", "env_steps", "episodes", "mean_return", "target_speed")
+"""One row per task x collector x window: ``env_steps`` is the window's end, ``target_speed`` ant-dir's mean
+speed along its direction per step (NaN elsewhere)."""
+
+
+def pilot_tasks() -> list[tuple[Task, str]]:
+    """The five tasks with a label each (module docstring)."""
+    chosen: list[tuple[str, str, dict[str, float]]] = [
+        ("ant-dir", "direction 0", {"direction": 0.0}), ("ant-dir", "direction pi", {"direction": math.pi})]
+    walker = get_family("walker-params")
+    for label, end in (("every factor low", "low"), ("every factor high", "high")):
+        chosen.append(("walker-params", label, {f.name: getattr(f.train, end) for f in walker.factors}))
+    cheetah = get_family("halfcheetah-vel")
+    velocity = next(f for f in cheetah.factors if f.name == "velocity").train
+    chosen.append(("halfcheetah-vel", "control", {"velocity": (velocity.low + velocity.high) / 2}))
+    tasks = []
+    for index, (family, label, factors) in enumerate(chosen):
+        tasks.append((make_task(family, TRAIN_SET, index, {**get_family(family).defaults(), **factors}), label))
+    return tasks
+
+
+def learning_curve(experience: dict[str, np.ndarray], window: int, target_speed: bool) -> list[dict[str, float]]:
+    """Per window of ``window`` environment steps: the complete episodes ending in it, their mean return and (for
+    ant-dir) their mean reward per step, which is the speed along the target."""
+    ends = np.flatnonzero(experience["terminated"] | experience["truncated"])
+    starts = np.concatenate([[0], ends[:-1] + 1])
+    rows = []
+    for stop in range(window, len(experience["rewards"]) + 1, window):
+        inside = [(s, e) for s, e in zip(starts, ends, strict=True) if stop - window <= e < stop]
+        returns = [float(experience["rewards"][s:e + 1].sum()) for s, e in inside]
+        speeds = [float(experience["rewards"][s:e + 1].mean()) for s, e in inside]
+        rows.append({"env_steps": stop, "episodes": len(inside),
+                     "mean_return": float(np.mean(returns)) if returns else math.nan,
+                     "target_speed": float(np.mean(speeds)) if speeds and target_speed else math.nan})
+    return rows
+
+
+def run_unit(family: str, collector: str, tasks: Sequence[tuple[Task, str]], config: SACConfig, steps: int,
+             warmup: int, window: int, seed: int) -> pd.DataFrame:
+    """One family's tasks under one collector: their learning curves (`COLUMNS`)."""
+    from benchmark.data.sac_training import train_sac, train_shared_sac
+
+    members = [task for task, _ in tasks]
+    seeds = [seeding.int_seed(seed, "paper-pilot", task.task_id) for task in members]
+    if collector == "per-task":
+        experience = train_sac(members, config, steps, warmup, seeds)
+    else:
+        experience = train_shared_sac(members, config, steps, warmup, seeds,
+                                      agent_seed=seeding.int_seed(seed, "paper-pilot", family, "shared"),
+                                      updates_per_step=len(members))
+    rows = []
+    for (task, label), arrays in zip(tasks, experience, strict=True):
+        for point in learning_curve(arrays, window, target_speed=family == "ant-dir"):
+            rows.append({"family": family, "task_id": task.task_id, "label": label, "collector": collector, **point})
+    return pd.DataFrame(rows, columns=list(COLUMNS))
+
+
+def paper_pilot(work_dir: str | Path, config: SACConfig, steps: int, warmup: int, window: int, seed: int = 0,
+                progress: Callable[[str], None] = print) -> pd.DataFrame:
+    """Every unit (family x collector), resumed from ``work_dir``: the pilot's rows."""
+    from benchmark.analysis.statistics import frame_csv
+
+    work_dir = Path(work_dir)
+    work_dir.mkdir(parents=True, exist_ok=True)
+    tasks = pilot_tasks()
+    frames = []
+    for family in dict.fromkeys(task.family for task, _ in tasks):
+        members = [(task, label) for task, label in tasks if task.family == family]
+        for collector in COLLECTORS:
+            done = work_dir / f"{family}-{collector}-{steps}.csv"
+            if done.exists():
+                frames.append(pd.read_csv(done))
+                continue
+            progress(f"paper-pilot: {family}, {collector} collector, {steps} steps per task")
+            atomic_write_text(done, frame_csv(run_unit(family, collector, members, config, steps, warmup, window,
+                                                       seed)))
+            frames.append(pd.read_csv(done))  # as a resumed pilot reads it
+    return pd.concat(frames, ignore_index=True)
