@@ -3,12 +3,12 @@ GPU run.
 
 `make paper-shapes` runs the ``paper-shapes`` profile (params.yaml: ``paper`` with its step counts cut) on the whole
 grid. This is its reduced version, within the test budget: one family, one method of each kind (an encoder trained
-through the critic, a pretrained encoder: CATAL, a reference policy), one seed (paper: 5) and SAC cut to 10
-updates per task. What it keeps is what can break at the paper's
+through the critic, a pretrained encoder: CATAL, a reference policy), one seed (paper: 5), SAC cut to 10
+updates per task and the synthetic testbed to 10 steps. What it keeps is what can break at the paper's
 size: 20 tasks per set and the probe set, 200 trajectories per task, meta-batches of 16 tasks x 64 transitions,
 2 x 256 networks, 3 evaluation episodes per task. The family is walker, whose random-policy episodes end in about
-20 steps when it falls: 200 trajectories then cost about 4k environment steps per task, where the 200-step
-families need 40k (docs/performance.md, "The paper profile").
+30 steps when it falls: 200 trajectories then cost about 6k environment steps per task (8k leaves a margin), where
+the 200-step families need 40k (docs/performance.md, "The paper profile at its shapes").
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ def reduced(params: dict) -> None:
     params["methods"] = METHODS
     profile = params["profiles"][PROFILE]
     profile["seeds"] = 1
+    profile["identifiability_steps"] = 10
     profile["collect"].update(sac_steps=8010, warmup_steps=8000)
 
 
