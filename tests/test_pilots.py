@@ -110,3 +110,8 @@ def test_the_paper_pilot_collects_its_five_tasks_both_ways_and_resumes(tmp_path)
                         progress=lambda line: pytest.fail(f"retrained: {line}"))
     pd.testing.assert_frame_equal(rows, again)
     assert all(p.stat().st_size > 0 for p in figure_paper_pilot(rows, tmp_path))
+
+
+def test_the_paper_pilot_refuses_a_budget_inside_the_warm_up(capsys):
+    assert main(["paper-pilot", "--steps", "100"]) == 2
+    assert "--steps: must exceed the paper profile's 5000 warm-up steps (got 100)" in capsys.readouterr().err

@@ -1,8 +1,8 @@
 """Reading YAML files strictly: a duplicate key is refused, and a syntax error names the file, line and column.
 
 PyYAML's safe loader keeps the last of two equal keys without a word, so a params file that sets a value twice
-silently runs with the second. A key that overrides one merged in with ``<<`` is not a repeat. Its syntax errors span several lines and name ``<unicode string>``. Both are
-turned into one `ConfigError` line here.
+silently runs with the second (a key beside a ``<<`` merge, which overrides the merged one, is not a repeat). Its
+syntax errors span several lines and name ``<unicode string>``. Both are turned into one `ConfigError` line here.
 """
 
 from __future__ import annotations
