@@ -130,8 +130,11 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
 
     stages: dict[str, list[tuple[list[float], int, float]]] = {}
 
-    def add(name: str, jobs: list[float], n_workers: int, startup: float) -> None:
-        stages.setdefault(name, []).append(([j + per_job for j in jobs], n_workers, startup))
+    def add(name: str, jobs: list[float], n_workers: int, startup: float, on_executor: bool = False) -> None:
+        """A stage's part; ``on_executor``: its jobs run on the executor (collection, cells, inference), the
+        others in the stage's own process."""
+        stages.setdefault(name, []).append(([j + (per_job if on_executor else 0.0) for j in jobs], n_workers,
+                                            startup))
 
     inference: list[float] = []
     for family in params.families:
@@ -141,14 +144,14 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
         add("tasks", [0.0], 1, light)
         add("rollouts", [rollout, rollout], 1, 2 * light)
         jobs = collection_jobs(units, params, profile_name, family, len(tasks))
-        add("collect", jobs, slots(profile.collect.workers, len(jobs)), heavy)
+        add("collect", jobs, slots(profile.collect.workers, len(jobs)), heavy, on_executor=True)
         runs = [run_seconds(units, params, profile_name, m, family, tasks) for m in params.methods
                 for _ in range(profile.seeds)]
-        add("cells", runs, slots(profile.workers, len(runs)), heavy)
+        add("cells", runs, slots(profile.workers, len(runs)), heavy, on_executor=True)
         test_slots = sum(t.set in TEST_SETS for t in tasks) * profile.metatrain.eval_episodes
         swapped = 2 * test_slots * HORIZON * units["eval_step_s"][family]  # a deranged and a mean code
         inference += [swapped] * (len(params.methods) * profile.seeds)
-    add("inference", inference, slots(0, len(inference)), heavy)  # one stage: every run's unit in one pool
+    add("inference", inference, slots(0, len(inference)), heavy, on_executor=True)  # every run's unit, one pool
     pretraining = 0.0
     for method in params.methods:
         measured = units["methods"][method]
