@@ -25,9 +25,3 @@ def one_torch_thread() -> Iterator[None]:
     yield
     torch.set_num_threads(previous)
 
-
-def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """The ``slow`` tests first (in their own order), so that pytest-xdist hands the few minute-long pipeline
-    runs to its workers at the start and the short tests fill in around them: collected last, they would start
-    when every short test was done and the suite would wait on them alone."""
-    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
