@@ -80,9 +80,11 @@ profiles:
       oracle: {}
 
   mini:
-    seed: 0
+    # Root seed 1 and 16 training tasks: docs/decisions/0023-mini-sizes.md (sized by the budget study on draw 0's
+    # halfcheetah-vel, so the published mini reports on a draw that the sizing never saw).
+    seed: 1
     splits:
-      n_train: 8
+      n_train: 16
       n_recombination: 4
       n_id: 4
       n_ood: 4
