@@ -122,6 +122,16 @@ def test_measuring_the_units_on_one_family(tmp_path):
     assert stages["cells"].jobs == 2 and stages["cells"].core_hours > 0
 
 
+def test_each_measurement_runs_at_the_thread_count_its_stage_sets():
+    """A measurement left at torch's default of one thread per core spins on a busy machine: a testbed run cost
+    34x the CPU seconds of the identifiability stage's one thread."""
+    import torch
+
+    from benchmark.pipeline.cost_measure import _in_fresh_process
+
+    assert _in_fresh_process(1, torch.get_num_threads) == 1
+
+
 def test_the_command_offers_the_model_executors():
     from benchmark.pipeline.commands.cost import EXECUTOR_NAMES
     from benchmark.pipeline.cost_model import EXECUTORS

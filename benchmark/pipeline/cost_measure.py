@@ -154,10 +154,18 @@ def _startup_seconds(command: Sequence[str]) -> float:
     return statistics.median(runs)
 
 
-def _in_fresh_process(function: Callable[..., Any], *args: Any) -> Any:
-    """``function(*args)`` in a new process: its peak memory is its own, and its imports start cold as a stage's."""
+def _set_torch_threads(threads: int) -> None:
+    import torch
+    torch.set_num_threads(threads)
+
+
+def _in_fresh_process(threads: int, function: Callable[..., Any], *args: Any) -> Any:
+    """``function(*args)`` in a new process with ``threads`` torch threads, as the stage it times sets them: its
+    peak memory is its own, and its imports start cold as a stage's. (Left at torch's default of one thread per
+    core, a testbed run on a busy 2-core machine spun for 34x the CPU seconds of one thread: 85 s against 2.5.)"""
     context = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(max_workers=1, mp_context=context) as pool:
+    with concurrent.futures.ProcessPoolExecutor(max_workers=1, mp_context=context, initializer=_set_torch_threads,
+                                                initargs=(threads,)) as pool:
         return pool.submit(function, *args).result()
 
 
@@ -170,6 +178,7 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
     from benchmark.testbed.training import has_encoder_phase
 
     profile = params.selected(profile_name)
+    collect_threads, run_threads = profile.collect.torch_threads, profile.metatrain.torch_threads
     bin_dir = Path(sys.executable).parent
     units: dict[str, Any] = {
         "format": UNITS_FORMAT, "profile": profile_name,
@@ -184,7 +193,7 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
     warmup, updates = COLLECT_POINTS[profile.collect.collector]
     for family in families:
         points = [(warmup, warmup + updates), (warmup, warmup + 2 * updates), (2 * warmup, 2 * warmup + updates)]
-        a, b, c = (_in_fresh_process(_collect_batch, family, profile, w, s) for w, s in points)
+        a, b, c = (_in_fresh_process(collect_threads, _collect_batch, family, profile, w, s) for w, s in points)
         # Differences of timed batches: a noisy machine can make one negative at small step counts; a cost is not.
         step = max(0.0, (b["seconds"] - a["seconds"]) / updates)
         warm = max(0.0, (c["seconds"] - a["seconds"]) / warmup)
@@ -195,18 +204,18 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
         progress(f"cost: {family} collection {units['collect'][family]}")
     with tempfile.TemporaryDirectory() as store:
         reference = families[0]
-        tasks, units["store_mb_per_transition"][reference] = _in_fresh_process(_measurement_store, reference,
-                                                                                profile, store)
+        tasks, units["store_mb_per_transition"][reference] = _in_fresh_process(
+            collect_threads, _measurement_store, reference, profile, store)
         for method in methods:
-            units["methods"][method] = _in_fresh_process(_timed_run, reference, profile, method,
+            units["methods"][method] = _in_fresh_process(run_threads, _timed_run, reference, profile, method,
                                                          dict(profile.method_configs.get(method, {})), store, tasks)
             progress(f"cost: {method} {units['methods'][method]['step_s']}")
     for family in families[1:]:
         with tempfile.TemporaryDirectory() as store:
-            tasks, units["store_mb_per_transition"][family] = _in_fresh_process(_measurement_store, family,
-                                                                             profile, store)
-            units["eval_step_s"][family] = _in_fresh_process(_timed_run, family, profile, "task-blind", {}, store,
-                                                             tasks)["eval_step_s"]
+            tasks, units["store_mb_per_transition"][family] = _in_fresh_process(
+                collect_threads, _measurement_store, family, profile, store)
+            units["eval_step_s"][family] = _in_fresh_process(run_threads, _timed_run, family, profile, "task-blind",
+                                                             {}, store, tasks)["eval_step_s"]
     units["eval_step_s"][families[0]] = units["methods"].get("task-blind", next(iter(units["methods"].values())))[
         "eval_step_s"]
     steps = profile.identifiability_steps
@@ -215,8 +224,8 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
             continue
         few, more = max(1, steps // 20), max(2, steps // 5)
         settings = selection_settings.get(method, {})
-        shorter = _in_fresh_process(_testbed_seconds, method, few, settings)
-        longer = _in_fresh_process(_testbed_seconds, method, more, settings)
+        shorter = _in_fresh_process(run_threads, _testbed_seconds, method, few, settings)
+        longer = _in_fresh_process(run_threads, _testbed_seconds, method, more, settings)
         per_step = max(0.0, (longer - shorter) / (more - few))
         units["testbed_step_s"][method] = {"per_step_s": per_step, "fixed_s": max(0.0, shorter - few * per_step)}
     progress(f"cost: testbed {units['testbed_step_s']}")
