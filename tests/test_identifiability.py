@@ -246,3 +246,19 @@ def test_a_nan_score_is_refused_rather_than_written():
                             columns=list(TABLE_COLUMNS))
     with pytest.raises(CatalBenchError, match=r"scored dci_d as NaN: its codes are not finite"):
         check_scored_rows(diverged)
+
+
+def test_the_stage_writes_the_same_bytes_on_one_worker_and_on_two(tmp_path, monkeypatch) -> None:
+    """The stage's rows are an executor's units, each seeding its own training: the file does not depend on how
+    many workers ran them or which finished first."""
+    from benchmark.pipeline.cli import main
+
+    monkeypatch.chdir(REPO)
+    outs = {}
+    for workers in (1, 2):
+        outs[workers] = tmp_path / f"workers{workers}.csv"
+        assert main(["identifiability", "--profile", "smoke", "--no-families", "--method", "focal", "--method",
+                     "catal-icr", "--workers", str(workers), "--out", str(outs[workers])]) == 0
+    frame = pd.read_csv(outs[1])
+    assert set(frame[frame["role"] == "held-out"]["method"]) == {"focal", "catal-icr"}
+    assert outs[1].read_bytes() == outs[2].read_bytes()

@@ -152,16 +152,19 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
         swapped = 2 * test_slots * HORIZON * units["eval_step_s"][family]  # a deranged and a mean code
         inference += [swapped] * (len(params.methods) * profile.seeds)
     add("inference", inference, slots(0, len(inference)), heavy, on_executor=True)  # every run's unit, one pool
-    pretraining = 0.0
+    # The identifiability stage's units: every method x seed pretrained on every family, and every method x seed
+    # on the synthetic testbed (a unit per held-out instance in the stage; costed here as the measured three).
+    identifiability: list[float] = []
     for method in params.methods:
         measured = units["methods"][method]
         encoder_phases = [p for p in measured["phase_lengths"] if p == "encoder" or p.startswith("generator:")]
         if "encoder" in encoder_phases:
-            pretraining += profile.seeds * len(params.families) * sum(
-                measured["phase_lengths"][p] * measured["step_s"].get(p, 0.0) for p in encoder_phases)
-    testbed = sum(units["synthetic_seeds"] * (m["per_step_s"] * profile.identifiability_steps + m["fixed_s"])
-                  for name, m in units["testbed_step_s"].items() if name in params.methods)
-    add("identifiability", [pretraining + testbed], 1, heavy)
+            pretraining = sum(measured["phase_lengths"][p] * measured["step_s"].get(p, 0.0) for p in encoder_phases)
+            identifiability += [pretraining] * (profile.seeds * len(params.families))
+    identifiability += [m["per_step_s"] * profile.identifiability_steps + m["fixed_s"]
+                        for name, m in units["testbed_step_s"].items() if name in params.methods
+                        for _ in range(units["synthetic_seeds"])]
+    add("identifiability", identifiability, slots(profile.workers, len(identifiability)), heavy, on_executor=True)
     for name in LIGHT_STAGES:
         add(name, [0.0], 1, light)
     return [StageCost(name, sum(len(jobs) for jobs, _, _ in parts),

@@ -13,8 +13,9 @@ from benchmark.learning.registry import parse_method_config
 from benchmark.pipeline.config import ProfileConfig
 from benchmark.pipeline.runs import build_trainer
 from benchmark.tasks.manifest import PROBE_PREFIX, Task
+from benchmark.testbed.instances import TestbedInstance
 from benchmark.testbed.scoring import score_tasks
-from benchmark.testbed.table import score_row, unscored_row
+from benchmark.testbed.table import score_row, testbed_row, unscored_row
 from benchmark.testbed.training import TestbedTraining, has_encoder_phase
 
 
@@ -50,6 +51,37 @@ def family_rows(family: str, methods: Sequence[str], tasks: Sequence[Task], stor
                 progress(f"{family} {name} seed {seed}: auroc {scores.indicator_auroc:.3f} mig {scores.mig:.3f} "
                          f"dci_d {scores.dci_d:.3f} zl ratio {scores.min_spread_ratio():.2f}")
     return rows
+
+
+FamilyUnit = tuple[str, str, str, str, str, str, int]
+"""(params path, profile, family, manifest path, store, method, seed): one real-family row of the stage."""
+SyntheticUnit = tuple[str, TestbedInstance, int, TestbedTraining, dict[str, object], int]
+"""(method, held-out instance, seed, training sizes, the method's chosen setting, torch threads): one synthetic
+row."""
+
+
+def family_unit_row(unit: FamilyUnit) -> dict[str, object]:
+    """One method x seed of one real family (an executor's unit: a module-level function of plain arguments), the
+    row `family_rows` gives it. Each row seeds its own training and scoring, so the rows do not depend on which
+    worker runs them or in what order."""
+    from benchmark.pipeline.config import load_params
+    from benchmark.tasks.manifest import read_manifest
+
+    params_path, profile_name, family, manifest, store, name, seed = unit
+    params = load_params(params_path)
+    profile = params.selected(profile_name)
+    return family_rows(family, [name], read_manifest(manifest), store, profile, profile_name, params.source,
+                       [seed])[0]
+
+
+def synthetic_unit_row(unit: SyntheticUnit) -> dict[str, object]:
+    """One method x held-out instance x seed of the synthetic testbed (an executor's unit), trained and scored at
+    the profile's torch threads, as the stage's own process would."""
+    import torch
+
+    name, instance, seed, training, overrides, threads = unit
+    torch.set_num_threads(threads)
+    return testbed_row(name, instance, seed, training, overrides)
 
 
 def profile_training(profile: ProfileConfig) -> TestbedTraining:

@@ -10,10 +10,12 @@ import sys
 from pathlib import Path
 
 from benchmark.common.errors import CatalBenchError, ConfigError, UsageError
+from benchmark.common.executors import add_executor_arguments
 from benchmark.common.io import atomic_write_text
 from benchmark.pipeline.commands.common import (
     add_families_argument,
     given,
+    gpu_share,
     manifest_path,
     positive_int,
     results_dir,
@@ -23,7 +25,6 @@ from benchmark.pipeline.commands.common import (
     text_value,
     with_profile,
 )
-from benchmark.tasks.manifest import read_manifest
 
 SELECTION_DIR = Path("results/testbed-selection")
 """Where ``testbed-select`` writes ``trials.csv`` and ``chosen.json``, and the ``identifiability`` stage reads
@@ -80,10 +81,12 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
     import torch
 
     from benchmark.analysis.statistics import frame_csv
+    from benchmark.common.executors import executor_from_args
     from benchmark.learning.registry import method
-    from benchmark.pipeline.identifiability import family_rows, profile_training
+    from benchmark.pipeline.identifiability import family_unit_row, profile_training, synthetic_unit_row
     from benchmark.pipeline.testbed_selection import read_selection
-    from benchmark.testbed.table import SYNTHETIC_SEEDS, TABLE_COLUMNS, identifiability_table
+    from benchmark.testbed.instances import HELD_OUT_INSTANCES
+    from benchmark.testbed.table import SYNTHETIC_SEEDS, TABLE_COLUMNS
 
     if args.no_synthetic and args.no_families:
         raise UsageError("identifiability: --no-synthetic and --no-families together leave no rows to score")
@@ -93,23 +96,44 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
         method(method_name)  # an unknown name fails before any training
     torch.set_num_threads(profile.metatrain.torch_threads)
     frames = []
-    if not args.no_synthetic:
-        selection = read_selection(Path(args.selection_dir))
-        tuning = selection.tuning_rows
-        frames.append(tuning[tuning["method"].isin(methods)])
-        frames.append(identifiability_table(methods, range(SYNTHETIC_SEEDS), profile_training(profile),
-                                            selection.settings, progress=_progress))
-    for family in [] if args.no_families else given(args.family, list(params.families)):
-        rows = family_rows(family, methods, read_manifest(manifest_path(tasks_dir(args, name), family)),
-                           store_dir(args, name) / family, profile, name, params.source, range(profile.seeds),
-                           _progress)
-        frames.append(pd.DataFrame(rows, columns=list(TABLE_COLUMNS)))
+    threads = profile.metatrain.torch_threads
+    with executor_from_args(args, profile.workers, gpus_per_task=gpu_share(profile.metatrain.device)) as executor:
+        if not args.no_synthetic:
+            selection = read_selection(Path(args.selection_dir))
+            tuning = selection.tuning_rows
+            frames.append(tuning[tuning["method"].isin(methods)])
+            training = profile_training(profile)
+            units = [(m, instance, seed, training, dict(selection.settings.get(m, {})), threads)
+                     for m in methods for instance in HELD_OUT_INSTANCES for seed in range(SYNTHETIC_SEEDS)]
+            frames.append(pd.DataFrame(_rows_in_order(executor, synthetic_unit_row, units, "testbed rows"),
+                                       columns=list(TABLE_COLUMNS)))
+        families = [] if args.no_families else given(args.family, list(params.families))
+        units = [(str(args.params), name, family, str(manifest_path(tasks_dir(args, name), family)),
+                  str(store_dir(args, name) / family), m, seed)
+                 for family in families for m in methods for seed in range(profile.seeds)]
+        if units:
+            frames.append(pd.DataFrame(_rows_in_order(executor, family_unit_row, units, "family rows"),
+                                       columns=list(TABLE_COLUMNS)))
     table = pd.concat(frames, ignore_index=True)
     check_scored_rows(table)
     out = Path(given(args.out, results_dir(name) / "identifiability.csv"))
     atomic_write_text(out, frame_csv(table))
     print(out)
     return 0
+
+
+def _rows_in_order(executor, function, units: list, desc: str) -> list[dict[str, object]]:
+    """Every unit's row, computed by the executor's workers, in the units' order (so that the file's bytes do
+    not depend on which finished first); one line per scored row as it finishes."""
+    from benchmark.common.progress import progress
+
+    rows: dict[int, dict[str, object]] = {}
+    for index, row in progress(executor.imap_unordered(function, units), total=len(units), desc=desc):
+        rows[index] = row
+        if not row["note"]:
+            _progress(f"{row['testbed']} {row['method']} seed {row['seed']}: auroc {row['indicator_auroc']:.3f} "
+                      f"mig {row['mig']:.3f} dci_d {row['dci_d']:.3f}")
+    return [rows[i] for i in range(len(units))]
 
 
 def cmd_testbed_sweep(args: argparse.Namespace) -> int:
@@ -202,6 +226,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     sub.add_argument("--selection-dir", type=text_value, default=str(SELECTION_DIR),
                      help="the testbed selection: chosen settings and tuning rows (default: %(default)s)")
     sub.add_argument("--out", type=text_value, help="output CSV (default: results/<profile>/identifiability.csv)")
+    add_executor_arguments(sub)
     sub.set_defaults(run=cmd_identifiability)
 
     sub = with_profile(commands.add_parser(
