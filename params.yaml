@@ -1,6 +1,6 @@
 # catal-bench parameters. `profile` selects what `dvc repro` and `make replicate` run;
 # `make replicate PROFILE=mini` switches it. Every size of every stage lives here.
-profile: mini
+profile: smoke
 
 # The task families the pipeline runs (in every profile). dmc-cheetah-vel (dm_control) is an extra beyond
 # the paper's four; it appears as an extra column of the tables.
