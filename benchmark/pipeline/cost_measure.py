@@ -34,8 +34,10 @@ from benchmark.tasks.manifest import TRAIN_SET, Task
 
 STEPS_PER_PHASE = 30
 """Iterations of each phase in a method's timed run: enough for a stable median at every profile's sizes."""
-COLLECT_POINTS = {"per-task": (400, 200), "shared": (200, 50)}
-"""(warm-up steps W, SAC steps U) of the collector's timed batches: (W, W+U), (W, W+2U) and (2W, 2W+U)."""
+COLLECT_POINTS = {"per-task": (400, 200), "shared": (200, 200)}
+"""(warm-up steps W, SAC steps U) of the collector's timed batches: (W, W+U), (W, W+2U) and (2W, 2W+U). The
+shared collector's U was 50 until its fits missed mini's collection by -55 % to +14 % by family: a 50-step
+difference is 1.5-2.5 CPU s, which a busy core moves by as much."""
 
 
 def _peak_mb() -> float:
