@@ -33,7 +33,7 @@ def flat_units(profile: str = "smoke", step: float = 1e-3) -> dict:
         methods[name] = {"step_s": dict.fromkeys(names, step), "phase_lengths": {p: lengths[p] for p in names},
                          "checkpoint_s": 0.0, "checkpoint_mb": 1.0, "eval_step_s": step, "peak_mb": 500.0}
     return {"format": UNITS_FORMAT, "profile": profile, "machine": {"cpu": "x", "cpu_capability": "y"},
-            "startup_s": {"light": 0.0, "heavy": 0.0, "dvc": 0.0},
+            "startup_s": {"light": 0.0, "heavy": 0.0, "dvc": 0.0, "analysis": 0.0},
             "collect": {f: {"collector": "per-task", "batch_tasks": 4, "sac_step_s": step, "warmup_step_s": step,
                             "fixed_s": 0.0, "peak_mb": 400.0} for f in FAMILIES},
             "methods": methods, "eval_step_s": dict.fromkeys(FAMILIES, step),
@@ -84,7 +84,7 @@ def test_a_bad_units_file_is_refused_in_one_line(tmp_path):
     with pytest.raises(ConfigError, match=r"profile: the units were measured at another profile's shapes \(got 'smoke'\)"):
         read_units(path, "mini")
     path.write_text(json.dumps({**flat_units(), "format": 0}))
-    with pytest.raises(ConfigError, match=r"format: must be 1 \(got 0\)"):
+    with pytest.raises(ConfigError, match=r"format: must be 2 \(measure again: .*\(got 0\)"):
         read_units(path, "smoke")
     path.write_text("{")
     with pytest.raises(ConfigError, match="cannot be read"):
@@ -117,7 +117,7 @@ def test_measuring_the_units_on_one_family(tmp_path):
     assert all(v > 0 for v in units["methods"]["focal"]["step_s"].values())
     assert units["methods"]["focal"]["phase_lengths"] == {"encoder": 20, "behaviour": 20, "meta": 40}
     assert units["eval_step_s"]["hopper-params"] > 0 and units["testbed_step_s"]["focal"]["per_step_s"] >= 0
-    assert units["startup_s"]["heavy"] > units["startup_s"]["light"] > 0
+    assert units["startup_s"]["heavy"] > units["startup_s"]["light"] > 0 and units["startup_s"]["analysis"] > 0
     stages = by_stage(predict(params, "smoke", units, "local", 2))
     assert stages["cells"].jobs == 2 and stages["cells"].core_hours > 0
 

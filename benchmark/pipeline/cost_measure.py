@@ -32,6 +32,9 @@ from benchmark.pipeline.cost_model import UNITS_FORMAT
 from benchmark.tasks.families import HORIZON
 from benchmark.tasks.manifest import TRAIN_SET, Task
 
+ANALYSIS_IMPORTS = "import benchmark.analysis.report, benchmark.analysis.figures, benchmark.analysis.disentanglement"
+"""What a light stage imports before its work (pandas, matplotlib, SciPy): about 2 CPU s, against 0.4 for a bare
+``python -m benchmark``."""
 STEPS_PER_PHASE = 30
 """Iterations of each phase in a method's timed run: enough for a stable median at every profile's sizes."""
 COLLECT_POINTS = {"per-task": (400, 200), "shared": (200, 200)}
@@ -188,7 +191,8 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
                     "python": platform.python_version()},
         "startup_s": {"light": _startup_seconds([sys.executable, "-m", "benchmark", "--help"]),
                       "heavy": _startup_seconds([sys.executable, "-c", "import benchmark.pipeline.runs"]),
-                      "dvc": _startup_seconds([str(bin_dir / "dvc"), "--version"])},
+                      "dvc": _startup_seconds([str(bin_dir / "dvc"), "--version"]),
+                      "analysis": _startup_seconds([sys.executable, "-c", ANALYSIS_IMPORTS])},
         "collect": {}, "methods": {}, "eval_step_s": {}, "testbed_step_s": {}, "store_mb_per_transition": {},
         "synthetic_seeds": SYNTHETIC_SEEDS}
     progress(f"cost: process start-up {units['startup_s']}")

@@ -25,8 +25,9 @@ from benchmark.tasks.manifest import TEST_SETS, TRAIN_SET
 
 UNITS_DIR = Path("results/cost")
 """Where ``cost --measure`` writes ``units-<profile>.json``."""
-UNITS_FORMAT = 1
-"""The units file's layout version (`read_units` refuses another)."""
+UNITS_FORMAT = 2
+"""The units file's layout version (`read_units` refuses another). 2: the analysis layer's start-up, which every
+light stage pays."""
 EXECUTORS = ("local", "ray", "slurm")
 LIGHT_STAGES = ("method-sources", "aggregate", "tables", "statistics", "disentanglement", "fig2", "fig3", "fig4",
                 "fig5", "fig6", "aggregate-figure", "inference-figure", "signal", "report")
@@ -59,7 +60,8 @@ def read_units(path: str | os.PathLike[str], profile_name: str) -> dict[str, Any
     except (OSError, json.JSONDecodeError) as exc:
         raise ConfigError("units", f"cannot be read ({exc.__class__.__name__})", source=source) from None
     if not isinstance(units, dict) or units.get("format") != UNITS_FORMAT:
-        raise ConfigError("format", f"must be {UNITS_FORMAT}", got=units.get("format") if isinstance(units, dict)
+        raise ConfigError("format", f"must be {UNITS_FORMAT} (measure again: `python -m benchmark cost --measure "
+                          f"--profile {profile_name}`)", got=units.get("format") if isinstance(units, dict)
                           else units, source=source)
     if units.get("profile") != profile_name:
         raise ConfigError("profile", "the units were measured at another profile's shapes",
@@ -120,6 +122,7 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
     profile = params.selected(profile_name)
     start = units["startup_s"]
     light, heavy = start["dvc"] + start["light"], start["dvc"] + start["heavy"]
+    analysis = start["dvc"] + start["analysis"]  # a light stage imports pandas, matplotlib or SciPy
     per_job = heavy - start["dvc"] if executor == "slurm" else 0.0  # each array job is a fresh process
     cores = os.cpu_count() or 1
 
@@ -166,7 +169,7 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
                         for _ in range(units["synthetic_seeds"])]
     add("identifiability", identifiability, slots(profile.workers, len(identifiability)), heavy, on_executor=True)
     for name in LIGHT_STAGES:
-        add(name, [0.0], 1, light)
+        add(name, [0.0], 1, analysis)
     return [StageCost(name, sum(len(jobs) for jobs, _, _ in parts),
                       sum(sum(jobs) + startup for jobs, _, startup in parts) / 3600.0,
                       sum(makespan(jobs, n) + startup for jobs, n, startup in parts) / 3600.0)
