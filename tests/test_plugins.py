@@ -73,13 +73,19 @@ def test_the_identifiability_stage_scores_a_plugin_method(project):
 
 def test_method_sources_record_a_plugin_by_its_import_path_not_this_machines(project, monkeypatch):
     monkeypatch.syspath_prepend(str(project / "userpkg"))
-    from benchmark.learning.registry import load_plugins
+    from benchmark.learning.registry import METHODS, load_plugins
     from benchmark.pipeline.method_sources import method_sources_record
 
-    load_plugins(["mymethods.mean_decoder"])
-    record = method_sources_record(["mean-decoder", "focal"])
-    assert record["mean-decoder"]["files"] == ["mymethods/mean_decoder.py"]
-    assert record["focal"]["files"] == ["baselines/focal.py"]
+    try:
+        load_plugins(["mymethods.mean_decoder"])
+        record = method_sources_record(["mean-decoder", "focal"])
+        assert record["mean-decoder"]["files"] == ["mymethods/mean_decoder.py"]
+        assert record["focal"]["files"] == ["baselines/focal.py"]
+    finally:
+        # The registry is this process's: a later test in the same worker registers the README's method itself.
+        METHODS.pop("mean-decoder", None)
+        for module in ("mymethods.mean_decoder", "mymethods"):
+            sys.modules.pop(module, None)
 
 
 def write_package(project: Path, name: str, code: str) -> None:
