@@ -7,10 +7,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from benchmark.common.errors import CatalBenchError, ConfigError, UsageError
-from benchmark.common.executors import add_executor_arguments
+from benchmark.common.executors import Executor, add_executor_arguments
 from benchmark.common.io import atomic_write_text
 from benchmark.pipeline.commands.common import (
     add_families_argument,
@@ -122,7 +124,8 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
     return 0
 
 
-def _rows_in_order(executor, function, units: list, desc: str) -> list[dict[str, object]]:
+def _rows_in_order(executor: Executor, function: Callable[[Any], dict[str, object]], units: Sequence[Any],
+                   desc: str) -> list[dict[str, object]]:
     """Every unit's row, computed by the executor's workers, in the units' order (so that the file's bytes do
     not depend on which finished first); one line per scored row as it finishes."""
     from benchmark.common.progress import progress
