@@ -112,6 +112,21 @@ def test_the_paper_pilot_collects_its_five_tasks_both_ways_and_resumes(tmp_path)
     assert all(p.stat().st_size > 0 for p in figure_paper_pilot(rows, tmp_path))
 
 
+def test_the_paper_pilots_units_give_the_same_bytes_on_two_workers_as_in_one_process(tmp_path):
+    from benchmark.analysis.statistics import frame_csv
+    from benchmark.common.executors import LocalExecutor
+    from benchmark.data.config import SACConfig
+    from benchmark.pipeline.paper_pilot import paper_pilot
+
+    config = SACConfig(hidden_sizes=(16, 16), batch_size=16)
+    sizes = {"steps": 250, "warmup": 200, "window": 100, "progress": lambda _: None}
+    alone = paper_pilot(tmp_path / "alone", config, **sizes)
+    pooled = paper_pilot(tmp_path / "pooled", config, executor=LocalExecutor(2), **sizes)
+    assert frame_csv(pooled) == frame_csv(alone)
+    for unit in sorted((tmp_path / "alone").iterdir()):
+        assert (tmp_path / "pooled" / unit.name).read_bytes() == unit.read_bytes()
+
+
 def test_the_paper_pilot_refuses_a_budget_inside_the_warm_up(capsys):
     assert main(["paper-pilot", "--steps", "100"]) == 2
     assert "--steps: must exceed the paper profile's 5000 warm-up steps (got 100)" in capsys.readouterr().err

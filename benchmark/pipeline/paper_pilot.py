@@ -9,7 +9,10 @@ environment step, so both make as many updates as steps). The learning curve is 
 the mean return of the episodes ending in each window of environment steps and, for ant-dir, the mean speed along
 the target direction (its reward per step is that speed, `benchmark.tasks.envs.target_direction_reward`).
 
-Resumable by unit (a family under a collector): a unit's rows are kept in the work directory once it finishes.
+The six units (a family under a collector) are independent: they run on the suite's executors (`paper-pilot
+--workers 2` runs two at once here; `--executor ray|slurm` elsewhere). Resumable by unit: a unit's rows are kept in
+the work directory once it finishes, and the file is assembled from those in the units' order, so its bytes do not
+depend on which worker finished first.
 """
 
 from __future__ import annotations
@@ -17,11 +20,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
 
 from benchmark.common import seeding
+from benchmark.common.executors import Executor, LocalExecutor
 from benchmark.common.io import atomic_write_text
 from benchmark.data.config import SACConfig
 from benchmark.tasks.families import get_family
@@ -85,24 +90,55 @@ def run_unit(family: str, collector: str, tasks: Sequence[tuple[Task, str]], con
     return pd.DataFrame(rows, columns=list(COLUMNS))
 
 
-def paper_pilot(work_dir: str | Path, config: SACConfig, steps: int, warmup: int, window: int, seed: int = 0,
-                progress: Callable[[str], None] = print) -> pd.DataFrame:
-    """Every unit (family x collector), resumed from ``work_dir``: the pilot's rows."""
+class PilotUnit(NamedTuple):
+    """One family's tasks under one collector, and the file its rows go to (an executor's unit: picklable)."""
+
+    family: str
+    collector: str
+    tasks: tuple[tuple[Task, str], ...]
+    config: SACConfig
+    steps: int
+    warmup: int
+    window: int
+    seed: int
+    out: str
+
+
+def run_pilot_unit(unit: PilotUnit) -> str:
+    """Collect ``unit`` and write its rows atomically to ``unit.out`` (units communicate through files)."""
     from benchmark.analysis.statistics import frame_csv
 
+    rows = run_unit(unit.family, unit.collector, unit.tasks, unit.config, unit.steps, unit.warmup, unit.window,
+                    unit.seed)
+    atomic_write_text(unit.out, frame_csv(rows))
+    return unit.out
+
+
+def pilot_units(work_dir: Path, config: SACConfig, steps: int, warmup: int, window: int, seed: int
+                ) -> list[PilotUnit]:
+    """Every family x collector, in the order the file lists them."""
+    tasks = pilot_tasks()
+    units = []
+    for family in dict.fromkeys(task.family for task, _ in tasks):
+        members = tuple((task, label) for task, label in tasks if task.family == family)
+        for collector in COLLECTORS:
+            out = str(work_dir / f"{family}-{collector}-{steps}.csv")
+            units.append(PilotUnit(family, collector, members, config, steps, warmup, window, seed, out))
+    return units
+
+
+def paper_pilot(work_dir: str | Path, config: SACConfig, steps: int, warmup: int, window: int, seed: int = 0,
+                progress: Callable[[str], None] = print, executor: Executor | None = None) -> pd.DataFrame:
+    """Every unit (family x collector), resumed from ``work_dir`` and the rest run on ``executor`` (default:
+    one after another in this process): the pilot's rows."""
     work_dir = Path(work_dir)
     work_dir.mkdir(parents=True, exist_ok=True)
-    tasks = pilot_tasks()
-    frames = []
-    for family in dict.fromkeys(task.family for task, _ in tasks):
-        members = [(task, label) for task, label in tasks if task.family == family]
-        for collector in COLLECTORS:
-            done = work_dir / f"{family}-{collector}-{steps}.csv"
-            if done.exists():
-                frames.append(pd.read_csv(done))
-                continue
-            progress(f"paper-pilot: {family}, {collector} collector, {steps} steps per task")
-            atomic_write_text(done, frame_csv(run_unit(family, collector, members, config, steps, warmup, window,
-                                                       seed)))
-            frames.append(pd.read_csv(done))  # as a resumed pilot reads it
-    return pd.concat(frames, ignore_index=True)
+    units = pilot_units(work_dir, config, steps, warmup, window, seed)
+    pending = [unit for unit in units if not Path(unit.out).exists()]
+    for unit in pending:
+        progress(f"paper-pilot: {unit.family}, {unit.collector} collector, {steps} steps per task")
+    if pending:
+        for _, out in (executor or LocalExecutor(1)).imap_unordered(run_pilot_unit, pending):
+            progress(f"paper-pilot: {out} written")
+    # Every unit's rows as a resumed pilot reads them, in the units' order.
+    return pd.concat([pd.read_csv(unit.out) for unit in units], ignore_index=True)

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from benchmark.common.errors import ConfigError
+from benchmark.common.executors import add_executor_arguments
 from benchmark.common.io import atomic_write_text
 from benchmark.pipeline.commands.common import DEFAULT_PARAMS, given, positive_int, text_value
 from benchmark.tasks.families import FAMILIES
@@ -183,6 +184,7 @@ def cmd_paper_pilot(args: argparse.Namespace) -> int:
 
     from benchmark.analysis import figures
     from benchmark.analysis.statistics import frame_csv
+    from benchmark.common.executors import executor_from_args
     from benchmark.pipeline.config import load_params
     from benchmark.pipeline.paper_pilot import paper_pilot
 
@@ -194,7 +196,9 @@ def cmd_paper_pilot(args: argparse.Namespace) -> int:
                           got=steps)
     torch.set_num_threads(collect.torch_threads)
     out_dir = Path(given(args.out_dir, PAPER_PILOT_DIR))
-    rows = paper_pilot(out_dir / "work", collect.sac, steps, collect.warmup_steps, args.window, profile.seed)
+    with executor_from_args(args, default_workers=1) as executor:
+        rows = paper_pilot(out_dir / "work", collect.sac, steps, collect.warmup_steps, args.window, profile.seed,
+                           executor=executor)
     atomic_write_text(out_dir / "data.csv", frame_csv(rows))
     for path in figures.figure_paper_pilot(rows, out_dir):
         print(path)
@@ -284,10 +288,12 @@ def register(commands: argparse._SubParsersAction) -> None:
                     "halfcheetah-vel task with the paper profile's per-task SAC at its steps, and with the shared "
                     "collector at the same environment steps; write the learning curve of the data's return per "
                     "task (ant-dir: its speed along the target) to "
-                    f"{PAPER_PILOT_DIR}/data.csv with a figure. A killed pilot resumes by family and collector.")
+                    f"{PAPER_PILOT_DIR}/data.csv with a figure. Its six units (a family under a collector) run on "
+                    "the executor, one at a time unless --workers says more; a killed pilot resumes by unit.")
     sub.add_argument("--params", type=text_value, default=DEFAULT_PARAMS, help="params file (default: %(default)s)")
     sub.add_argument("--steps", type=positive_int, help="environment steps per task (default: the paper profile's)")
     sub.add_argument("--window", type=positive_int, default=5000,
                      help="environment steps per point of the learning curve (default: %(default)s)")
     sub.add_argument("--out-dir", type=text_value, help=f"output directory (default: {PAPER_PILOT_DIR})")
+    add_executor_arguments(sub)
     sub.set_defaults(run=cmd_paper_pilot)
