@@ -28,6 +28,7 @@ import pandas as pd
 from benchmark.common import seeding
 from benchmark.common.executors import Executor, LocalExecutor
 from benchmark.common.io import atomic_write_text
+from benchmark.common.progress import progress_bar
 from benchmark.data.config import SACConfig
 from benchmark.tasks.families import get_family
 from benchmark.tasks.manifest import TRAIN_SET, Task, make_task
@@ -71,18 +72,19 @@ def learning_curve(experience: dict[str, np.ndarray], window: int, target_speed:
 
 
 def run_unit(family: str, collector: str, tasks: Sequence[tuple[Task, str]], config: SACConfig, steps: int,
-             warmup: int, window: int, seed: int) -> pd.DataFrame:
-    """One family's tasks under one collector: their learning curves (`COLUMNS`)."""
+             warmup: int, window: int, seed: int, on_step: Callable[[int], None] | None = None) -> pd.DataFrame:
+    """One family's tasks under one collector: their learning curves (`COLUMNS`). ``on_step``: the SAC loop's
+    progress callback (environment steps per task done)."""
     from benchmark.data.sac_training import train_sac, train_shared_sac
 
     members = [task for task, _ in tasks]
     seeds = [seeding.int_seed(seed, "paper-pilot", task.task_id) for task in members]
     if collector == "per-task":
-        experience = train_sac(members, config, steps, warmup, seeds)
+        experience = train_sac(members, config, steps, warmup, seeds, on_step=on_step)
     else:
         experience = train_shared_sac(members, config, steps, warmup, seeds,
                                       agent_seed=seeding.int_seed(seed, "paper-pilot", family, "shared"),
-                                      updates_per_step=len(members))
+                                      updates_per_step=len(members), on_step=on_step)
     rows = []
     for (task, label), arrays in zip(tasks, experience, strict=True):
         for point in learning_curve(arrays, window, target_speed=family == "ant-dir"):
@@ -102,14 +104,18 @@ class PilotUnit(NamedTuple):
     window: int
     seed: int
     out: str
+    position: int = 0
+    """The line of its progress bar (a unit runs for tens of minutes at the paper's steps)."""
 
 
 def run_pilot_unit(unit: PilotUnit) -> str:
     """Collect ``unit`` and write its rows atomically to ``unit.out`` (units communicate through files)."""
     from benchmark.analysis.statistics import frame_csv
 
-    rows = run_unit(unit.family, unit.collector, unit.tasks, unit.config, unit.steps, unit.warmup, unit.window,
-                    unit.seed)
+    with progress_bar(total=unit.steps, desc=f"{unit.family}, {unit.collector}", unit="step",
+                      position=unit.position, leave=False) as bar:
+        rows = run_unit(unit.family, unit.collector, unit.tasks, unit.config, unit.steps, unit.warmup,
+                        unit.window, unit.seed, on_step=lambda done: bar.update(done - bar.n))
     atomic_write_text(unit.out, frame_csv(rows))
     return unit.out
 
@@ -134,7 +140,7 @@ def paper_pilot(work_dir: str | Path, config: SACConfig, steps: int, warmup: int
     work_dir = Path(work_dir)
     work_dir.mkdir(parents=True, exist_ok=True)
     units = pilot_units(work_dir, config, steps, warmup, window, seed)
-    pending = [unit for unit in units if not Path(unit.out).exists()]
+    pending = [unit._replace(position=i) for i, unit in enumerate(u for u in units if not Path(u.out).exists())]
     for unit in pending:
         progress(f"paper-pilot: {unit.family}, {unit.collector} collector, {steps} steps per task")
     if pending:
