@@ -14,7 +14,14 @@ from repo_paths import REPO
 
 from benchmark.common.errors import ConfigError
 from benchmark.pipeline.config import load_params
-from benchmark.pipeline.cost_model import UNITS_FORMAT, makespan, predict, read_units, resources
+from benchmark.pipeline.cost_model import (
+    UNITS_FORMAT,
+    makespan,
+    measurement_note,
+    predict,
+    read_units,
+    resources,
+)
 
 FAMILIES = ("halfcheetah-vel", "ant-dir", "hopper-params", "walker-params", "dmc-cheetah-vel")
 
@@ -103,6 +110,21 @@ def test_the_cost_command_prints_every_stage_without_torch(tmp_path):
     assert "profile smoke on ray (64 workers)" in out and out.strip().endswith("False")
 
 
+def test_units_measured_beside_other_work_say_so_when_a_prediction_is_printed(tmp_path):
+    quiet, busy = flat_units(), flat_units()
+    quiet["machine"].update(cores=2, load_average_max=1.3)  # the measuring process and a little noise
+    busy["machine"].update(cores=2, load_average_max=2.9)  # two more processes on the two cores
+    assert measurement_note(flat_units()) is None, "a file without the load record predates it: no claim"
+    assert measurement_note(quiet) is None
+    assert "load average up to 2.90 on 2 cores" in measurement_note(busy)
+    path = tmp_path / "units-smoke.json"
+    path.write_text(json.dumps(busy))
+    code = ("from benchmark.pipeline.cli import main\n"
+            f"assert main(['cost', '--profile', 'smoke', '--units', {str(path)!r}]) == 0\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True).stdout
+    assert out.strip().splitlines()[-1].startswith("note: the units were measured beside other work")
+
+
 @pytest.mark.slow
 def test_measuring_the_units_on_one_family(tmp_path):
     """The real measurement at smoke's shapes, on one family with two methods (a pretrained encoder and a
@@ -118,6 +140,7 @@ def test_measuring_the_units_on_one_family(tmp_path):
     assert units["methods"]["focal"]["phase_lengths"] == {"encoder": 20, "behaviour": 20, "meta": 40}
     assert units["eval_step_s"]["hopper-params"] > 0 and units["testbed_step_s"]["focal"]["per_step_s"] >= 0
     assert units["startup_s"]["heavy"] > units["startup_s"]["light"] > 0 and units["startup_s"]["analysis"] > 0
+    assert units["machine"]["cores"] >= 1 and units["machine"]["load_average_max"] >= 0
     stages = by_stage(predict(params, "smoke", units, "local", 2))
     assert stages["cells"].jobs == 2 and stages["cells"].core_hours > 0
 

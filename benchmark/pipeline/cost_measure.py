@@ -15,6 +15,7 @@ from __future__ import annotations
 import concurrent.futures
 import dataclasses
 import multiprocessing
+import os
 import platform
 import resource
 import statistics
@@ -196,10 +197,19 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
         "collect": {}, "methods": {}, "eval_step_s": {}, "testbed_step_s": {}, "store_mb_per_transition": {},
         "synthetic_seeds": SYNTHETIC_SEEDS}
     progress(f"cost: process start-up {units['startup_s']}")
+    loads: list[float] = []
+
+    def measured(threads: int, function: Callable[..., Any], *args: Any) -> Any:
+        """One unit in a fresh process, with the machine's 1-minute load average noted before it: a unit
+        measured beside other work reads high (contention slows the measuring process too, and its CPU time
+        does not subtract it), so the units file says how busy the machine was."""
+        loads.append(os.getloadavg()[0])
+        return _in_fresh_process(threads, function, *args)
+
     warmup, updates = COLLECT_POINTS[profile.collect.collector]
     for family in families:
         points = [(warmup, warmup + updates), (warmup, warmup + 2 * updates), (2 * warmup, 2 * warmup + updates)]
-        a, b, c = (_in_fresh_process(collect_threads, _collect_batch, family, profile, w, s) for w, s in points)
+        a, b, c = (measured(collect_threads, _collect_batch, family, profile, w, s) for w, s in points)
         # Differences of timed batches: a noisy machine can make one negative at small step counts; a cost is not.
         step = max(0.0, (b["seconds"] - a["seconds"]) / updates)
         warm = max(0.0, (c["seconds"] - a["seconds"]) / warmup)
@@ -210,17 +220,17 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
         progress(f"cost: {family} collection {units['collect'][family]}")
     with tempfile.TemporaryDirectory() as store:
         reference = families[0]
-        tasks, units["store_mb_per_transition"][reference] = _in_fresh_process(
+        tasks, units["store_mb_per_transition"][reference] = measured(
             collect_threads, _measurement_store, reference, profile, store)
         for method in methods:
-            units["methods"][method] = _in_fresh_process(run_threads, _timed_run, reference, profile, method,
+            units["methods"][method] = measured(run_threads, _timed_run, reference, profile, method,
                                                          dict(profile.method_configs.get(method, {})), store, tasks)
             progress(f"cost: {method} {units['methods'][method]['step_s']}")
     for family in families[1:]:
         with tempfile.TemporaryDirectory() as store:
-            tasks, units["store_mb_per_transition"][family] = _in_fresh_process(
+            tasks, units["store_mb_per_transition"][family] = measured(
                 collect_threads, _measurement_store, family, profile, store)
-            units["eval_step_s"][family] = _in_fresh_process(run_threads, _timed_run, family, profile, "task-blind",
+            units["eval_step_s"][family] = measured(run_threads, _timed_run, family, profile, "task-blind",
                                                              {}, store, tasks)["eval_step_s"]
     units["eval_step_s"][families[0]] = units["methods"].get("task-blind", next(iter(units["methods"].values())))[
         "eval_step_s"]
@@ -230,9 +240,11 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
             continue
         few, more = max(1, steps // 20), max(2, steps // 5)
         settings = selection_settings.get(method, {})
-        shorter = _in_fresh_process(run_threads, _testbed_seconds, method, few, settings)
-        longer = _in_fresh_process(run_threads, _testbed_seconds, method, more, settings)
+        shorter = measured(run_threads, _testbed_seconds, method, few, settings)
+        longer = measured(run_threads, _testbed_seconds, method, more, settings)
         per_step = max(0.0, (longer - shorter) / (more - few))
         units["testbed_step_s"][method] = {"per_step_s": per_step, "fixed_s": max(0.0, shorter - few * per_step)}
     progress(f"cost: testbed {units['testbed_step_s']}")
+    units["machine"]["cores"] = os.cpu_count() or 1
+    units["machine"]["load_average_max"] = round(max(loads, default=0.0), 2)
     return units

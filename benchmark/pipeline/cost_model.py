@@ -69,6 +69,24 @@ def read_units(path: str | os.PathLike[str], profile_name: str) -> dict[str, Any
     return units
 
 
+BUSY_LOAD = 0.5
+"""Load beyond the measuring process itself (1-minute load average) above which a units file is marked as
+measured on a busy machine."""
+
+
+def measurement_note(units: dict[str, Any]) -> str | None:
+    """A line saying that the units were measured beside other work, or None (quiet, or a file that predates the
+    load record). The measuring process itself counts one; contention makes a unit read high, by 27-38 % in mini's
+    quiet stages (docs/performance.md, "Checking the model against measured runs")."""
+    machine = units.get("machine", {})
+    load, cores = machine.get("load_average_max"), machine.get("cores")
+    if load is None or load - 1.0 <= BUSY_LOAD:
+        return None
+    return (f"note: the units were measured beside other work (1-minute load average up to {load:.2f} on {cores} "
+            f"cores, the measurement's own process included), so they may read high; measure again on a quiet "
+            f"machine for a firmer prediction")
+
+
 def makespan(jobs: Sequence[float], workers: int) -> float:
     """Seconds for ``jobs`` on ``workers`` when the longest is always started first on the least busy worker."""
     loads = [0.0] * max(1, min(workers, len(jobs)) if jobs else 1)

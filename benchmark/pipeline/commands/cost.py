@@ -16,7 +16,7 @@ EXECUTOR_NAMES = ("local", "ray", "slurm")
 
 def cmd_cost(args: argparse.Namespace) -> int:
     from benchmark.common.console import format_table
-    from benchmark.pipeline.cost_model import predict, read_units, resources, units_path
+    from benchmark.pipeline.cost_model import measurement_note, predict, read_units, resources, units_path
 
     params, name, _ = selected_profile(args)
     path = Path(given(args.units, units_path(name)))
@@ -41,6 +41,9 @@ def cmd_cost(args: argparse.Namespace) -> int:
           f"(measured on {units['machine']['cpu']}, {units['machine']['cpu_capability']}):")
     print(format_table(["stage", "jobs", "core-hours", "wall-clock hours"], rows), end="")
     print(", ".join(f"{k.replace('_', ' ')}: {v:.0f}" for k, v in resources(units, params, name).items()))
+    note = measurement_note(units)
+    if note:
+        print(note)
     return 0
 
 
