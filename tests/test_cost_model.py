@@ -83,6 +83,18 @@ def test_predictions_follow_the_profile_counts_and_the_executor():
     assert resources(units, params, "smoke")["run_peak_mb"] == 500.0
 
 
+def test_the_testbed_is_costed_as_the_stages_unit_per_held_out_instance():
+    params = load_params(REPO / "params.yaml")
+    together = flat_units()
+    together["testbed_step_s"]["focal"]["per_step_s"] = 1.0  # the testbed, the stage's longest job
+    split = copy.deepcopy(together)
+    split["testbed_instances"] = 3
+    one, three = (by_stage(predict(params, "smoke", u, "slurm")) for u in (together, split))
+    assert three["identifiability"].jobs == one["identifiability"].jobs + 2 * 2  # 2 seeds, 2 more units each
+    assert three["identifiability"].core_hours == pytest.approx(one["identifiability"].core_hours, abs=1e-9)
+    assert three["identifiability"].wall_hours < one["identifiability"].wall_hours
+
+
 def test_a_bad_units_file_is_refused_in_one_line(tmp_path):
     with pytest.raises(ConfigError, match="run `python -m benchmark cost --measure --profile mini` first"):
         read_units(tmp_path / "absent.json", "mini")

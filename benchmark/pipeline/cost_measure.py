@@ -180,6 +180,7 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
                   progress: Callable[[str], None] = print) -> dict[str, Any]:
     """Every unit of the cost model at ``profile_name``'s shapes (module docstring), as the units file's content."""
     from benchmark.common.provenance import cpu_capability
+    from benchmark.testbed.instances import HELD_OUT_INSTANCES
     from benchmark.testbed.table import SYNTHETIC_SEEDS
     from benchmark.testbed.training import has_encoder_phase
 
@@ -195,7 +196,7 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
                       "dvc": _startup_seconds([str(bin_dir / "dvc"), "--version"]),
                       "analysis": _startup_seconds([sys.executable, "-c", ANALYSIS_IMPORTS])},
         "collect": {}, "methods": {}, "eval_step_s": {}, "testbed_step_s": {}, "store_mb_per_transition": {},
-        "synthetic_seeds": SYNTHETIC_SEEDS}
+        "synthetic_seeds": SYNTHETIC_SEEDS, "testbed_instances": len(HELD_OUT_INSTANCES)}
     progress(f"cost: process start-up {units['startup_s']}")
     loads: list[float] = []
 

@@ -173,8 +173,9 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
         swapped = 2 * test_slots * HORIZON * units["eval_step_s"][family]  # a deranged and a mean code
         inference += [swapped] * (len(params.methods) * profile.seeds)
     add("inference", inference, slots(0, len(inference)), heavy, on_executor=True)  # every run's unit, one pool
-    # The identifiability stage's units: every method x seed pretrained on every family, and every method x seed
-    # on the synthetic testbed (a unit per held-out instance in the stage; costed here as the measured three).
+    # The identifiability stage's units: every method x seed pretrained on every family, and every method x
+    # held-out instance x seed on the synthetic testbed. A testbed measurement times one seed on every held-out
+    # instance, so each instance's unit is its share (a units file without the count: one unit for them all).
     identifiability: list[float] = []
     for method in params.methods:
         measured = units["methods"][method]
@@ -182,9 +183,10 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
         if "encoder" in encoder_phases:
             pretraining = sum(measured["phase_lengths"][p] * measured["step_s"].get(p, 0.0) for p in encoder_phases)
             identifiability += [pretraining] * (profile.seeds * len(params.families))
-    identifiability += [m["per_step_s"] * profile.identifiability_steps + m["fixed_s"]
+    instances = units.get("testbed_instances", 1)
+    identifiability += [(m["per_step_s"] * profile.identifiability_steps + m["fixed_s"]) / instances
                         for name, m in units["testbed_step_s"].items() if name in params.methods
-                        for _ in range(units["synthetic_seeds"])]
+                        for _ in range(units["synthetic_seeds"] * instances)]
     add("identifiability", identifiability, slots(profile.workers, len(identifiability)), heavy, on_executor=True)
     for name in LIGHT_STAGES:
         add(name, [0.0], 1, analysis)
