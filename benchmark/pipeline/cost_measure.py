@@ -225,14 +225,14 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
             collect_threads, _measurement_store, reference, profile, store)
         for method in methods:
             units["methods"][method] = measured(run_threads, _timed_run, reference, profile, method,
-                                                         dict(profile.method_configs.get(method, {})), store, tasks)
+                                                dict(profile.method_configs.get(method, {})), store, tasks)
             progress(f"cost: {method} {units['methods'][method]['step_s']}")
     for family in families[1:]:
         with tempfile.TemporaryDirectory() as store:
             tasks, units["store_mb_per_transition"][family] = measured(
                 collect_threads, _measurement_store, family, profile, store)
             units["eval_step_s"][family] = measured(run_threads, _timed_run, family, profile, "task-blind",
-                                                             {}, store, tasks)["eval_step_s"]
+                                                    {}, store, tasks)["eval_step_s"]
     units["eval_step_s"][families[0]] = units["methods"].get("task-blind", next(iter(units["methods"].values())))[
         "eval_step_s"]
     steps = profile.identifiability_steps
