@@ -90,6 +90,17 @@ def test_the_paper_pilots_learning_curve_reads_the_episodes_that_end_in_each_win
     assert rows[1] == {"env_steps": 10, "episodes": 1, "mean_return": 6.0, "target_speed": 2.0}
 
 
+def test_where_a_paper_pilot_curve_ends_is_the_mean_of_its_last_windows():
+    from benchmark.pipeline.paper_pilot import COLUMNS, final_points
+
+    rows = pd.DataFrame([("ant-dir", "a/0", "direction 0", "shared", 1000 * (i + 1), 1, float(i), i / 10)
+                         for i in range(6)], columns=list(COLUMNS))
+    ends = final_points(rows, windows=4)
+    assert len(ends) == 1 and ends.loc[0, "env_steps"] == 6000
+    assert ends.loc[0, "mean_return"] == pytest.approx((2 + 3 + 4 + 5) / 4)
+    assert ends.loc[0, "target_speed"] == pytest.approx(0.35)
+
+
 def test_the_paper_pilot_collects_its_five_tasks_both_ways_and_resumes(tmp_path):
     from benchmark.analysis.figures import figure_paper_pilot
     from benchmark.data.config import SACConfig
