@@ -92,11 +92,16 @@ def run_unit(family: str, collector: str, tasks: Sequence[tuple[Task, str]], con
     return pd.DataFrame(rows, columns=list(COLUMNS))
 
 
-def final_points(rows: pd.DataFrame, windows: int = 4) -> pd.DataFrame:
+END_WINDOWS = 4
+"""Windows averaged for where a curve ends (`final_points`): one window holds a few episodes and is noisy."""
+
+
+def final_points(rows: pd.DataFrame, windows: int = END_WINDOWS) -> pd.DataFrame:
     """Per task x collector, where its curve ends: the mean return and (ant-dir) target speed over its last
-    ``windows`` windows, the numbers docs/protocol.md quotes (one window is noisy: a few episodes)."""
-    tail = rows.groupby(["family", "task_id", "label", "collector"], sort=False).tail(windows)
-    return (tail.groupby(["family", "task_id", "label", "collector"], sort=False)
+    ``windows`` windows, the numbers docs/protocol.md quotes."""
+    curve = ["family", "task_id", "label", "collector"]
+    tail = rows.groupby(curve, sort=False).tail(windows)
+    return (tail.groupby(curve, sort=False)
             .agg(env_steps=("env_steps", "max"), mean_return=("mean_return", "mean"),
                  target_speed=("target_speed", "mean"))
             .reset_index())

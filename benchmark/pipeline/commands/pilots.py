@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -187,7 +188,7 @@ def cmd_paper_pilot(args: argparse.Namespace) -> int:
     from benchmark.common.console import format_table
     from benchmark.common.executors import executor_from_args
     from benchmark.pipeline.config import load_params
-    from benchmark.pipeline.paper_pilot import final_points, paper_pilot
+    from benchmark.pipeline.paper_pilot import END_WINDOWS, final_points, paper_pilot
 
     profile = load_params(args.params).selected("paper")
     collect = profile.collect
@@ -205,10 +206,10 @@ def cmd_paper_pilot(args: argparse.Namespace) -> int:
         print(path)
     print(out_dir / "data.csv")
     ends = final_points(rows)
-    print(f"where each curve ends (the mean of its last 4 windows of {args.window} steps):")
+    print(f"where each curve ends (the mean of its last {END_WINDOWS} windows of {args.window} steps):")
     print(format_table(["family", "task", "collector", "env steps", "return", "target speed"],
                        [[r.family, r.label, r.collector, int(r.env_steps), round(r.mean_return, 1),
-                         "-" if r.target_speed != r.target_speed else round(r.target_speed, 3)]
+                         "-" if math.isnan(r.target_speed) else round(r.target_speed, 3)]
                         for r in ends.itertuples()]), end="")
     return 0
 
