@@ -13,7 +13,9 @@ from pathlib import Path
 import yaml
 from repo_paths import REPO
 
-COPIED = ("benchmark", "catal", "baselines", "dvc.yaml", "params.yaml", ".dvcignore", "results/testbed-selection")
+# .gitignore too: DVC refuses to write a dvc.lock that git ignores, and only the real rules show that.
+COPIED = ("benchmark", "catal", "baselines", "dvc.yaml", "params.yaml", ".dvcignore", ".gitignore",
+          "results/testbed-selection")
 
 
 def dvc(project: Path, *args: str, pythonpath: Path | None = None) -> subprocess.CompletedProcess:
