@@ -210,8 +210,8 @@ profiles:
   # The paper's shapes at a fraction of its steps (`make paper-shapes`): made from `paper` by YAML merge keys,
   # so every size not named here (task counts, trajectories, seeds, batches, networks, probe sets) is paper's and
   # cannot drift from it. 200 trajectories of a 200-step horizon need 40k environment steps per task, so SAC keeps
-  # them and cuts its updates: 40k warm-up steps, then 100 updates (1000 took 14 of the 15 min of halfcheetah-vel's
-  # collection on 2 cores). docs/performance.md, "The paper profile".
+  # them and cuts its updates: 40k warm-up steps, then 100 updates (1000 were about 80 of a batch's 100 CPU s on
+  # halfcheetah-vel; the 40k environment steps about 20). docs/performance.md, "The paper profile".
   paper-shapes:
     <<: *paper
     collect:

@@ -16,12 +16,14 @@ from benchmark.common.errors import ConfigError
 from benchmark.pipeline.config import load_params
 from benchmark.pipeline.cost_model import (
     UNITS_FORMAT,
+    evaluation_seconds,
     makespan,
     measurement_note,
     predict,
     read_units,
     resources,
 )
+from benchmark.tasks.families import HORIZON
 
 FAMILIES = ("halfcheetah-vel", "ant-dir", "hopper-params", "walker-params", "dmc-cheetah-vel")
 
@@ -95,6 +97,27 @@ def test_the_testbed_is_costed_as_the_stages_unit_per_held_out_instance():
     assert three["identifiability"].wall_hours < one["identifiability"].wall_hours
 
 
+def test_an_evaluation_pays_one_policy_forward_per_lock_step_whatever_its_episodes():
+    units = flat_units(step=1e-4)
+    older = evaluation_seconds(units, "ant-dir", 12)  # a file without the forward's cost: episodes alone
+    assert older == pytest.approx(HORIZON * 12 * 1e-4)
+    units["eval_call_s"] = dict.fromkeys(FAMILIES, 2e-3)
+    few, many = evaluation_seconds(units, "ant-dir", 12), evaluation_seconds(units, "ant-dir", 189)
+    assert few == pytest.approx(HORIZON * (2e-3 + 12 * 1e-4))
+    assert many - few == pytest.approx(HORIZON * (189 - 12) * 1e-4)  # the forward is not paid again per episode
+
+
+def test_the_evaluation_fit_separates_the_forward_from_the_environment_steps():
+    from benchmark.pipeline.cost_measure import _evaluation_fit
+
+    forward, env_step = 2e-3, 1e-4
+    points = [(calls * forward + steps * env_step, calls, steps) for calls, steps in ((200, 700), (200, 2900))]
+    assert _evaluation_fit(points) == pytest.approx((forward, env_step))
+    # A noisy pair (the larger evaluation timed faster per episode than the forward allows): environment steps
+    # alone, an upper bound, rather than a negative cost.
+    assert _evaluation_fit([(1.0, 200, 800), (0.5, 200, 3200)]) == (0.0, 0.5 / 3200)
+
+
 def test_a_bad_units_file_is_refused_in_one_line(tmp_path):
     with pytest.raises(ConfigError, match="run `python -m benchmark cost --measure --profile mini` first"):
         read_units(tmp_path / "absent.json", "mini")
@@ -151,6 +174,7 @@ def test_measuring_the_units_on_one_family(tmp_path):
     assert all(v > 0 for v in units["methods"]["focal"]["step_s"].values())
     assert units["methods"]["focal"]["phase_lengths"] == {"encoder": 20, "behaviour": 20, "meta": 40}
     assert units["eval_step_s"]["hopper-params"] > 0 and units["testbed_step_s"]["focal"]["per_step_s"] >= 0
+    assert units["eval_call_s"]["hopper-params"] >= 0 and units["methods"]["focal"]["eval_slots"] == [4, 16]
     assert units["startup_s"]["heavy"] > units["startup_s"]["light"] > 0 and units["startup_s"]["analysis"] > 0
     assert units["machine"]["cores"] >= 1 and units["machine"]["load_average_max"] >= 0
     stages = by_stage(predict(params, "smoke", units, "local", 2))

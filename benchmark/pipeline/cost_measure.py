@@ -5,7 +5,8 @@ another process on the machine does not inflate as it does the wall-clock), each
 its peak memory is its own), process start-up included: a batch of the profile's collector at three short step counts, from which a linear fit gives the cost of a
 warm-up step, of a step with SAC's updates and the batch's fixed cost; a short run of every method at the profile's
 meta-batch and network sizes, timed iteration by iteration (the median per phase, so that checkpoints and the
-curve's evaluation do not count as steps), with a checkpoint's time and size; an evaluation step per family; and
+curve's evaluation do not count as steps), with a checkpoint's time and size; per family, an evaluation's policy
+forward per lock-step and environment step per episode, fitted from two evaluations (`EVAL_EPISODES`); and
 the synthetic testbed's cost per encoder step per method. Per-step costs of the methods are measured on one family
 (the grid's first) and used for all: the families differ in the first layer's width only.
 """
@@ -42,6 +43,11 @@ COLLECT_POINTS = {"per-task": (400, 200), "shared": (200, 200)}
 """(warm-up steps W, SAC steps U) of the collector's timed batches: (W, W+U), (W, W+2U) and (2W, 2W+U). The
 shared collector's U was 50 until its fits missed mini's collection by -55 % to +14 % by family: a 50-step
 difference is 1.5-2.5 CPU s, which a busy core moves by as much."""
+EVAL_EPISODES = (1, 4)
+"""Episodes per test task of the two timed evaluations (4 test tasks: 4 and 16 episodes in lock-step), from which
+a policy forward per lock-step and an environment step per episode are fitted. One evaluation of 4 episodes,
+the earlier measurement, charged each episode a quarter of the forward, which at the paper's 189 episodes in
+lock-step is paid once for them all."""
 
 
 def _peak_mb() -> float:
@@ -127,15 +133,33 @@ def _timed_run(family: str, profile: ProfileConfig, method: str, method_override
             saves.append(time.process_time() - start)
         checkpoint_bytes = (Path(run_dir) / "checkpoint.pt").stat().st_size
         test = [t for t in tasks if t.set != TRAIN_SET]
-        evaluator = Evaluator(load_data(store, test, short.device, method), 1, 0, short.context_size)
-        start = time.process_time()
-        result = evaluator.run(trainer.encoder, trainer.brac)
-        eval_seconds = time.process_time() - start
-    steps = sum(e.length for e in result.episodes)
+        data = load_data(store, test, short.device, method)
+        points = []
+        for episodes in EVAL_EPISODES:
+            evaluator = Evaluator(data, episodes, 0, short.context_size)  # its environments are built untimed
+            start = time.process_time()
+            result = evaluator.run(trainer.encoder, trainer.brac)
+            points.append((time.process_time() - start, max(e.length for e in result.episodes),
+                           sum(e.length for e in result.episodes)))
+    call_s, slot_step_s = _evaluation_fit(points)
     return {"step_s": {name: statistics.median(v) for name, v in times.items()}, "phase_lengths": lengths,
             "checkpoint_s": statistics.median(saves), "checkpoint_mb": checkpoint_bytes / 2**20,
-            "eval_step_s": eval_seconds / steps, "eval_slots": len(result.episodes), "peak_mb": _peak_mb(),
-            "torch_threads": torch.get_num_threads()}
+            "eval_step_s": slot_step_s, "eval_call_s": call_s, "eval_slots": [len(test) * e for e in EVAL_EPISODES],
+            "peak_mb": _peak_mb(), "torch_threads": torch.get_num_threads()}
+
+
+def _evaluation_fit(points: Sequence[tuple[float, int, int]]) -> tuple[float, float]:
+    """(seconds per lock-step, seconds per environment step) from two evaluations' (seconds, lock-steps,
+    environment steps): an evaluation steps every live episode in lock-step with one batched policy forward,
+    so its cost is a forward per lock-step plus an environment step per live episode. A noisy pair that makes
+    either negative is read as environment steps alone (an upper bound)."""
+    (t1, calls1, steps1), (t2, calls2, steps2) = points
+    det = calls1 * steps2 - calls2 * steps1
+    if det != 0:
+        call_s, slot_step_s = (t1 * steps2 - t2 * steps1) / det, (calls1 * t2 - calls2 * t1) / det
+        if call_s >= 0 and slot_step_s >= 0:
+            return call_s, slot_step_s
+    return 0.0, t2 / steps2
 
 
 def _testbed_seconds(method: str, steps: int, settings: dict[str, object]) -> float:
@@ -195,17 +219,20 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
                       "heavy": _startup_seconds([sys.executable, "-c", "import benchmark.pipeline.runs"]),
                       "dvc": _startup_seconds([str(bin_dir / "dvc"), "--version"]),
                       "analysis": _startup_seconds([sys.executable, "-c", ANALYSIS_IMPORTS])},
-        "collect": {}, "methods": {}, "eval_step_s": {}, "testbed_step_s": {}, "store_mb_per_transition": {},
+        "collect": {}, "methods": {}, "eval_step_s": {}, "eval_call_s": {}, "testbed_step_s": {},
+        "store_mb_per_transition": {},
         "synthetic_seeds": SYNTHETIC_SEEDS, "testbed_instances": len(HELD_OUT_INSTANCES)}
     progress(f"cost: process start-up {units['startup_s']}")
     loads: list[float] = []
 
     def measured(threads: int, function: Callable[..., Any], *args: Any) -> Any:
-        """One unit in a fresh process, with the machine's 1-minute load average noted before it: a unit
+        """One unit in a fresh process, with the machine's 1-minute load average noted after it: a unit
         measured beside other work reads high (contention slows the measuring process too, and its CPU time
-        does not subtract it), so the units file says how busy the machine was."""
+        does not subtract it), so the units file says how busy the machine was. After, not before: the average
+        decays over about a minute, so a reading taken first still counts work that stopped just before."""
+        result = _in_fresh_process(threads, function, *args)
         loads.append(os.getloadavg()[0])
-        return _in_fresh_process(threads, function, *args)
+        return result
 
     warmup, updates = COLLECT_POINTS[profile.collect.collector]
     for family in families:
@@ -231,10 +258,10 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
         with tempfile.TemporaryDirectory() as store:
             tasks, units["store_mb_per_transition"][family] = measured(
                 collect_threads, _measurement_store, family, profile, store)
-            units["eval_step_s"][family] = measured(run_threads, _timed_run, family, profile, "task-blind",
-                                                    {}, store, tasks)["eval_step_s"]
-    units["eval_step_s"][families[0]] = units["methods"].get("task-blind", next(iter(units["methods"].values())))[
-        "eval_step_s"]
+            timed = measured(run_threads, _timed_run, family, profile, "task-blind", {}, store, tasks)
+            units["eval_step_s"][family], units["eval_call_s"][family] = timed["eval_step_s"], timed["eval_call_s"]
+    first = units["methods"].get("task-blind", next(iter(units["methods"].values())))
+    units["eval_step_s"][families[0]], units["eval_call_s"][families[0]] = first["eval_step_s"], first["eval_call_s"]
     steps = profile.identifiability_steps
     for method in methods:
         if not has_encoder_phase(method):

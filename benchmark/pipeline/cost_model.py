@@ -111,11 +111,20 @@ def run_seconds(units: dict[str, Any], params: Params, profile_name: str, method
     steps = sum(n * measured["step_s"].get(phase, 0.0) for phase, n in measured["phase_lengths"].items())
     iterations = sum(measured["phase_lengths"].values())
     checkpoints = iterations / config.checkpoint_every + len(measured["phase_lengths"])
-    episode = HORIZON * units["eval_step_s"][family]
     curve_slots = sum(t.set in profile.curve_sets for t in tasks) * config.eval_episodes
     final_slots = sum(t.set != TRAIN_SET for t in tasks) * config.eval_episodes
     curve_points = math.ceil(config.meta_steps / config.eval_every)
-    return steps + checkpoints * measured["checkpoint_s"] + (curve_points * curve_slots + final_slots) * episode
+    evaluations = curve_points * evaluation_seconds(units, family, curve_slots) + evaluation_seconds(
+        units, family, final_slots)
+    return steps + checkpoints * measured["checkpoint_s"] + evaluations
+
+
+def evaluation_seconds(units: dict[str, Any], family: str, slots: int) -> float:
+    """One evaluation of ``slots`` episodes in lock-step, each costed at the full horizon (an upper bound where
+    episodes end early): a policy forward per lock-step and an environment step per episode. A units file
+    without the forward's cost (measured before it was fitted) charges environment steps alone, which then
+    include a share of the forward measured at a few episodes: an overestimate at many."""
+    return HORIZON * (units.get("eval_call_s", {}).get(family, 0.0) + slots * units["eval_step_s"][family])
 
 
 def collection_jobs(units: dict[str, Any], params: Params, profile_name: str, family: str,
@@ -170,7 +179,7 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
                 for _ in range(profile.seeds)]
         add("cells", runs, slots(profile.workers, len(runs)), heavy, on_executor=True)
         test_slots = sum(t.set in TEST_SETS for t in tasks) * profile.metatrain.eval_episodes
-        swapped = 2 * test_slots * HORIZON * units["eval_step_s"][family]  # a deranged and a mean code
+        swapped = 2 * evaluation_seconds(units, family, test_slots)  # a deranged and a mean code
         inference += [swapped] * (len(params.methods) * profile.seeds)
     add("inference", inference, slots(0, len(inference)), heavy, on_executor=True)  # every run's unit, one pool
     # The identifiability stage's units: every method x seed pretrained on every family, and every method x
