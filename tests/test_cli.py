@@ -14,7 +14,7 @@ from benchmark.pipeline.cli import build_parser, main
 from benchmark.tasks.manifest import read_manifest
 
 COMMANDS = ["families", "tasks", "build-tasks", "rollout", "collect", "train", "evaluate", "run-cell", "aggregate",
-            "tables", "statistics", "report", "use-profile"]
+            "tables", "statistics", "report", "use-profile", "cost", "speed"]
 
 
 def test_every_command_has_help(capsys):

@@ -16,6 +16,7 @@ from benchmark.common.errors import ConfigError
 from benchmark.pipeline.config import load_params
 from benchmark.pipeline.cost_model import (
     UNITS_FORMAT,
+    at_speed,
     evaluation_seconds,
     makespan,
     measurement_note,
@@ -160,6 +161,60 @@ def test_units_measured_beside_other_work_say_so_when_a_prediction_is_printed(tm
     assert out.strip().splitlines()[-1].startswith("note: the units were measured beside other work")
 
 
+def test_a_prediction_scales_to_the_speed_a_trace_recorded(tmp_path):
+    """A trace whose median reading is twice the units' own doubles every stage's hours, and says so."""
+    from benchmark.pipeline.cost_speed import trace_speed
+
+    params = load_params(REPO / "params.yaml")
+    units = flat_units()
+    units["machine"]["speed_s"] = 0.1
+    stages = predict(params, "smoke", units, "local", 2)
+    doubled = at_speed(stages, 2.0)
+    assert [s.stage for s in doubled] == [s.stage for s in stages]
+    assert all(d.wall_hours == pytest.approx(2 * s.wall_hours) and d.core_hours == pytest.approx(2 * s.core_hours)
+               for d, s in zip(doubled, stages))
+    trace = tmp_path / "speed.csv"
+    readings = iter([0.3, 0.2, 0.1])
+    trace_speed(trace, 0, count=3, reading=lambda: next(readings))  # median 0.2: twice the units' 0.1
+    path = tmp_path / "units-smoke.json"
+    path.write_text(json.dumps(units))
+    out = subprocess.run([sys.executable, "-m", "benchmark", "cost", "--profile", "smoke", "--units", str(path),
+                          "--workers", "2", "--speed", str(trace)], capture_output=True, text=True, cwd=REPO,
+                         check=True).stdout
+    assert "(3 readings): 2.00x the units' time (median reading 0.2000 s against 0.1000 s)" in out
+    total = next(line for line in out.splitlines() if line.startswith("total "))
+    assert float(total.split()[-1]) == pytest.approx(round(sum(s.wall_hours for s in doubled), 3), abs=1e-3)
+
+
+def test_a_bad_speed_trace_or_a_units_file_without_a_speed_is_refused_in_one_line(tmp_path):
+    from benchmark.pipeline.cost_speed import read_trace, speed_ratio
+
+    trace = tmp_path / "speed.csv"
+    with pytest.raises(ConfigError, match="trace: cannot be read"):
+        read_trace(trace)
+    trace.write_text("when,seconds\n")
+    with pytest.raises(ConfigError, match="header: must be the speed trace's"):
+        read_trace(trace)
+    trace.write_text("time,cpu_s\n")
+    with pytest.raises(ConfigError, match="the trace has no readings"):
+        read_trace(trace)
+    trace.write_text("time,cpu_s\n2026-12-21T23:00:00,0.1\n2026-12-21T23:01:00,fast\n")
+    with pytest.raises(ConfigError, match=r"cpu_s: line 3 must be a positive number of seconds \(got 'fast'\)"):
+        read_trace(trace)
+    with pytest.raises(ConfigError, match="machine.speed_s: the units file has no speed reading"):
+        speed_ratio([0.1], None, "units-mini.json")
+
+
+def test_the_speed_reading_is_positive_and_a_trace_appends_to_itself(tmp_path):
+    from benchmark.pipeline.cost_speed import read_trace, speed_reading, trace_speed
+
+    assert speed_reading() > 0
+    trace = tmp_path / "speed.csv"
+    trace_speed(trace, 0, count=1)
+    trace_speed(trace, 0, count=1)  # a restarted probe goes on in the same file, under one header
+    assert len(read_trace(trace)) == 2 and trace.read_text().count("time,cpu_s") == 1
+
+
 @pytest.mark.slow
 def test_measuring_the_units_on_one_family(tmp_path):
     """The real measurement at smoke's shapes, on one family with two methods (a pretrained encoder and a
@@ -177,6 +232,8 @@ def test_measuring_the_units_on_one_family(tmp_path):
     assert units["eval_call_s"]["hopper-params"] >= 0 and units["methods"]["focal"]["eval_slots"] == [4, 16]
     assert units["startup_s"]["heavy"] > units["startup_s"]["light"] > 0 and units["startup_s"]["analysis"] > 0
     assert units["machine"]["cores"] >= 1 and units["machine"]["load_average_max"] >= 0
+    low, high = units["machine"]["speed_s_range"]
+    assert 0 < low <= units["machine"]["speed_s"] <= high
     stages = by_stage(predict(params, "smoke", units, "local", 2))
     assert stages["cells"].jobs == 2 and stages["cells"].core_hours > 0
 

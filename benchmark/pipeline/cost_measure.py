@@ -2,13 +2,19 @@
 
 Every unit is timed on the suite's own components in CPU seconds (one torch thread per process: a core's time, which
 another process on the machine does not inflate as it does the wall-clock), each measurement in a fresh process (so
-its peak memory is its own), process start-up included: a batch of the profile's collector at three short step counts, from which a linear fit gives the cost of a
-warm-up step, of a step with SAC's updates and the batch's fixed cost; a short run of every method at the profile's
-meta-batch and network sizes, timed iteration by iteration (the median per phase, so that checkpoints and the
-curve's evaluation do not count as steps), with a checkpoint's time and size; per family, an evaluation's policy
-forward per lock-step and environment step per episode, fitted from two evaluations (`EVAL_EPISODES`); and
-the synthetic testbed's cost per encoder step per method. Per-step costs of the methods are measured on one family
-(the grid's first) and used for all: the families differ in the first layer's width only.
+its peak memory is its own), process start-up included:
+- a batch of the profile's collector at three short step counts, from which a linear fit gives the cost of a
+  warm-up step, of a step with SAC's updates and the batch's fixed cost;
+- a short run of every method at the profile's meta-batch and network sizes, timed iteration by iteration (the
+  median per phase, so that checkpoints and the curve's evaluation do not count as steps), with a checkpoint's
+  time and size;
+- per family, an evaluation's policy forward per lock-step and environment step per episode, fitted from two
+  evaluations (`EVAL_EPISODES`);
+- the synthetic testbed's cost per encoder step per method.
+
+Per-step costs of the methods are measured on one family (the grid's first) and used for all: the families differ
+in the first layer's width only. After every unit the machine's speed is read (`benchmark.pipeline.cost_speed`),
+and their median is recorded with the units, so that a prediction can be set to another moment's speed.
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ from typing import Any
 from benchmark.data.config import CollectConfig
 from benchmark.pipeline.config import Params, ProfileConfig
 from benchmark.pipeline.cost_model import UNITS_FORMAT
+from benchmark.pipeline.cost_speed import speed_reading
 from benchmark.tasks.families import HORIZON
 from benchmark.tasks.manifest import TRAIN_SET, Task
 
@@ -224,14 +231,17 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
         "synthetic_seeds": SYNTHETIC_SEEDS, "testbed_instances": len(HELD_OUT_INSTANCES)}
     progress(f"cost: process start-up {units['startup_s']}")
     loads: list[float] = []
+    speeds: list[float] = []
 
     def measured(threads: int, function: Callable[..., Any], *args: Any) -> Any:
-        """One unit in a fresh process, with the machine's 1-minute load average noted after it: a unit
-        measured beside other work reads high (contention slows the measuring process too, and its CPU time
-        does not subtract it), so the units file says how busy the machine was. After, not before: the average
-        decays over about a minute, so a reading taken first still counts work that stopped just before."""
+        """One unit in a fresh process, with the machine's 1-minute load average and its speed noted after it: a
+        unit measured beside other work reads high (contention slows the measuring process too, and its CPU
+        time does not subtract it), so the units file says how busy the machine was, and how fast. After, not
+        before: the average decays over about a minute, so a reading taken first still counts work that stopped
+        just before."""
         result = _in_fresh_process(threads, function, *args)
         loads.append(os.getloadavg()[0])
+        speeds.append(speed_reading())
         return result
 
     warmup, updates = COLLECT_POINTS[profile.collect.collector]
@@ -275,4 +285,6 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
     progress(f"cost: testbed {units['testbed_step_s']}")
     units["machine"]["cores"] = os.cpu_count() or 1
     units["machine"]["load_average_max"] = round(max(loads, default=0.0), 2)
+    units["machine"]["speed_s"] = round(statistics.median(speeds), 4)
+    units["machine"]["speed_s_range"] = [round(min(speeds), 4), round(max(speeds), 4)]
     return units

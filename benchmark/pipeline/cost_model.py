@@ -10,6 +10,7 @@ torch, so that a prediction runs anywhere in a second.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -203,6 +204,12 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
                       sum(sum(jobs) + startup for jobs, _, startup in parts) / 3600.0,
                       sum(makespan(jobs, n) + startup for jobs, n, startup in parts) / 3600.0)
             for name, parts in _grouped(stages).items()]
+
+
+def at_speed(stages: Sequence[StageCost], ratio: float) -> list[StageCost]:
+    """``stages`` on a machine ``ratio`` times slower than the one the units were measured on (`cost_speed`): every
+    unit is CPU-bound, so every hour scales alike."""
+    return [dataclasses.replace(s, core_hours=s.core_hours * ratio, wall_hours=s.wall_hours * ratio) for s in stages]
 
 
 def _grouped(stages: dict[str, list[tuple[list[float], int, float]]]) -> dict[str, list[tuple[list[float], int, float]]]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import statistics
 from pathlib import Path
 
 from benchmark.common.io import atomic_write_text
@@ -16,7 +17,14 @@ EXECUTOR_NAMES = ("local", "ray", "slurm")
 
 def cmd_cost(args: argparse.Namespace) -> int:
     from benchmark.common.console import format_table
-    from benchmark.pipeline.cost_model import measurement_note, predict, read_units, resources, units_path
+    from benchmark.pipeline.cost_model import (
+        at_speed,
+        measurement_note,
+        predict,
+        read_units,
+        resources,
+        units_path,
+    )
 
     params, name, _ = selected_profile(args)
     path = Path(given(args.units, units_path(name)))
@@ -33,6 +41,14 @@ def cmd_cost(args: argparse.Namespace) -> int:
         print(path)
     units = read_units(path, name)
     stages = predict(params, name, units, args.executor, args.workers)
+    if args.speed:
+        from benchmark.pipeline.cost_speed import read_trace, speed_ratio
+
+        readings = read_trace(args.speed)
+        ratio = speed_ratio(readings, units["machine"].get("speed_s"), str(path))
+        stages = at_speed(stages, ratio)
+        print(f"at the speed of {args.speed} ({len(readings)} readings): {ratio:.2f}x the units' time "
+              f"(median reading {statistics.median(readings):.4f} s against {units['machine']['speed_s']:.4f} s)")
     rows = [[s.stage, s.jobs, round(s.core_hours, 3), round(s.wall_hours, 3)] for s in stages]
     rows.append(["total", sum(s.jobs for s in stages), round(sum(s.core_hours for s in stages), 3),
                  round(sum(s.wall_hours for s in stages), 3)])
@@ -64,4 +80,28 @@ def register(commands: argparse._SubParsersAction) -> None:
                           "cores; slurm, one per job)")
     sub.add_argument("--measure", action="store_true", help="measure the units at the profile's shapes first")
     sub.add_argument("--units", type=text_value, help="units file (default: results/cost/units-<profile>.json)")
+    sub.add_argument("--speed", type=text_value, metavar="TRACE",
+                     help="scale the prediction to the machine's speed in a trace written by `speed --trace` "
+                          "(the median reading over the units' own)")
     sub.set_defaults(run=cmd_cost)
+
+    sub = commands.add_parser(
+        "speed", help="read this machine's speed now, or trace it beside a run",
+        description="The CPU seconds of a fixed piece of work (larger is slower; benchmark.pipeline.cost_speed). "
+                    "Without --trace, one reading is printed. With --trace FILE, a reading is appended to FILE "
+                    "every --every seconds until killed (or --count readings), beside a run whose wall-clock is "
+                    "to be set against `cost --speed FILE`. docs/performance.md, 'The machine's speed'.")
+    sub.add_argument("--trace", type=text_value, metavar="FILE", help="append readings to this CSV trace")
+    sub.add_argument("--every", type=positive_int, default=60, help="seconds between readings (default: %(default)s)")
+    sub.add_argument("--count", type=positive_int, help="stop after this many readings (default: until killed)")
+    sub.set_defaults(run=cmd_speed)
+
+
+def cmd_speed(args: argparse.Namespace) -> int:
+    from benchmark.pipeline.cost_speed import speed_reading, trace_speed
+
+    if args.trace is None:
+        print(f"{speed_reading():.4f}")
+    else:
+        trace_speed(args.trace, args.every, args.count)
+    return 0
