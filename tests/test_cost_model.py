@@ -238,6 +238,17 @@ def test_measuring_the_units_on_one_family(tmp_path):
     assert stages["cells"].jobs == 2 and stages["cells"].core_hours > 0
 
 
+def test_the_collectors_timed_warm_up_grows_with_the_profiles_warm_up():
+    """A warm-up step is fitted from the difference of two timed batches; where the profile's warm-up is most of a
+    batch (paper-shapes: 40k random steps, then 100 updates) the difference is a tenth of it, not 400 steps."""
+    from benchmark.pipeline.cost_measure import collect_points
+
+    params = load_params(REPO / "params.yaml")
+    points = {name: collect_points(params.profiles[name].collect.collector, params.profiles[name].collect.warmup_steps)
+              for name in ("smoke", "mini", "paper", "paper-shapes")}
+    assert points == {"smoke": (400, 200), "mini": (200, 200), "paper": (500, 200), "paper-shapes": (4000, 200)}
+
+
 def test_each_measurement_runs_at_the_thread_count_its_stage_sets():
     """A measurement left at torch's default of one thread per core spins on a busy machine: a testbed run cost
     34x the CPU seconds of the identifiability stage's one thread."""

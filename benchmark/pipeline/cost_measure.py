@@ -49,12 +49,24 @@ STEPS_PER_PHASE = 30
 COLLECT_POINTS = {"per-task": (400, 200), "shared": (200, 200)}
 """(warm-up steps W, SAC steps U) of the collector's timed batches: (W, W+U), (W, W+2U) and (2W, 2W+U). The
 shared collector's U was 50 until its fits missed mini's collection by -55 % to +14 % by family: a 50-step
-difference is 1.5-2.5 CPU s, which a busy core moves by as much."""
+difference is 1.5-2.5 CPU s, which a busy core moves by as much. W grows with the profile's warm-up
+(`collect_points`)."""
+WARMUP_SHARE = 10
+"""The collector's timed warm-up difference is at least this fraction (1/10) of the profile's warm-up steps."""
 EVAL_EPISODES = (1, 4)
 """Episodes per test task of the two timed evaluations (4 test tasks: 4 and 16 episodes in lock-step), from which
 a policy forward per lock-step and an environment step per episode are fitted. One evaluation of 4 episodes,
 the earlier measurement, charged each episode a quarter of the forward, which at the paper's 189 episodes in
 lock-step is paid once for them all."""
+
+
+def collect_points(collector: str, warmup_steps: int) -> tuple[int, int]:
+    """(W, U) of the collector's timed batches for a profile with ``warmup_steps`` random steps per task: W is
+    `COLLECT_POINTS`' or a tenth of the warm-up, whichever is larger. At 400, paper-shapes' 40k warm-up steps (most
+    of its batch) were fitted from a 400-step difference of 0.3-1.6 CPU s, within a busy core's noise: the paper
+    units gave 0 to 10 ms per lock-step for the five families, whose environment steps take 0.7-4 ms."""
+    warmup, updates = COLLECT_POINTS[collector]
+    return max(warmup, warmup_steps // WARMUP_SHARE), updates
 
 
 def _peak_mb() -> float:
@@ -244,7 +256,7 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
         speeds.append(speed_reading())
         return result
 
-    warmup, updates = COLLECT_POINTS[profile.collect.collector]
+    warmup, updates = collect_points(profile.collect.collector, profile.collect.warmup_steps)
     for family in families:
         points = [(warmup, warmup + updates), (warmup, warmup + 2 * updates), (2 * warmup, 2 * warmup + updates)]
         a, b, c = (measured(collect_threads, _collect_batch, family, profile, w, s) for w, s in points)
