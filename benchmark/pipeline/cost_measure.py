@@ -3,8 +3,8 @@
 Every unit is timed on the suite's own components in CPU seconds (one torch thread per process: a core's time, which
 another process on the machine does not inflate as it does the wall-clock), each measurement in a fresh process (so
 its peak memory is its own), process start-up included:
-- a batch of the profile's collector at three short step counts, from which a linear fit gives the cost of a
-  warm-up step, of a step with SAC's updates and the batch's fixed cost;
+- a batch of the profile's collector at four short step counts, whose differences give the cost of a warm-up
+  step, of a step with SAC's updates and the batch's fixed cost;
 - a short run of every method at the profile's meta-batch and network sizes, timed iteration by iteration (the
   median per phase, so that checkpoints and the curve's evaluation do not count as steps), with a checkpoint's
   time and size;
@@ -47,7 +47,8 @@ ANALYSIS_IMPORTS = "import benchmark.analysis.report, benchmark.analysis.figures
 STEPS_PER_PHASE = 30
 """Iterations of each phase in a method's timed run: enough for a stable median at every profile's sizes."""
 COLLECT_POINTS = {"per-task": (400, 200), "shared": (200, 200)}
-"""(warm-up steps W, SAC steps U) of the collector's timed batches: (W, W+U), (W, W+2U) and (2W, 2W+U). The
+"""(warm-up steps W, SAC steps U) of the collector's timed batches: (W, W) and (2W, 2W), warm-up alone, then
+(W, W+U) and (W, W+2U). The
 shared collector's U was 50 until its fits missed mini's collection by -55 % to +14 % by family: a 50-step
 difference is 1.5-2.5 CPU s, which a busy core moves by as much. W grows with the profile's warm-up
 (`collect_points`)."""
@@ -258,15 +259,19 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
 
     warmup, updates = collect_points(profile.collect.collector, profile.collect.warmup_steps)
     for family in families:
-        points = [(warmup, warmup + updates), (warmup, warmup + 2 * updates), (2 * warmup, 2 * warmup + updates)]
-        a, b, c = (measured(collect_threads, _collect_batch, family, profile, w, s) for w, s in points)
+        # Warm-up alone at W and 2W steps, then W warm-up steps with U and 2U SAC steps: each cost is a difference
+        # of two batches that differ in it alone. (Fitted from (W, W+U) and (2W, 2W+U), the warm-up's difference
+        # carried the U updates' drift: 3.75 ms per halfcheetah lock-step, where the warm-up alone takes 0.42.)
+        points = [(warmup, warmup), (2 * warmup, 2 * warmup), (warmup, warmup + updates),
+                  (warmup, warmup + 2 * updates)]
+        short, long, a, b = (measured(collect_threads, _collect_batch, family, profile, w, s) for w, s in points)
         # Differences of timed batches: a noisy machine can make one negative at small step counts; a cost is not.
+        warm = max(0.0, (long["seconds"] - short["seconds"]) / warmup)
         step = max(0.0, (b["seconds"] - a["seconds"]) / updates)
-        warm = max(0.0, (c["seconds"] - a["seconds"]) / warmup)
         units["collect"][family] = {
             "collector": profile.collect.collector, "batch_tasks": a["tasks"], "sac_step_s": step,
-            "warmup_step_s": warm, "fixed_s": max(0.0, a["seconds"] - warmup * warm - updates * step),
-            "peak_mb": max(a["peak_mb"], b["peak_mb"], c["peak_mb"])}
+            "warmup_step_s": warm, "fixed_s": max(0.0, short["seconds"] - warmup * warm),
+            "peak_mb": max(r["peak_mb"] for r in (short, long, a, b))}
         progress(f"cost: {family} collection {units['collect'][family]}")
     with tempfile.TemporaryDirectory() as store:
         reference = families[0]
