@@ -48,10 +48,9 @@ STEPS_PER_PHASE = 30
 """Iterations of each phase in a method's timed run: enough for a stable median at every profile's sizes."""
 COLLECT_POINTS = {"per-task": (400, 200), "shared": (200, 200)}
 """(warm-up steps W, SAC steps U) of the collector's timed batches: (W, W) and (2W, 2W), warm-up alone, then
-(W, W+U) and (W, W+2U). The
-shared collector's U was 50 until its fits missed mini's collection by -55 % to +14 % by family: a 50-step
-difference is 1.5-2.5 CPU s, which a busy core moves by as much. W grows with the profile's warm-up
-(`collect_points`)."""
+(W, W+U) and (W, W+2U). The shared collector's U was 50 until its fits missed mini's collection by -55 % to
++14 % by family: a 50-step difference is 1.5-2.5 CPU s, which a busy core moves by as much. W grows with the
+profile's warm-up (`collect_points`)."""
 WARMUP_SHARE = 10
 """The collector's timed warm-up difference is at least this fraction (1/10) of the profile's warm-up steps."""
 EVAL_EPISODES = (1, 4)

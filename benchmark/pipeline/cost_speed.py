@@ -8,8 +8,8 @@ with the units; ``python -m benchmark speed`` reads it now, or every few seconds
 ``cost --speed`` scales the prediction by the trace's median over the units' own.
 
 The work mixes what the stages spend their time on, without torch (the ``cost`` command is light): a Python
-loop (the interpreter's glue around every environment step and update), and float32 arithmetic over arrays of a
-meta-batch's size in NumPy. No matrix product: NumPy's OpenBLAS spreads one over idle-spinning threads, whose CPU
+loop (the interpreter's glue around every environment step and update), and elementwise float32 arithmetic on a
+64 x 256 array in NumPy. No matrix product: NumPy's OpenBLAS spreads one over idle-spinning threads, whose CPU
 seconds rose 20x (0.12 to 2.4 s) when the machine's other core was busy. It is timed in CPU seconds of this
 process, like the units: another process's work on the machine slows it only through the shared core.
 """
