@@ -62,9 +62,9 @@ lock-step is paid once for them all."""
 
 def collect_points(collector: str, warmup_steps: int) -> tuple[int, int]:
     """(W, U) of the collector's timed batches for a profile with ``warmup_steps`` random steps per task: W is
-    `COLLECT_POINTS`' or a tenth of the warm-up, whichever is larger. At 400, paper-shapes' 40k warm-up steps (most
-    of its batch) were fitted from a 400-step difference of 0.3-1.6 CPU s, within a busy core's noise: the paper
-    units gave 0 to 10 ms per lock-step for the five families, whose environment steps take 0.7-4 ms."""
+    `COLLECT_POINTS`' or a tenth of the warm-up, whichever is larger. Where the warm-up is most of a batch
+    (paper-shapes: 40k random steps, then 100 updates) its cost is most of the prediction, and a 400-step
+    difference is 0.2-1.6 CPU s for 8 tasks, about as much as a busy core moves a batch by."""
     warmup, updates = COLLECT_POINTS[collector]
     return max(warmup, warmup_steps // WARMUP_SHARE), updates
 

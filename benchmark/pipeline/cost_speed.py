@@ -1,8 +1,8 @@
 """The machine's speed, read as the CPU seconds of one fixed piece of work, so that a prediction can be set to the
 speed a run actually had (docs/performance.md, "The machine's speed").
 
-On a shared virtual machine a core's speed drifts: the same fixed work took 0.15 to 0.32 CPU s within one hour
-of mini's run, and two quiet measurements of the units 13 minutes apart differed 2x in their training steps. A
+On a shared virtual machine a core's speed drifts: an earlier probe's fixed work took 0.15 to 0.32 CPU s within
+one hour of mini's run, and two quiet measurements of the units 13 minutes apart differed 2x in their training steps. A
 units file is a sample of that speed. `measure_units` reads the speed after every unit and records the median
 with the units; ``python -m benchmark speed`` reads it now, or every few seconds beside a run into a trace; and
 ``cost --speed`` scales the prediction by the trace's median over the units' own.
