@@ -268,3 +268,35 @@ def test_a_random_code_scores_near_chance_and_its_baseline_is_reproducible():
     informative = D.score_codes(np.concatenate([factors, rng.normal(size=(120, 6)) * 0.01], axis=1), factors,
                                 task_ids)
     assert random_scores["mig"] < 0.2 < informative["mig"]
+
+
+def test_scoring_the_runs_in_a_pool_gives_the_same_bytes_and_refuses_a_damaged_file(codes_files, tmp_path):
+    from benchmark.common.executors import LocalExecutor
+    from benchmark.pipeline.code_scores import score_runs
+
+    config = D.DisentanglementConfig()
+    in_one_process = D.disentanglement_csv(D.disentanglement_scores(D.load_codes(codes_files), config))
+    backwards = dict(reversed(list(codes_files.items())))  # the report order must not come from the units' order
+    assert D.disentanglement_csv(score_runs(backwards, config, LocalExecutor(2))) == in_one_process
+    assert D.disentanglement_csv(score_runs(codes_files, config)) == in_one_process
+    assert list(score_runs({}, config).columns) == list(D.RUN_SCORE_COLUMNS)
+
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"not a zip")
+    with pytest.raises(DataIntegrityError, match=f"{junk}: cannot read task codes"):
+        score_runs({**codes_files, ("focal", "halfcheetah-vel", 0): junk}, config, LocalExecutor(2))
+
+
+def test_the_figure_claims_read_only_the_methods_the_stage_loads_for_them(codes_files, tmp_path):
+    from benchmark.analysis.figure_claims import figure_claims, judge_figure_claims
+    from benchmark.analysis.statistics import frame_csv
+    from benchmark.pipeline.commands.analysis import FIGURE_CLAIM_METHODS
+
+    other = tmp_path / "focal-0.npz"
+    other.write_bytes(npz_bytes(_codes_arrays(3, True)))
+    every_run = D.load_codes({**codes_files, ("focal", "halfcheetah-vel", 0): other})
+    loaded = [run for run in every_run if run.method in FIGURE_CLAIM_METHODS]
+    assert len(loaded) < len(every_run)
+    families = ["halfcheetah-vel"]
+    assert (frame_csv(judge_figure_claims(figure_claims(loaded, families)))
+            == frame_csv(judge_figure_claims(figure_claims(every_run, families))))

@@ -6,10 +6,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
 from benchmark.common.errors import CatalBenchError, ConfigError
+from benchmark.common.executors import add_executor_arguments
 from benchmark.common.io import atomic_write_text
 from benchmark.pipeline.commands.common import results_dir, selected_profile, with_profile
 from benchmark.tasks.manifest import TEST_SETS
@@ -33,15 +35,21 @@ def _test_run_scores(name: str):
     return run_scores(episodes[episodes["setting"].isin(TEST_SETS)], source=str(results_dir(name) / "scores.csv"))
 
 
-def _run_codes(params, name: str, profile):
-    """Every run's evaluation codes (``codes.npz``), keyed by (method, family, seed)."""
-    from benchmark.analysis.disentanglement import load_codes
+def _codes_paths(params, name: str, profile, methods: Sequence[str] | None = None) -> dict:
+    """Every run's ``codes.npz`` (of ``methods``, default all), keyed by (method, family, seed)."""
     from benchmark.common.run_files import CODES_NAME, run_directory
 
     runs = results_dir(name) / "runs"
-    return load_codes({(method, family, seed): run_directory(runs, family, method, seed) / CODES_NAME
-                       for method in params.methods for family in params.families
-                       for seed in range(profile.seeds)})
+    return {(method, family, seed): run_directory(runs, family, method, seed) / CODES_NAME
+            for method in (params.methods if methods is None else methods) for family in params.families
+            for seed in range(profile.seeds)}
+
+
+def _run_codes(params, name: str, profile, methods: Sequence[str] | None = None):
+    """Every run's evaluation codes (``codes.npz``) of ``methods`` (default all), keyed by (method, family, seed)."""
+    from benchmark.analysis.disentanglement import load_codes
+
+    return load_codes(_codes_paths(params, name, profile, methods))
 
 
 def cmd_aggregate(args: argparse.Namespace) -> int:
@@ -121,22 +129,28 @@ def cmd_statistics(args: argparse.Namespace) -> int:
     return 0
 
 
+FIGURE_CLAIM_METHODS = ("catal", "corro")
+"""The methods whose codes `benchmark.analysis.figure_claims` reads (Figs. 2 and 6): only their runs are loaded
+for the claims, not the grid's 1.2 GB at the paper's shapes."""
+
+
 def cmd_disentanglement(args: argparse.Namespace) -> int:
-    from benchmark.analysis.disentanglement import (
-        DisentanglementConfig,
-        disentanglement_scores,
-        write_disentanglement,
-    )
+    from benchmark.analysis.disentanglement import DisentanglementConfig, write_disentanglement
     from benchmark.analysis.figure_claims import figure_claims, judge_figure_claims
     from benchmark.analysis.statistics import frame_csv
+    from benchmark.common.executors import executor_from_args
+    from benchmark.pipeline.code_scores import score_runs
 
     params, name, profile = selected_profile(args)
-    codes = _run_codes(params, name, profile)
     root = results_dir(name)
-    write_disentanglement(disentanglement_scores(codes, DisentanglementConfig(seed=profile.seed)),
-                          root / "disentanglement.csv")
+    started = time.monotonic()
+    with executor_from_args(args, profile.workers) as executor:
+        scores = score_runs(_codes_paths(params, name, profile), DisentanglementConfig(seed=profile.seed), executor)
+    write_disentanglement(scores, root / "disentanglement.csv")
+    codes = _run_codes(params, name, profile, [m for m in params.methods if m in FIGURE_CLAIM_METHODS])
     claims = judge_figure_claims(figure_claims(codes, params.families))
     atomic_write_text(root / "figure_claims.csv", frame_csv(claims))
+    print(f"scored {len(scores)} runs' codes in {(time.monotonic() - started) / 60:.1f} min")
     print(root / "disentanglement.csv")
     print(root / "figure_claims.csv")
     return 0
@@ -249,6 +263,8 @@ def register(commands: argparse._SubParsersAction) -> None:
              "write results/<profile>/disentanglement.csv (MIG, DCI, SAP) and figure_claims.csv"),
             ("report", cmd_report, "write results/<profile>/REPORT.md: the paper beside ours, claim by claim")):
         sub = with_profile(commands.add_parser(command, help=text, description=text[0].upper() + text[1:] + "."))
+        if command == "disentanglement":  # one run per unit: the only analysis stage long enough to spread
+            add_executor_arguments(sub)
         sub.set_defaults(run=function)
 
     sub = with_profile(commands.add_parser(
