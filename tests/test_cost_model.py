@@ -25,6 +25,7 @@ from benchmark.pipeline.cost_model import (
     resources,
 )
 from benchmark.tasks.families import HORIZON
+from benchmark.tasks.manifest import TEST_SETS
 
 FAMILIES = ("halfcheetah-vel", "ant-dir", "hopper-params", "walker-params", "dmc-cheetah-vel")
 
@@ -96,6 +97,29 @@ def test_the_testbed_is_costed_as_the_stages_unit_per_held_out_instance():
     assert three["identifiability"].jobs == one["identifiability"].jobs + 2 * 2  # 2 seeds, 2 more units each
     assert three["identifiability"].core_hours == pytest.approx(one["identifiability"].core_hours, abs=1e-9)
     assert three["identifiability"].wall_hours < one["identifiability"].wall_hours
+
+
+def test_the_disentanglement_stage_is_costed_per_run_from_the_code_sizes_rows_and_factors():
+    params = load_params(REPO / "params.yaml")
+    profile = params.selected("smoke")
+    units = flat_units()
+    older = by_stage(predict(params, "smoke", units, "local", 2))
+    assert older["disentanglement"].jobs == 0  # measured before the scoring was: its start-up alone
+    sizes = {m: 8 for m in params.methods}
+    units["disentanglement"] = {"tasks": 6, "rows_per_task": 10, "factors": 3, "fixed_s": 1.0, "per_dim_s": 0.5,
+                                "code_dims": {f: sizes for f in FAMILIES}}
+    stage = by_stage(predict(params, "smoke", units, "local", 2))["disentanglement"]
+    assert stage.jobs == len(params.methods) * len(params.families) * profile.seeds
+    rows = profile.metatrain.eval_episodes + profile.collect.n_trajectories
+    expected = 0.0
+    for family in params.families:
+        from benchmark.pipeline.cost_model import _family_tasks, varying_factor_count
+
+        test = [t for t in _family_tasks(params, "smoke", family) if t.set in TEST_SETS]
+        expected += (1.0 + 0.5 * 8) * len(test) * rows / 60 * varying_factor_count(test) / 3
+    assert stage.core_hours == pytest.approx(expected * len(params.methods) * profile.seeds / 3600)
+    # It runs in the dvc machine's own pool: a cluster's workers do not shorten it.
+    assert by_stage(predict(params, "smoke", units, "ray", 64))["disentanglement"] == stage
 
 
 def test_an_evaluation_pays_one_policy_forward_per_lock_step_whatever_its_episodes():
@@ -234,8 +258,12 @@ def test_measuring_the_units_on_one_family(tmp_path):
     assert units["machine"]["cores"] >= 1 and units["machine"]["load_average_max"] >= 0
     low, high = units["machine"]["speed_s_range"]
     assert 0 < low <= units["machine"]["speed_s"] <= high
+    scoring = units["disentanglement"]
+    assert scoring["code_dims"] == {"hopper-params": {"focal": 20, "task-blind": 1}}  # codes.npz's z at smoke
+    assert scoring["fixed_s"] >= 0 and scoring["per_dim_s"] >= 0 and scoring["fixed_s"] + scoring["per_dim_s"] > 0
     stages = by_stage(predict(params, "smoke", units, "local", 2))
     assert stages["cells"].jobs == 2 and stages["cells"].core_hours > 0
+    assert stages["disentanglement"].jobs == 2 * params.selected("smoke").seeds
 
 
 def test_the_collectors_timed_warm_up_grows_with_the_profiles_warm_up():

@@ -10,7 +10,9 @@ its peak memory is its own), process start-up included:
   time and size;
 - per family, an evaluation's policy forward per lock-step and environment step per episode, fitted from two
   evaluations (`EVAL_EPISODES`);
-- the synthetic testbed's cost per encoder step per method.
+- the synthetic testbed's cost per encoder step per method;
+- the disentanglement scores of one run's codes at the profile's rows, at two code sizes, and every method's code
+  size on every family.
 
 Per-step costs of the methods are measured on one family (the grid's first) and used for all: the families differ
 in the first layer's width only. After every unit the machine's speed is read (`benchmark.pipeline.cost_speed`),
@@ -36,10 +38,10 @@ from typing import Any
 
 from benchmark.data.config import CollectConfig
 from benchmark.pipeline.config import Params, ProfileConfig
-from benchmark.pipeline.cost_model import UNITS_FORMAT
+from benchmark.pipeline.cost_model import UNITS_FORMAT, varying_factor_count
 from benchmark.pipeline.cost_speed import speed_reading
 from benchmark.tasks.families import HORIZON
-from benchmark.tasks.manifest import TRAIN_SET, Task
+from benchmark.tasks.manifest import TEST_SETS, TRAIN_SET, Task
 
 ANALYSIS_IMPORTS = "import benchmark.analysis.report, benchmark.analysis.figures, benchmark.analysis.disentanglement"
 """What a light stage imports before its work (pandas, matplotlib, SciPy): about 2 CPU s, against 0.4 for a bare
@@ -58,6 +60,9 @@ EVAL_EPISODES = (1, 4)
 a policy forward per lock-step and an environment step per episode are fitted. One evaluation of 4 episodes,
 the earlier measurement, charged each episode a quarter of the forward, which at the paper's 189 episodes in
 lock-step is paid once for them all."""
+SCORED_DIMS = (4, 16)
+"""Code sizes of the two timed disentanglement scorings (the methods' codes have 1 to 40 dimensions): the trees of
+DCI's fits grow with the code's dimensions, the rest of the scores hardly."""
 
 
 def collect_points(collector: str, warmup_steps: int) -> tuple[int, int]:
@@ -192,6 +197,39 @@ def _testbed_seconds(method: str, steps: int, settings: dict[str, object]) -> fl
     return time.process_time() - start
 
 
+def _scoring_seconds(tasks: int, rows_per_task: int, dims: int, factors: int) -> float:
+    """The CPU seconds of one run's disentanglement scores (`benchmark.analysis.disentanglement.score_run`: DCI's
+    fits, MIG, SAP and the probe, of the codes and of a random code of their size) on ``tasks`` x
+    ``rows_per_task`` codes of ``dims`` dimensions and ``factors`` factors. The codes are random: the trees'
+    cost depends on the rows and columns they split, not on what the columns hold."""
+    import numpy as np
+
+    from benchmark.analysis.disentanglement import DisentanglementConfig, RunCodes, score_run
+
+    rng = np.random.default_rng(0)
+    task = np.repeat(np.arange(tasks), rows_per_task)
+    run = RunCodes(method="timing", family="timing", seed=0, task_id=np.array([f"t{i}" for i in task]),
+                   set=np.full(len(task), "id"), episode=np.zeros(len(task), dtype=np.int64),
+                   z=rng.standard_normal((len(task), dims)).astype(np.float32), policy_dims=np.arange(dims),
+                   factor_names=tuple(f"f{k}" for k in range(factors)),
+                   factors=rng.uniform(0.5, 1.5, (tasks, factors))[task])
+    start = time.process_time()
+    score_run(run, DisentanglementConfig(sets=("id",)))
+    return time.process_time() - start
+
+
+def _code_sizes(family: str, profile: ProfileConfig, methods: Sequence[str], task: Task) -> dict[str, int]:
+    """Each method's code size (the dimensions of ``codes.npz``'s z) on ``family`` at the profile's settings."""
+    from benchmark.learning.registry import build_encoder, parse_method_config
+    from benchmark.tasks.envs import make_env
+
+    env = make_env(task)
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    env.close()
+    return {method: build_encoder(method, obs_dim, act_dim, parse_method_config(
+        method, dict(profile.method_configs.get(method, {})), family=family)).latent_dim for method in methods}
+
+
 def _startup_seconds(command: Sequence[str]) -> float:
     """The median CPU seconds (user and system) of ``command``, a process start with its imports, over three runs."""
     runs = []
@@ -288,6 +326,20 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
             units["eval_step_s"][family], units["eval_call_s"][family] = timed["eval_step_s"], timed["eval_call_s"]
     first = units["methods"].get("task-blind", next(iter(units["methods"].values())))
     units["eval_step_s"][families[0]], units["eval_call_s"][families[0]] = first["eval_step_s"], first["eval_call_s"]
+    # One run's disentanglement scores at the reference family's rows (upper bounds: each of its offline
+    # trajectories a context, as where episodes do not end early), and each method's code size on every family.
+    test_tasks = [t for t in _family_tasks(families[0], profile) if t.set in TEST_SETS]
+    rows_per_task = profile.metatrain.eval_episodes + profile.collect.n_trajectories
+    factors = varying_factor_count(test_tasks)
+    small, large = (measured(1, _scoring_seconds, len(test_tasks), rows_per_task, d, factors) for d in SCORED_DIMS)
+    per_dim = max(0.0, (large - small) / (SCORED_DIMS[1] - SCORED_DIMS[0]))
+    units["disentanglement"] = {
+        "tasks": len(test_tasks), "rows_per_task": rows_per_task, "factors": factors, "per_dim_s": per_dim,
+        "fixed_s": max(0.0, small - SCORED_DIMS[0] * per_dim),
+        "code_dims": {f: measured(1, _code_sizes, f, profile, methods, _family_tasks(f, profile)[0])
+                      for f in families}}
+    progress(f"cost: disentanglement per run {small:.1f} s at {SCORED_DIMS[0]} dimensions, {large:.1f} s at "
+             f"{SCORED_DIMS[1]}")
     steps = profile.identifiability_steps
     for method in methods:
         if not has_encoder_phase(method):

@@ -30,10 +30,11 @@ UNITS_FORMAT = 2
 """The units file's layout version (`read_units` refuses another). 2: the analysis layer's start-up, which every
 light stage pays."""
 EXECUTORS = ("local", "ray", "slurm")
-LIGHT_STAGES = ("method-sources", "aggregate", "tables", "statistics", "disentanglement", "fig2", "fig3", "fig4",
-                "fig5", "fig6", "aggregate-figure", "inference-figure", "signal", "report")
+LIGHT_STAGES = ("method-sources", "aggregate", "tables", "statistics", "fig2", "fig3", "fig4", "fig5", "fig6",
+                "aggregate-figure", "inference-figure", "signal", "report")
 """dvc.yaml's stages that read results and train nothing: each costs its process start-up (their work is
-seconds)."""
+seconds). The disentanglement stage reads results too, but fits trees per run: about 18 CPU s a run at the
+paper's shapes, so it is costed from its own unit (`disentanglement_jobs`)."""
 
 
 @dataclass(frozen=True)
@@ -141,6 +142,30 @@ def collection_jobs(units: dict[str, Any], params: Params, profile_name: str, fa
     return [batch * size / measured["batch_tasks"] for size in sizes]
 
 
+def varying_factor_count(tasks: Sequence[Any]) -> int:
+    """How many of the tasks' factors take more than one value among them (the scores skip constant ones)."""
+    names = tasks[0].spec.factor_names if tasks else ()
+    return sum(len({t.factors[n] for t in tasks}) > 1 for n in names)
+
+
+def disentanglement_jobs(units: dict[str, Any], params: Params, profile_name: str, family: str,
+                         tasks: Sequence[Any]) -> list[float]:
+    """Seconds of scoring each of ``family``'s runs: the measured scoring's fit in the code's size, scaled by the
+    family's rows (every offline trajectory a context, an upper bound where episodes end early) and varying
+    factors over the measured ones. [] for a units file measured before the scoring was."""
+    measured = units.get("disentanglement")
+    if measured is None:
+        return []
+    profile = params.selected(profile_name)
+    test = [t for t in tasks if t.set in TEST_SETS]
+    rows = len(test) * (profile.metatrain.eval_episodes + profile.collect.n_trajectories)
+    scale = (rows / (measured["tasks"] * measured["rows_per_task"])
+             * varying_factor_count(test) / measured["factors"])
+    dims = measured["code_dims"][family]
+    return [(measured["fixed_s"] + measured["per_dim_s"] * dims[m]) * scale for m in params.methods
+            for _ in range(profile.seeds)]
+
+
 def predict(params: Params, profile_name: str, units: dict[str, Any], executor: str = "local",
             workers: int | None = None) -> list[StageCost]:
     """Every stage of dvc.yaml for ``profile_name`` on ``executor`` with ``workers`` (local: this machine's cores;
@@ -168,6 +193,7 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
                                             startup))
 
     inference: list[float] = []
+    scoring: list[float] = []
     for family in params.families:
         tasks = _family_tasks(params, profile_name, family)
         env_step = units["collect"][family]["warmup_step_s"] / units["collect"][family]["batch_tasks"]
@@ -182,7 +208,10 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
         test_slots = sum(t.set in TEST_SETS for t in tasks) * profile.metatrain.eval_episodes
         swapped = 2 * evaluation_seconds(units, family, test_slots)  # a deranged and a mean code
         inference += [swapped] * (len(params.methods) * profile.seeds)
+        scoring += disentanglement_jobs(units, params, profile_name, family, tasks)
     add("inference", inference, slots(0, len(inference)), heavy, on_executor=True)  # every run's unit, one pool
+    # dvc.yaml's disentanglement stage scores in a pool on the machine that runs dvc, whatever the executor.
+    add("disentanglement", scoring, profile.workers or cores, analysis)
     # The identifiability stage's units: every method x seed pretrained on every family, and every method x
     # held-out instance x seed on the synthetic testbed. A testbed measurement times one seed on every held-out
     # instance, so each instance's unit is its share (a units file without the count: one unit for them all).

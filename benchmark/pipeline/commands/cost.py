@@ -60,6 +60,9 @@ def cmd_cost(args: argparse.Namespace) -> int:
     note = measurement_note(units)
     if note:
         print(note)
+    if "disentanglement" not in units:
+        print("note: the units predate the disentanglement scoring's measurement, so that stage is charged its "
+              "start-up only (at the paper's shapes it scores for about 18 CPU s a run); measure again to cost it")
     return 0
 
 
