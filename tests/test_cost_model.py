@@ -25,7 +25,7 @@ from benchmark.pipeline.cost_model import (
     resources,
 )
 from benchmark.tasks.families import HORIZON
-from benchmark.tasks.manifest import TEST_SETS
+from benchmark.tasks.manifest import TEST_SETS, TRAIN_SET
 
 FAMILIES = ("halfcheetah-vel", "ant-dir", "hopper-params", "walker-params", "dmc-cheetah-vel")
 
@@ -99,6 +99,21 @@ def test_the_testbed_is_costed_as_the_stages_unit_per_held_out_instance():
     assert three["identifiability"].wall_hours < one["identifiability"].wall_hours
 
 
+def test_a_run_pays_one_encoding_per_offline_trajectory_of_every_evaluated_task():
+    from benchmark.pipeline.cost_model import _family_tasks
+
+    params = load_params(REPO / "params.yaml")
+    profile = params.selected("smoke")
+    units = flat_units()
+    before = by_stage(predict(params, "smoke", units, "local", 1))["cells"]
+    for measured in units["methods"].values():
+        measured["context_code_s"] = 1e-3
+    after = by_stage(predict(params, "smoke", units, "local", 1))["cells"]
+    contexts = sum(sum(t.set != TRAIN_SET for t in _family_tasks(params, "smoke", f)) for f in params.families)
+    assert (after.core_hours - before.core_hours) * 3600 == pytest.approx(
+        contexts * profile.collect.n_trajectories * 1e-3 * len(params.methods) * profile.seeds)
+
+
 def test_the_disentanglement_stage_is_costed_per_run_from_the_code_sizes_rows_and_factors():
     params = load_params(REPO / "params.yaml")
     profile = params.selected("smoke")
@@ -165,7 +180,7 @@ def test_the_cost_command_prints_every_stage_without_torch(tmp_path):
             f"code = main(['cost', '--profile', 'smoke', '--units', {str(path)!r}, '--executor', 'ray', '--workers', '64'])\n"
             "assert code == 0\nprint('torch' in sys.modules)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True).stdout
-    for stage in ("collect", "cells", "inference", "identifiability", "light stages", "total"):
+    for stage in ("collect", "cells", "inference", "disentanglement", "identifiability", "light stages", "total"):
         assert f"\n{stage} " in out
     assert "profile smoke on ray (64 workers)" in out and out.strip().endswith("False")
 
@@ -182,7 +197,9 @@ def test_units_measured_beside_other_work_say_so_when_a_prediction_is_printed(tm
     code = ("from benchmark.pipeline.cli import main\n"
             f"assert main(['cost', '--profile', 'smoke', '--units', {str(path)!r}]) == 0\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True).stdout
-    assert out.strip().splitlines()[-1].startswith("note: the units were measured beside other work")
+    notes = [line for line in out.splitlines() if line.startswith("note: ")]
+    assert notes[0].startswith("note: the units were measured beside other work")
+    assert notes[1].startswith("note: the units predate the disentanglement scoring's measurement")
 
 
 def test_a_prediction_scales_to_the_speed_a_trace_recorded(tmp_path):
@@ -254,6 +271,7 @@ def test_measuring_the_units_on_one_family(tmp_path):
     assert units["methods"]["focal"]["phase_lengths"] == {"encoder": 20, "behaviour": 20, "meta": 40}
     assert units["eval_step_s"]["hopper-params"] > 0 and units["testbed_step_s"]["focal"]["per_step_s"] >= 0
     assert units["eval_call_s"]["hopper-params"] >= 0 and units["methods"]["focal"]["eval_slots"] == [4, 16]
+    assert units["methods"]["focal"]["context_code_s"] > 0
     assert units["startup_s"]["heavy"] > units["startup_s"]["light"] > 0 and units["startup_s"]["analysis"] > 0
     assert units["machine"]["cores"] >= 1 and units["machine"]["load_average_max"] >= 0
     low, high = units["machine"]["speed_s_range"]

@@ -7,7 +7,7 @@ its peak memory is its own), process start-up included:
   step, of a step with SAC's updates and the batch's fixed cost;
 - a short run of every method at the profile's meta-batch and network sizes, timed iteration by iteration (the
   median per phase, so that checkpoints and the curve's evaluation do not count as steps), with a checkpoint's
-  time and size;
+  time and size, and the encoding of one offline context for the run's codes;
 - per family, an evaluation's policy forward per lock-step and environment step per episode, fitted from two
   evaluations (`EVAL_EPISODES`);
 - the synthetic testbed's cost per encoder step per method;
@@ -60,6 +60,8 @@ EVAL_EPISODES = (1, 4)
 a policy forward per lock-step and an environment step per episode are fitted. One evaluation of 4 episodes,
 the earlier measurement, charged each episode a quarter of the forward, which at the paper's 189 episodes in
 lock-step is paid once for them all."""
+CODE_REPEATS = 10
+"""Times the measurement's offline contexts (4 test tasks x 2 trajectories) are encoded, for a median per context."""
 SCORED_DIMS = (4, 16)
 """Code sizes of the two timed disentanglement scorings (the methods' codes have 1 to 40 dimensions): the trees of
 DCI's fits grow with the code's dimensions, the rest of the scores hardly."""
@@ -165,10 +167,18 @@ def _timed_run(family: str, profile: ProfileConfig, method: str, method_override
             result = evaluator.run(trainer.encoder, trainer.brac)
             points.append((time.process_time() - start, max(e.length for e in result.episodes),
                            sum(e.length for e in result.episodes)))
+        # The codes of every test task's offline data in disjoint contexts (codes.npz's episode -1 rows): one
+        # encoder call per context, 12-32 s of a paper-shapes run on halfcheetah-vel's 103 evaluated tasks.
+        per_context = []
+        for _ in range(CODE_REPEATS):
+            start = time.process_time()
+            contexts, _ = evaluator.offline_context_codes(trainer.encoder)
+            per_context.append((time.process_time() - start) / max(1, len(contexts)))
     call_s, slot_step_s = _evaluation_fit(points)
     return {"step_s": {name: statistics.median(v) for name, v in times.items()}, "phase_lengths": lengths,
             "checkpoint_s": statistics.median(saves), "checkpoint_mb": checkpoint_bytes / 2**20,
             "eval_step_s": slot_step_s, "eval_call_s": call_s, "eval_slots": [len(test) * e for e in EVAL_EPISODES],
+            "context_code_s": statistics.median(per_context),
             "peak_mb": _peak_mb(), "torch_threads": torch.get_num_threads()}
 
 

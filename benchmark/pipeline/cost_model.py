@@ -106,7 +106,7 @@ def _family_tasks(params: Params, profile_name: str, family: str) -> list[Any]:
 
 def run_seconds(units: dict[str, Any], params: Params, profile_name: str, method: str, family: str,
                 tasks: Sequence[Any]) -> float:
-    """One run: its phases' steps, checkpoints, learning-curve evaluations and final evaluation."""
+    """One run: its phases' steps, checkpoints, learning-curve evaluations, final evaluation and offline codes."""
     profile = params.selected(profile_name)
     config = profile.metatrain
     measured = units["methods"][method]
@@ -118,7 +118,10 @@ def run_seconds(units: dict[str, Any], params: Params, profile_name: str, method
     curve_points = math.ceil(config.meta_steps / config.eval_every)
     evaluations = curve_points * evaluation_seconds(units, family, curve_slots) + evaluation_seconds(
         units, family, final_slots)
-    return steps + checkpoints * measured["checkpoint_s"] + evaluations
+    # The codes of every evaluated task's offline data, one context per trajectory (an upper bound where episodes
+    # end early and short trajectories are joined); a units file from before this was measured charges nothing.
+    contexts = sum(t.set != TRAIN_SET for t in tasks) * profile.collect.n_trajectories
+    return steps + checkpoints * measured["checkpoint_s"] + evaluations + contexts * measured.get("context_code_s", 0.0)
 
 
 def evaluation_seconds(units: dict[str, Any], family: str, slots: int) -> float:
