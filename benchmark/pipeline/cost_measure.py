@@ -228,16 +228,19 @@ def _scoring_seconds(tasks: int, rows_per_task: int, dims: int, factors: int) ->
     return time.process_time() - start
 
 
-def _code_sizes(family: str, profile: ProfileConfig, methods: Sequence[str], task: Task) -> dict[str, int]:
-    """Each method's code size (the dimensions of ``codes.npz``'s z) on ``family`` at the profile's settings."""
+def _code_sizes(families: Sequence[str], profile: ProfileConfig, methods: Sequence[str]) -> dict[str, dict[str, int]]:
+    """Per family, each method's code size (the dimensions of ``codes.npz``'s z) at the profile's settings."""
     from benchmark.learning.registry import build_encoder, parse_method_config
     from benchmark.tasks.envs import make_env
 
-    env = make_env(task)
-    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
-    env.close()
-    return {method: build_encoder(method, obs_dim, act_dim, parse_method_config(
-        method, dict(profile.method_configs.get(method, {})), family=family)).latent_dim for method in methods}
+    sizes = {}
+    for family in families:
+        env = make_env(_family_tasks(family, profile)[0])
+        obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+        env.close()
+        sizes[family] = {method: build_encoder(method, obs_dim, act_dim, parse_method_config(
+            method, dict(profile.method_configs.get(method, {})), family=family)).latent_dim for method in methods}
+    return sizes
 
 
 def _startup_seconds(command: Sequence[str]) -> float:
@@ -346,8 +349,7 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
     units["disentanglement"] = {
         "tasks": len(test_tasks), "rows_per_task": rows_per_task, "factors": factors, "per_dim_s": per_dim,
         "fixed_s": max(0.0, small - SCORED_DIMS[0] * per_dim),
-        "code_dims": {f: measured(1, _code_sizes, f, profile, methods, _family_tasks(f, profile)[0])
-                      for f in families}}
+        "code_dims": _in_fresh_process(1, _code_sizes, families, profile, methods)}  # read, not timed
     progress(f"cost: disentanglement per run {small:.1f} s at {SCORED_DIMS[0]} dimensions, {large:.1f} s at "
              f"{SCORED_DIMS[1]}")
     steps = profile.identifiability_steps
