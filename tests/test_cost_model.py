@@ -99,19 +99,25 @@ def test_the_testbed_is_costed_as_the_stages_unit_per_held_out_instance():
     assert three["identifiability"].wall_hours < one["identifiability"].wall_hours
 
 
-def test_a_run_pays_one_encoding_per_offline_trajectory_of_every_evaluated_task():
+def test_a_run_and_its_inference_pay_one_encoding_per_offline_trajectory_of_the_tasks_they_read():
     from benchmark.pipeline.cost_model import _family_tasks
 
     params = load_params(REPO / "params.yaml")
     profile = params.selected("smoke")
     units = flat_units()
-    before = by_stage(predict(params, "smoke", units, "local", 1))["cells"]
+    before = by_stage(predict(params, "smoke", units, "local", 1))
     for measured in units["methods"].values():
         measured["context_code_s"] = 1e-3
-    after = by_stage(predict(params, "smoke", units, "local", 1))["cells"]
-    contexts = sum(sum(t.set != TRAIN_SET for t in _family_tasks(params, "smoke", f)) for f in params.families)
-    assert (after.core_hours - before.core_hours) * 3600 == pytest.approx(
-        contexts * profile.collect.n_trajectories * 1e-3 * len(params.methods) * profile.seeds)
+    after = by_stage(predict(params, "smoke", units, "local", 1))
+    tasks = [t for f in params.families for t in _family_tasks(params, "smoke", f)]
+    per_context = profile.collect.n_trajectories * 1e-3 * len(params.methods) * profile.seeds
+    evaluated = sum(t.set != TRAIN_SET for t in tasks)
+    assert (after["cells"].core_hours - before["cells"].core_hours) * 3600 == pytest.approx(evaluated * per_context)
+    # The inference stage encodes the test and the training tasks' contexts, in a unit per family x method.
+    probed = sum(t.set in TEST_SETS or t.set == TRAIN_SET for t in tasks)
+    assert (after["inference"].core_hours - before["inference"].core_hours) * 3600 == pytest.approx(
+        probed * per_context)
+    assert after["inference"].jobs == len(params.families) * len(params.methods)
 
 
 def test_the_disentanglement_stage_is_costed_per_run_from_the_code_sizes_rows_and_factors():

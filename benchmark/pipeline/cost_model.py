@@ -210,7 +210,11 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
         add("cells", runs, slots(profile.workers, len(runs)), heavy, on_executor=True)
         test_slots = sum(t.set in TEST_SETS for t in tasks) * profile.metatrain.eval_episodes
         swapped = 2 * evaluation_seconds(units, family, test_slots)  # a deranged and a mean code
-        inference += [swapped] * (len(params.methods) * profile.seeds)
+        # A unit is a method's every seed on the family (`benchmark.pipeline.inference.measure_unit`): per seed
+        # the two swapped evaluations and the policy's codes of the test and training tasks' offline contexts.
+        contexts = sum(t.set in TEST_SETS or t.set == TRAIN_SET for t in tasks) * profile.collect.n_trajectories
+        inference += [profile.seeds * (swapped + contexts * units["methods"][m].get("context_code_s", 0.0))
+                      for m in params.methods]
         scoring += disentanglement_jobs(units, params, profile_name, family, tasks)
     add("inference", inference, slots(0, len(inference)), heavy, on_executor=True)  # every run's unit, one pool
     # dvc.yaml's disentanglement stage scores in a pool on the machine that runs dvc, whatever the executor.
