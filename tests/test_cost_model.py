@@ -16,6 +16,7 @@ from benchmark.common.errors import ConfigError
 from benchmark.pipeline.config import load_params
 from benchmark.pipeline.cost_model import (
     UNITS_FORMAT,
+    _family_tasks,
     at_speed,
     evaluation_seconds,
     makespan,
@@ -23,6 +24,7 @@ from benchmark.pipeline.cost_model import (
     predict,
     read_units,
     resources,
+    varying_factor_count,
 )
 from benchmark.tasks.families import HORIZON
 from benchmark.tasks.manifest import TEST_SETS, TRAIN_SET
@@ -100,8 +102,6 @@ def test_the_testbed_is_costed_as_the_stages_unit_per_held_out_instance():
 
 
 def test_a_run_and_its_inference_pay_one_encoding_per_offline_trajectory_of_the_tasks_they_read():
-    from benchmark.pipeline.cost_model import _family_tasks
-
     params = load_params(REPO / "params.yaml")
     profile = params.selected("smoke")
     units = flat_units()
@@ -134,8 +134,6 @@ def test_the_disentanglement_stage_is_costed_per_run_from_the_code_sizes_rows_an
     rows = profile.metatrain.eval_episodes + profile.collect.n_trajectories
     expected = 0.0
     for family in params.families:
-        from benchmark.pipeline.cost_model import _family_tasks, varying_factor_count
-
         test = [t for t in _family_tasks(params, "smoke", family) if t.set in TEST_SETS]
         expected += (1.0 + 0.5 * 8) * len(test) * rows / 60 * varying_factor_count(test) / 3
     assert stage.core_hours == pytest.approx(expected * len(params.methods) * profile.seeds / 3600)

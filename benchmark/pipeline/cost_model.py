@@ -216,7 +216,7 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
         inference += [profile.seeds * (swapped + contexts * units["methods"][m].get("context_code_s", 0.0))
                       for m in params.methods]
         scoring += disentanglement_jobs(units, params, profile_name, family, tasks)
-    add("inference", inference, slots(0, len(inference)), heavy, on_executor=True)  # every run's unit, one pool
+    add("inference", inference, slots(0, len(inference)), heavy, on_executor=True)  # every family's units, one pool
     # dvc.yaml's disentanglement stage scores in a pool on the machine that runs dvc, whatever the executor.
     add("disentanglement", scoring, profile.workers or cores, analysis)
     # The identifiability stage's units: every method x seed pretrained on every family, and every method x
