@@ -163,7 +163,7 @@ def disentanglement_jobs(units: dict[str, Any], params: Params, profile_name: st
     test = [t for t in tasks if t.set in TEST_SETS]
     rows = len(test) * (profile.metatrain.eval_episodes + profile.collect.n_trajectories)
     scale = (rows / (measured["tasks"] * measured["rows_per_task"])
-             * varying_factor_count(test) / measured["factors"])
+             * varying_factor_count(test) / max(1, measured["factors"]))
     dims = measured["code_dims"][family]
     return [(measured["fixed_s"] + measured["per_dim_s"] * dims[m]) * scale for m in params.methods
             for _ in range(profile.seeds)]
