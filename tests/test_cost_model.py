@@ -131,7 +131,7 @@ def test_the_disentanglement_stage_is_costed_per_run_from_the_code_sizes_rows_an
                                 "code_dims": {f: sizes for f in FAMILIES}}
     stage = by_stage(predict(params, "smoke", units, "local", 2))["disentanglement"]
     assert stage.jobs == len(params.methods) * len(params.families) * profile.seeds
-    rows = profile.metatrain.eval_episodes + profile.collect.n_trajectories
+    rows = profile.metatrain.eval_episodes + profile.collect.n_trajectories  # codes.npz's rows per test task
     expected = 0.0
     for family in params.families:
         test = [t for t in _family_tasks(params, "smoke", family) if t.set in TEST_SETS]
@@ -184,7 +184,8 @@ def test_the_cost_command_prints_every_stage_without_torch(tmp_path):
             f"code = main(['cost', '--profile', 'smoke', '--units', {str(path)!r}, '--executor', 'ray', '--workers', '64'])\n"
             "assert code == 0\nprint('torch' in sys.modules)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True).stdout
-    for stage in ("collect", "cells", "inference", "disentanglement", "identifiability", "light stages", "total"):
+    stages = ("collect", "cells", "inference", "disentanglement", "identifiability", "light stages", "total")
+    for stage in stages:
         assert f"\n{stage} " in out
     assert "profile smoke on ray (64 workers)" in out and out.strip().endswith("False")
 

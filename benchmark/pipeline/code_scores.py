@@ -36,7 +36,7 @@ class CodeScoreUnit:
 
 
 def score_unit(unit: CodeScoreUnit) -> pd.DataFrame:
-    """The one-row `disentanglement_scores` table of ``unit``'s run (its codes checked as `load_codes` does)."""
+    """The one-row `disentanglement_scores` table of ``unit``'s run (its codes checked by `load_codes`)."""
     return disentanglement_scores(load_codes({unit.key: unit.path}), unit.config)
 
 

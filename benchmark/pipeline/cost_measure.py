@@ -38,7 +38,7 @@ from typing import Any
 
 from benchmark.data.config import CollectConfig
 from benchmark.pipeline.config import Params, ProfileConfig
-from benchmark.pipeline.cost_model import UNITS_FORMAT, varying_factor_count
+from benchmark.pipeline.cost_model import UNITS_FORMAT, code_rows_per_task, varying_factor_count
 from benchmark.pipeline.cost_speed import speed_reading
 from benchmark.tasks.families import HORIZON
 from benchmark.tasks.manifest import TEST_SETS, TRAIN_SET, Task
@@ -339,10 +339,9 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
             units["eval_step_s"][family], units["eval_call_s"][family] = timed["eval_step_s"], timed["eval_call_s"]
     first = units["methods"].get("task-blind", next(iter(units["methods"].values())))
     units["eval_step_s"][families[0]], units["eval_call_s"][families[0]] = first["eval_step_s"], first["eval_call_s"]
-    # One run's disentanglement scores at the reference family's rows (upper bounds: each of its offline
-    # trajectories a context, as where episodes do not end early), and each method's code size on every family.
+    # One run's disentanglement scores at the reference family's rows, and each method's code size on every family.
     test_tasks = [t for t in _family_tasks(families[0], profile) if t.set in TEST_SETS]
-    rows_per_task = profile.metatrain.eval_episodes + profile.collect.n_trajectories
+    rows_per_task = code_rows_per_task(profile)
     factors = varying_factor_count(test_tasks)
     small, large = (measured(1, _scoring_seconds, len(test_tasks), rows_per_task, d, factors) for d in SCORED_DIMS)
     per_dim = max(0.0, (large - small) / (SCORED_DIMS[1] - SCORED_DIMS[0]))

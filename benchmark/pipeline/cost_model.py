@@ -121,7 +121,8 @@ def run_seconds(units: dict[str, Any], params: Params, profile_name: str, method
     # The codes of every evaluated task's offline data, one context per trajectory (an upper bound where episodes
     # end early and short trajectories are joined); a units file from before this was measured charges nothing.
     contexts = sum(t.set != TRAIN_SET for t in tasks) * profile.collect.n_trajectories
-    return steps + checkpoints * measured["checkpoint_s"] + evaluations + contexts * measured.get("context_code_s", 0.0)
+    codes = contexts * measured.get("context_code_s", 0.0)
+    return steps + checkpoints * measured["checkpoint_s"] + evaluations + codes
 
 
 def evaluation_seconds(units: dict[str, Any], family: str, slots: int) -> float:
@@ -151,6 +152,12 @@ def varying_factor_count(tasks: Sequence[Any]) -> int:
     return sum(len({t.factors[n] for t in tasks}) > 1 for n in names)
 
 
+def code_rows_per_task(profile: Any) -> int:
+    """Rows of a run's ``codes.npz`` per evaluated task: its evaluation episodes, then one offline context per
+    trajectory (an upper bound where episodes end early and short trajectories are joined)."""
+    return profile.metatrain.eval_episodes + profile.collect.n_trajectories
+
+
 def disentanglement_jobs(units: dict[str, Any], params: Params, profile_name: str, family: str,
                          tasks: Sequence[Any]) -> list[float]:
     """Seconds of scoring each of ``family``'s runs: the measured scoring's fit in the code's size, scaled by the
@@ -161,7 +168,7 @@ def disentanglement_jobs(units: dict[str, Any], params: Params, profile_name: st
         return []
     profile = params.selected(profile_name)
     test = [t for t in tasks if t.set in TEST_SETS]
-    rows = len(test) * (profile.metatrain.eval_episodes + profile.collect.n_trajectories)
+    rows = len(test) * code_rows_per_task(profile)
     scale = (rows / (measured["tasks"] * measured["rows_per_task"])
              * varying_factor_count(test) / max(1, measured["factors"]))
     dims = measured["code_dims"][family]

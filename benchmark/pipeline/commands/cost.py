@@ -62,7 +62,7 @@ def cmd_cost(args: argparse.Namespace) -> int:
         print(note)
     if "disentanglement" not in units:
         print("note: the units predate the disentanglement scoring's measurement, so that stage is charged its "
-              "start-up only (at the paper's shapes it scores for about 18 CPU s a run); measure again to cost it")
+              "start-up only; measure again to cost it")
     return 0
 
 
