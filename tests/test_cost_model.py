@@ -120,6 +120,61 @@ def test_a_run_and_its_inference_pay_one_encoding_per_offline_trajectory_of_the_
     assert after["inference"].jobs == len(params.families) * len(params.methods)
 
 
+def test_environments_data_loading_and_the_inference_probes_are_charged_where_the_stages_pay_them():
+    params = load_params(REPO / "params.yaml")
+    profile = params.selected("smoke")
+    units = flat_units()
+    before = by_stage(predict(params, "smoke", units, "local", 1))
+    units["env_build_s"] = dict.fromkeys(FAMILIES, 1e-2)
+    units["inference_probe_s"] = dict.fromkeys(FAMILIES, 0.5)
+    after = by_stage(predict(params, "smoke", units, "local", 1))
+
+    def added(stage: str) -> float:
+        return (after[stage].core_hours - before[stage].core_hours) * 3600
+
+    tasks = [t for f in params.families for t in _family_tasks(params, "smoke", f)]
+    runs = len(params.methods) * profile.seeds
+    episodes = profile.metatrain.eval_episodes
+    # A run builds one environment per slot of its final evaluation (the curve's evaluator shares them).
+    assert added("cells") == pytest.approx(sum(t.set != TRAIN_SET for t in tasks) * episodes * 1e-2 * runs)
+    # A rollout builds one per episode, for the random and the zero-action policy; a collector one per task.
+    assert added("rollouts") == pytest.approx(2 * len(tasks) * profile.rollout.episodes_per_task * 1e-2)
+    assert added("collect") == pytest.approx(len(tasks) * 1e-2)
+    # An inference seed builds its test slots' environments and probes its codes once.
+    tested = sum(t.set in TEST_SETS for t in tasks)
+    assert added("inference") == pytest.approx(runs * (tested * episodes * 1e-2 + len(params.families) * 0.5))
+    # Loading data, per MB of a task's full store (flat_units: 1e-4 MB per transition): a run reads its trainer's
+    # training and curve tasks, then its evaluated ones; an inference seed the trainer's, then the test tasks'.
+    units["load_s_per_mb"] = dict.fromkeys(FAMILIES, 2.0)
+    loading = by_stage(predict(params, "smoke", units, "local", 1))
+    per_task = profile.collect.n_trajectories * HORIZON * 1e-4 * 2.0
+    trainer = sum(t.set == TRAIN_SET or t.set in profile.curve_sets for t in tasks)
+    assert (loading["cells"].core_hours - after["cells"].core_hours) * 3600 == pytest.approx(
+        runs * per_task * (trainer + sum(t.set != TRAIN_SET for t in tasks)))
+    assert (loading["inference"].core_hours - after["inference"].core_hours) * 3600 == pytest.approx(
+        runs * per_task * (trainer + tested))
+
+
+def test_a_pool_pays_each_spawned_workers_start_and_one_worker_runs_in_the_stage_process():
+    params = load_params(REPO / "params.yaml")
+    units = flat_units()
+    units["startup_s"] |= {"heavy": 2.0, "dvc_stage": 0.25}
+    families = len(params.families)
+    one, two = (by_stage(predict(params, "smoke", units, "local", n)) for n in (1, 2))
+    # One worker: each family's cell stage pays DVC's stage work and its own process's start, nothing more.
+    base = by_stage(predict(params, "smoke", flat_units(), "local", 1))
+    assert (one["cells"].core_hours - base["cells"].core_hours) * 3600 == pytest.approx(families * 2.25)
+    # Two: each stage also spawns two workers, which import side by side before their first runs.
+    assert (two["cells"].core_hours - one["cells"].core_hours) * 3600 == pytest.approx(families * 2 * 2.0)
+    assert (two["cells"].wall_hours - by_stage(predict(params, "smoke", flat_units(), "local", 2))[
+        "cells"].wall_hours) * 3600 == pytest.approx(families * (2.25 + 2.0))
+    # A Slurm job is a process of its own: each pays the start, and no pool is spawned.
+    array = by_stage(predict(params, "smoke", units, "slurm"))
+    runs = len(params.methods) * families * params.selected("smoke").seeds
+    assert (array["cells"].core_hours - base["cells"].core_hours) * 3600 == pytest.approx(
+        families * 2.25 + runs * 2.0)
+
+
 def test_the_disentanglement_stage_is_costed_per_run_from_the_code_sizes_rows_and_factors():
     params = load_params(REPO / "params.yaml")
     profile = params.selected("smoke")
@@ -277,6 +332,9 @@ def test_measuring_the_units_on_one_family(tmp_path):
     assert units["eval_step_s"]["hopper-params"] > 0 and units["testbed_step_s"]["focal"]["per_step_s"] >= 0
     assert units["eval_call_s"]["hopper-params"] >= 0 and units["methods"]["focal"]["eval_slots"] == [4, 16]
     assert units["methods"]["focal"]["context_code_s"] > 0
+    assert units["env_build_s"]["hopper-params"] > 0 and units["inference_probe_s"]["hopper-params"] > 0
+    assert units["load_s_per_mb"]["hopper-params"] > 0
+    assert units["startup_s"]["dvc_stage"] >= 0
     assert units["startup_s"]["heavy"] > units["startup_s"]["light"] > 0 and units["startup_s"]["analysis"] > 0
     assert units["machine"]["cores"] >= 1 and units["machine"]["load_average_max"] >= 0
     low, high = units["machine"]["speed_s_range"]

@@ -9,10 +9,14 @@ its peak memory is its own), process start-up included:
   median per phase, so that checkpoints and the curve's evaluation do not count as steps), with a checkpoint's
   time and size, and the encoding of one offline context for the run's codes;
 - per family, an evaluation's policy forward per lock-step and environment step per episode, fitted from two
-  evaluations (`EVAL_EPISODES`);
+  evaluations (`EVAL_EPISODES`), and the loading of the test tasks' data (checked against the store's manifest)
+  per MB of the store;
 - the synthetic testbed's cost per encoder step per method;
 - the disentanglement scores of one run's codes at the profile's rows, at two code sizes, and every method's code
-  size on every family.
+  size on every family;
+- per family, the construction of one environment (an evaluation builds one per episode slot, a rollout one per
+  episode), and the inference stage's two probes of one seed's codes at the family's test and training rows;
+- DVC's own work per stage of a ``dvc repro``, beyond its one start.
 
 Per-step costs of the methods are measured on one family (the grid's first) and used for all: the families differ
 in the first layer's width only. After every unit the machine's speed is read (`benchmark.pipeline.cost_speed`),
@@ -62,6 +66,15 @@ the earlier measurement, charged each episode a quarter of the forward, which at
 lock-step is paid once for them all."""
 CODE_REPEATS = 10
 """Times the measurement's offline contexts (4 test tasks x 2 trajectories) are encoded, for a median per context."""
+ENV_BUILDS = 5
+"""Environments of different tasks built for the median construction time, after one untimed build (which pays
+the simulator's imports)."""
+PROBE_DIMS = 16
+"""Code size of the timed inference probes: the policy's codes have 1 to 40 dimensions, and the k-nearest-neighbour
+probe's distances, most of its time, grow with the rows squared far more than with the dimensions."""
+DVC_STAGES = (1, 7)
+"""Stages of the two timed ``dvc repro`` runs of a chain of trivial stages, whose difference is DVC's work per stage
+(checking the stage, running its shell, hashing and caching its output, writing the lock)."""
 SCORED_DIMS = (4, 16)
 """Code sizes of the two timed disentanglement scorings (the methods' codes have 1 to 40 dimensions): the trees of
 DCI's fits grow with the code's dimensions, the rest of the scores hardly."""
@@ -124,6 +137,7 @@ def _timed_run(family: str, profile: ProfileConfig, method: str, method_override
     step counts."""
     import torch
 
+    from benchmark.data.store import read_store_manifest
     from benchmark.learning.evaluation import Evaluator
     from benchmark.learning.registry import parse_method_config
     from benchmark.learning.training import phase_schedule
@@ -159,7 +173,11 @@ def _timed_run(family: str, profile: ProfileConfig, method: str, method_override
             saves.append(time.process_time() - start)
         checkpoint_bytes = (Path(run_dir) / "checkpoint.pt").stat().st_size
         test = [t for t in tasks if t.set != TRAIN_SET]
+        start = time.process_time()
         data = load_data(store, test, short.device, method)
+        load_s = time.process_time() - start
+        entries = read_store_manifest(store)["tasks"]
+        loaded_mb = sum(entries[t.task_id]["bytes"] for t in test) / 2**20
         points = []
         for episodes in EVAL_EPISODES:
             evaluator = Evaluator(data, episodes, 0, short.context_size)  # its environments are built untimed
@@ -178,7 +196,7 @@ def _timed_run(family: str, profile: ProfileConfig, method: str, method_override
     return {"step_s": {name: statistics.median(v) for name, v in times.items()}, "phase_lengths": lengths,
             "checkpoint_s": statistics.median(saves), "checkpoint_mb": checkpoint_bytes / 2**20,
             "eval_step_s": slot_step_s, "eval_call_s": call_s, "eval_slots": [len(test) * e for e in EVAL_EPISODES],
-            "context_code_s": statistics.median(per_context),
+            "context_code_s": statistics.median(per_context), "load_s_per_mb": load_s / loaded_mb,
             "peak_mb": _peak_mb(), "torch_threads": torch.get_num_threads()}
 
 
@@ -243,6 +261,67 @@ def _code_sizes(families: Sequence[str], profile: ProfileConfig, methods: Sequen
     return sizes
 
 
+def _env_build_seconds(family: str, profile: ProfileConfig) -> float:
+    """The median CPU seconds of building one environment of ``family`` (`ENV_BUILDS` tasks, after one untimed)."""
+    from benchmark.tasks.envs import make_env
+
+    tasks = _family_tasks(family, profile)
+    make_env(tasks[0]).close()
+    times = []
+    for task in tasks[1:1 + ENV_BUILDS]:
+        start = time.process_time()
+        env = make_env(task)
+        times.append(time.process_time() - start)
+        env.close()
+    return statistics.median(times)
+
+
+def _probe_seconds(family: str, profile: ProfileConfig) -> float:
+    """The CPU seconds of the inference stage's probes (`benchmark.pipeline.inference.PROBES`) of one seed: on the
+    test tasks' codes and on the training tasks', one context per offline trajectory (an upper bound where
+    episodes end early), in `PROBE_DIMS` dimensions. The codes are random: the probes' cost is in their rows."""
+    import numpy as np
+
+    from benchmark.pipeline.inference import PROBES
+
+    rng = np.random.default_rng(0)
+    tasks = _family_tasks(family, profile)
+    start = time.process_time()
+    for chosen in ([t for t in tasks if t.set in TEST_SETS], [t for t in tasks if t.set == TRAIN_SET]):
+        groups = np.repeat(np.arange(len(chosen)), profile.collect.n_trajectories)
+        codes = rng.standard_normal((len(groups), PROBE_DIMS))
+        factors = rng.uniform(-1.0, 1.0, (len(chosen), len(chosen[0].spec.factor_names)))[groups]
+        for read_out in PROBES.values():
+            read_out(codes, factors, groups)
+    return time.process_time() - start
+
+
+def _dvc_repro_seconds(stages: int) -> float:
+    """The CPU seconds of ``dvc repro`` (DVC and the stages' shells) of a chain of ``stages`` trivial stages, each
+    writing a small cached output that the next depends on, in a new DVC project without git."""
+    dvc = str(Path(sys.executable).parent / "dvc")
+    lines = ["stages:"]
+    for i in range(stages):
+        lines += [f"  s{i}:", f"    cmd: echo {i} > out{i}", "    outs:", f"      - out{i}"]
+        if i:
+            lines += ["    deps:", f"      - out{i - 1}"]
+    with tempfile.TemporaryDirectory() as project:
+        env = {**os.environ, "DVC_NO_ANALYTICS": "1"}
+        subprocess.run([dvc, "init", "--no-scm", "-q"], cwd=project, check=True, capture_output=True, env=env)
+        Path(project, "dvc.yaml").write_text("\n".join(lines) + "\n", encoding="utf-8")
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        subprocess.run([dvc, "repro", "-q"], cwd=project, check=True, capture_output=True, env=env)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+
+
+def _dvc_stage_seconds() -> float:
+    """DVC's CPU seconds per stage of a ``dvc repro`` beyond its one start: the difference of two chains'
+    (`DVC_STAGES`), each the median of three."""
+    few, many = (statistics.median(_dvc_repro_seconds(n) for _ in range(3)) for n in DVC_STAGES)
+    return max(0.0, (many - few) / (DVC_STAGES[1] - DVC_STAGES[0]))
+
+
 def _startup_seconds(command: Sequence[str]) -> float:
     """The median CPU seconds (user and system) of ``command``, a process start with its imports, over three runs."""
     runs = []
@@ -288,9 +367,10 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
         "startup_s": {"light": _startup_seconds([sys.executable, "-m", "benchmark", "--help"]),
                       "heavy": _startup_seconds([sys.executable, "-c", "import benchmark.pipeline.runs"]),
                       "dvc": _startup_seconds([str(bin_dir / "dvc"), "--version"]),
-                      "analysis": _startup_seconds([sys.executable, "-c", ANALYSIS_IMPORTS])},
+                      "analysis": _startup_seconds([sys.executable, "-c", ANALYSIS_IMPORTS]),
+                      "dvc_stage": _dvc_stage_seconds()},
         "collect": {}, "methods": {}, "eval_step_s": {}, "eval_call_s": {}, "testbed_step_s": {},
-        "store_mb_per_transition": {},
+        "store_mb_per_transition": {}, "env_build_s": {}, "inference_probe_s": {}, "load_s_per_mb": {},
         "synthetic_seeds": SYNTHETIC_SEEDS, "testbed_instances": len(HELD_OUT_INSTANCES)}
     progress(f"cost: process start-up {units['startup_s']}")
     loads: list[float] = []
@@ -322,7 +402,10 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
             "collector": profile.collect.collector, "batch_tasks": a["tasks"], "sac_step_s": step,
             "warmup_step_s": warm, "fixed_s": max(0.0, short["seconds"] - warmup * warm),
             "peak_mb": max(r["peak_mb"] for r in (short, long, a, b))}
-        progress(f"cost: {family} collection {units['collect'][family]}")
+        units["env_build_s"][family] = measured(1, _env_build_seconds, family, profile)
+        units["inference_probe_s"][family] = measured(1, _probe_seconds, family, profile)
+        progress(f"cost: {family} collection {units['collect'][family]}, an environment's construction "
+                 f"{units['env_build_s'][family]:.3f} s, inference probes {units['inference_probe_s'][family]:.1f} s")
     with tempfile.TemporaryDirectory() as store:
         reference = families[0]
         tasks, units["store_mb_per_transition"][reference] = measured(
@@ -337,8 +420,10 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
                 collect_threads, _measurement_store, family, profile, store)
             timed = measured(run_threads, _timed_run, family, profile, "task-blind", {}, store, tasks)
             units["eval_step_s"][family], units["eval_call_s"][family] = timed["eval_step_s"], timed["eval_call_s"]
+            units["load_s_per_mb"][family] = timed["load_s_per_mb"]
     first = units["methods"].get("task-blind", next(iter(units["methods"].values())))
     units["eval_step_s"][families[0]], units["eval_call_s"][families[0]] = first["eval_step_s"], first["eval_call_s"]
+    units["load_s_per_mb"][families[0]] = first["load_s_per_mb"]
     # One run's disentanglement scores at the reference family's rows, and each method's code size on every family.
     test_tasks = [t for t in _family_tasks(families[0], profile) if t.set in TEST_SETS]
     rows_per_task = code_rows_per_task(profile)

@@ -3,9 +3,10 @@ machine (`benchmark.pipeline.cost_measure`, ``python -m benchmark cost --measure
 cost model", states what it counts and what it leaves out.
 
 A stage is a list of jobs (a collection batch, a run, an inference unit), each a sum of measured unit costs times
-the profile's counts; its wall-clock is the process start-up plus the longest-first schedule of its jobs on the
-executor's workers. DVC runs the stages one after another, so the profile's wall-clock is their sum. Light: no
-torch, so that a prediction runs anywhere in a second.
+the profile's counts; its wall-clock is DVC's work for the stage, the process start-up, a spawned pool's worker
+start-up, and the longest-first schedule of its jobs on the executor's workers. DVC runs the stages one after
+another, so the profile's wall-clock is their sum. Light: no torch, so that a prediction runs anywhere in a
+second.
 """
 
 from __future__ import annotations
@@ -45,6 +46,27 @@ class StageCost:
     jobs: int
     core_hours: float
     wall_hours: float
+
+
+@dataclass(frozen=True)
+class Part:
+    """One DVC stage's share of a `StageCost` row: its jobs' seconds on ``workers``, the stage's own start-up
+    (DVC's work and the stage process's imports), and each spawned pool worker's start-up (0 without a pool)."""
+
+    jobs: list[float]
+    workers: int
+    startup: float
+    worker_start: float = 0.0
+
+    def used_workers(self) -> int:
+        return min(self.workers, len(self.jobs)) if self.worker_start else 0
+
+    def core_seconds(self) -> float:
+        return sum(self.jobs) + self.startup + self.used_workers() * self.worker_start
+
+    def wall_seconds(self) -> float:
+        # The workers start side by side, so their imports delay every worker's first job alike.
+        return makespan(self.jobs, self.workers) + self.startup + self.worker_start
 
 
 def units_path(profile_name: str) -> Path:
@@ -122,7 +144,24 @@ def run_seconds(units: dict[str, Any], params: Params, profile_name: str, method
     # end early and short trajectories are joined); a units file from before this was measured charges nothing.
     contexts = sum(t.set != TRAIN_SET for t in tasks) * profile.collect.n_trajectories
     codes = contexts * measured.get("context_code_s", 0.0)
-    return steps + checkpoints * measured["checkpoint_s"] + evaluations + codes
+    # An environment per evaluation slot, built once: the curve's evaluator and the final one share them.
+    environments = final_slots * env_build_seconds(units, family)
+    # The data it reads: the training and the curve's tasks when it is built, the evaluated tasks at the end.
+    loading = load_seconds(units, profile, family, sum(t.set == TRAIN_SET or t.set in profile.curve_sets
+                                                       for t in tasks) + sum(t.set != TRAIN_SET for t in tasks))
+    return steps + checkpoints * measured["checkpoint_s"] + evaluations + codes + environments + loading
+
+
+def load_seconds(units: dict[str, Any], profile: Any, family: str, tasks: int) -> float:
+    """Loading ``tasks`` of ``family``'s datasets, each at most the profile's trajectories of a full horizon (0 for
+    a units file measured before the loading was)."""
+    per_mb = units.get("load_s_per_mb", {}).get(family, 0.0)
+    return per_mb * tasks * profile.collect.n_trajectories * HORIZON * units["store_mb_per_transition"][family]
+
+
+def env_build_seconds(units: dict[str, Any], family: str) -> float:
+    """One environment's construction (0 for a units file measured before it was)."""
+    return units.get("env_build_s", {}).get(family, 0.0)
 
 
 def evaluation_seconds(units: dict[str, Any], family: str, slots: int) -> float:
@@ -140,10 +179,11 @@ def collection_jobs(units: dict[str, Any], params: Params, profile_name: str, fa
     measured = units["collect"][family]
     batch = (measured["fixed_s"] + collect.warmup_steps * measured["warmup_step_s"]
              + (collect.sac_steps - collect.warmup_steps) * measured["sac_step_s"])
+    build = env_build_seconds(units, family)  # a batch builds one environment per task (its timed one, untimed)
     if collect.collector == "shared":
-        return [batch]
+        return [batch + n_tasks * build]
     sizes = [min(collect.batch_tasks, n_tasks - start) for start in range(0, n_tasks, collect.batch_tasks)]
-    return [batch * size / measured["batch_tasks"] for size in sizes]
+    return [batch * size / measured["batch_tasks"] + size * build for size in sizes]
 
 
 def varying_factor_count(tasks: Sequence[Any]) -> int:
@@ -184,9 +224,11 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
         raise ConfigError("--executor", "unknown executor", got=executor, allowed=EXECUTORS)
     profile = params.selected(profile_name)
     start = units["startup_s"]
-    light, heavy = start["dvc"] + start["light"], start["dvc"] + start["heavy"]
-    analysis = start["dvc"] + start["analysis"]  # a light stage imports pandas, matplotlib or SciPy
-    per_job = heavy - start["dvc"] if executor == "slurm" else 0.0  # each array job is a fresh process
+    # DVC's work per stage of the one `dvc repro` (measured since 2026-12-22; before, its start stood in for it).
+    stage = start.get("dvc_stage", start["dvc"])
+    light, heavy = stage + start["light"], stage + start["heavy"]
+    analysis = stage + start["analysis"]  # a light stage imports pandas, matplotlib or SciPy
+    per_job = start["heavy"] if executor == "slurm" else 0.0  # each array job is a fresh process
     cores = os.cpu_count() or 1
 
     def slots(configured: int, jobs: int) -> int:
@@ -194,20 +236,25 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
             return max(1, jobs)
         return workers or configured or cores
 
-    stages: dict[str, list[tuple[list[float], int, float]]] = {}
+    stages: dict[str, list[Part]] = {}
 
-    def add(name: str, jobs: list[float], n_workers: int, startup: float, on_executor: bool = False) -> None:
+    def add(name: str, jobs: list[float], n_workers: int, startup: float, on_executor: bool = False,
+            worker_start: float = start["heavy"]) -> None:
         """A stage's part; ``on_executor``: its jobs run on the executor (collection, cells, inference), the
-        others in the stage's own process."""
-        stages.setdefault(name, []).append(([j + (per_job if on_executor else 0.0) for j in jobs], n_workers,
-                                            startup))
+        others in the stage's own process. A local or Ray pool of two or more workers spawns them, each paying
+        ``worker_start`` (its imports) before its first job; one worker runs the jobs in the stage's process."""
+        if on_executor:
+            jobs = [j + per_job for j in jobs]
+        pooled = executor != "slurm" and min(n_workers, len(jobs)) > 1
+        stages.setdefault(name, []).append(Part(jobs, n_workers, startup, worker_start if pooled else 0.0))
 
     inference: list[float] = []
     scoring: list[float] = []
-    for family in params.families:
-        tasks = _family_tasks(params, profile_name, family)
+    family_tasks = {family: _family_tasks(params, profile_name, family) for family in params.families}
+    for family, tasks in family_tasks.items():
         env_step = units["collect"][family]["warmup_step_s"] / units["collect"][family]["batch_tasks"]
-        rollout = len(tasks) * profile.rollout.episodes_per_task * HORIZON * env_step
+        episodes = len(tasks) * profile.rollout.episodes_per_task  # a new environment per episode
+        rollout = episodes * (HORIZON * env_step + env_build_seconds(units, family))
         add("tasks", [0.0], 1, light)
         add("rollouts", [rollout, rollout], 1, 2 * light)
         jobs = collection_jobs(units, params, profile_name, family, len(tasks))
@@ -218,14 +265,20 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
         test_slots = sum(t.set in TEST_SETS for t in tasks) * profile.metatrain.eval_episodes
         swapped = 2 * evaluation_seconds(units, family, test_slots)  # a deranged and a mean code
         # A unit is a method's every seed on the family (`benchmark.pipeline.inference.measure_unit`): per seed
-        # the two swapped evaluations and the policy's codes of the test and training tasks' offline contexts.
+        # the two swapped evaluations in environments of its own, the policy's codes of the test and training
+        # tasks' offline contexts, the two probes of those codes, and the data it loads.
         contexts = sum(t.set in TEST_SETS or t.set == TRAIN_SET for t in tasks) * profile.collect.n_trajectories
-        inference += [profile.seeds * (swapped + contexts * units["methods"][m].get("context_code_s", 0.0))
+        loaded = sum(t.set == TRAIN_SET or t.set in profile.curve_sets for t in tasks) + sum(
+            t.set in TEST_SETS for t in tasks)  # the trainer's data, then the test tasks'
+        seed_fixed = (swapped + test_slots * env_build_seconds(units, family)
+                      + units.get("inference_probe_s", {}).get(family, 0.0)
+                      + load_seconds(units, profile, family, loaded))
+        inference += [profile.seeds * (seed_fixed + contexts * units["methods"][m].get("context_code_s", 0.0))
                       for m in params.methods]
         scoring += disentanglement_jobs(units, params, profile_name, family, tasks)
     add("inference", inference, slots(0, len(inference)), heavy, on_executor=True)  # every family's units, one pool
     # dvc.yaml's disentanglement stage scores in a pool on the machine that runs dvc, whatever the executor.
-    add("disentanglement", scoring, profile.workers or cores, analysis)
+    add("disentanglement", scoring, profile.workers or cores, analysis, worker_start=start["analysis"])
     # The identifiability stage's units: every method x seed pretrained on every family, and every method x
     # held-out instance x seed on the synthetic testbed. A testbed measurement times one seed on every held-out
     # instance, so each instance's unit is its share (a units file without the count: one unit for them all).
@@ -235,7 +288,9 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
         encoder_phases = [p for p in measured["phase_lengths"] if p == "encoder" or p.startswith("generator:")]
         if "encoder" in encoder_phases:
             pretraining = sum(measured["phase_lengths"][p] * measured["step_s"].get(p, 0.0) for p in encoder_phases)
-            identifiability += [pretraining] * (profile.seeds * len(params.families))
+            for family, tasks in family_tasks.items():  # each builds a trainer: the training and curve tasks' data
+                loaded = sum(t.set == TRAIN_SET or t.set in profile.curve_sets for t in tasks)
+                identifiability += [pretraining + load_seconds(units, profile, family, loaded)] * profile.seeds
     instances = units.get("testbed_instances", 1)
     identifiability += [(m["per_step_s"] * profile.identifiability_steps + m["fixed_s"]) / instances
                         for name, m in units["testbed_step_s"].items() if name in params.methods
@@ -243,9 +298,9 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
     add("identifiability", identifiability, slots(profile.workers, len(identifiability)), heavy, on_executor=True)
     for name in LIGHT_STAGES:
         add(name, [0.0], 1, analysis)
-    return [StageCost(name, sum(len(jobs) for jobs, _, _ in parts),
-                      sum(sum(jobs) + startup for jobs, _, startup in parts) / 3600.0,
-                      sum(makespan(jobs, n) + startup for jobs, n, startup in parts) / 3600.0)
+    stages["tasks"][0] = dataclasses.replace(stages["tasks"][0], startup=stages["tasks"][0].startup + start["dvc"])
+    return [StageCost(name, sum(len(p.jobs) for p in parts), sum(p.core_seconds() for p in parts) / 3600.0,
+                      sum(p.wall_seconds() for p in parts) / 3600.0)
             for name, parts in _grouped(stages).items()]
 
 
@@ -255,7 +310,7 @@ def at_speed(stages: Sequence[StageCost], ratio: float) -> list[StageCost]:
     return [dataclasses.replace(s, core_hours=s.core_hours * ratio, wall_hours=s.wall_hours * ratio) for s in stages]
 
 
-def _grouped(stages: dict[str, list[tuple[list[float], int, float]]]) -> dict[str, list[tuple[list[float], int, float]]]:
+def _grouped(stages: dict[str, list[Part]]) -> dict[str, list[Part]]:
     """The light stages as one row (each is a start-up), the others as they are."""
     grouped = {k: v for k, v in stages.items() if k not in LIGHT_STAGES}
     grouped["light stages"] = [part for k in LIGHT_STAGES for part in stages.get(k, [])]
