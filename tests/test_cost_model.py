@@ -139,6 +139,12 @@ def test_environments_data_loading_and_the_inference_probes_are_charged_where_th
     assert added("cells") == pytest.approx(sum(t.set != TRAIN_SET for t in tasks) * episodes * 1e-2 * runs)
     # A rollout builds one per episode, for the random and the zero-action policy; a collector one per task.
     assert added("rollouts") == pytest.approx(2 * len(tasks) * profile.rollout.episodes_per_task * 1e-2)
+    # A measured rollout episode (its environment and its steps, as long as it lasts) replaces that estimate.
+    units["rollout_episode_s"] = {f: {"random": 0.25, "zero": 0.5} for f in FAMILIES}
+    rollouts = len(tasks) * profile.rollout.episodes_per_task
+    assert by_stage(predict(params, "smoke", units, "local", 1))["rollouts"].core_hours * 3600 == pytest.approx(
+        rollouts * 0.75)
+    del units["rollout_episode_s"]
     assert added("collect") == pytest.approx(len(tasks) * 1e-2)
     # An inference seed builds its test slots' environments and probes its codes once.
     tested = sum(t.set in TEST_SETS for t in tasks)
@@ -168,6 +174,14 @@ def test_a_pool_pays_each_spawned_workers_start_and_one_worker_runs_in_the_stage
     assert (two["cells"].core_hours - one["cells"].core_hours) * 3600 == pytest.approx(families * 2 * 2.0)
     assert (two["cells"].wall_hours - by_stage(predict(params, "smoke", flat_units(), "local", 2))[
         "cells"].wall_hours) * 3600 == pytest.approx(families * (2.25 + 2.0))
+    # What a collection worker's first batch pays on top of the rest: once per worker of a pool, once in the
+    # stage's process without one.
+    units["collect"] = {f: {**c, "cold_s": 5.0} for f, c in units["collect"].items()}
+    cold_one, cold_two = (by_stage(predict(params, "smoke", units, "local", n)) for n in (1, 2))
+    assert (cold_one["collect"].core_hours - one["collect"].core_hours) * 3600 == pytest.approx(families * 5.0)
+    assert (cold_two["collect"].core_hours - two["collect"].core_hours) * 3600 == pytest.approx(families * 2 * 5.0)
+    assert (cold_two["collect"].wall_hours - two["collect"].wall_hours) * 3600 == pytest.approx(families * 5.0)
+    units["collect"] = flat_units()["collect"]
     # A Slurm job is a process of its own: each pays the start, and no pool is spawned.
     array = by_stage(predict(params, "smoke", units, "slurm"))
     runs = len(params.methods) * families * params.selected("smoke").seeds
@@ -333,7 +347,8 @@ def test_measuring_the_units_on_one_family(tmp_path):
     assert units["eval_call_s"]["hopper-params"] >= 0 and units["methods"]["focal"]["eval_slots"] == [4, 16]
     assert units["methods"]["focal"]["context_code_s"] > 0
     assert units["env_build_s"]["hopper-params"] > 0 and units["inference_probe_s"]["hopper-params"] > 0
-    assert units["load_s_per_mb"]["hopper-params"] > 0
+    assert units["load_s_per_mb"]["hopper-params"] > 0 and units["collect"]["hopper-params"]["cold_s"] >= 0
+    assert set(units["rollout_episode_s"]["hopper-params"]) == {"random", "zero"}
     assert units["startup_s"]["dvc_stage"] >= 0
     assert units["startup_s"]["heavy"] > units["startup_s"]["light"] > 0 and units["startup_s"]["analysis"] > 0
     assert units["machine"]["cores"] >= 1 and units["machine"]["load_average_max"] >= 0

@@ -4,7 +4,8 @@ Every unit is timed on the suite's own components in CPU seconds (one torch thre
 another process on the machine does not inflate as it does the wall-clock), each measurement in a fresh process (so
 its peak memory is its own), process start-up included:
 - a batch of the profile's collector at four short step counts, whose differences give the cost of a warm-up
-  step, of a step with SAC's updates and the batch's fixed cost;
+  step, of a step with SAC's updates and the batch's fixed cost, each batch run twice, so that what the first
+  batch of a process pays on top is its own unit;
 - a short run of every method at the profile's meta-batch and network sizes, timed iteration by iteration (the
   median per phase, so that checkpoints and the curve's evaluation do not count as steps), with a checkpoint's
   time and size, and the encoding of one offline context for the run's codes;
@@ -14,8 +15,9 @@ its peak memory is its own), process start-up included:
 - the synthetic testbed's cost per encoder step per method;
 - the disentanglement scores of one run's codes at the profile's rows, at two code sizes, and every method's code
   size on every family;
-- per family, the construction of one environment (an evaluation builds one per episode slot, a rollout one per
-  episode), and the inference stage's two probes of one seed's codes at the family's test and training rows;
+- per family, the construction of one environment (an evaluation builds one per episode slot), an episode of
+  each rollout policy, and the inference stage's two probes of one seed's codes at the family's test and
+  training rows;
 - DVC's own work per stage of a ``dvc repro``, beyond its one start.
 
 Per-step costs of the methods are measured on one family (the grid's first) and used for all: the families differ
@@ -101,17 +103,22 @@ def _family_tasks(family: str, profile: ProfileConfig) -> list[Task]:
 
 def _collect_batch(family: str, profile: ProfileConfig, warmup: int, steps: int) -> dict[str, float]:
     """One batch of the profile's collector (per-task: ``batch_tasks`` tasks; shared: every task of the family)
-    for ``steps`` environment steps, ``warmup`` of them random; keeping one trajectory per task."""
+    for ``steps`` environment steps, ``warmup`` of them random; keeping one trajectory per task. Run twice in
+    this fresh process: ``seconds`` is the second, warm batch, as a collection worker runs every batch after its
+    first; ``cold_s`` what the first paid on top (torch's and the simulator's first calls), once per worker."""
     from benchmark.data.collect import plan_jobs, run_job
 
     config = dataclasses.replace(profile.collect, sac_steps=steps, warmup_steps=warmup, n_trajectories=1, workers=1)
     tasks = _family_tasks(family, profile)
-    with tempfile.TemporaryDirectory() as store:
-        job = plan_jobs(tasks, config, profile.seed, store)[0]
-        start = time.process_time()
-        run_job(job)
-        seconds = time.process_time() - start
-    return {"seconds": seconds, "tasks": len(job.tasks), "peak_mb": _peak_mb()}
+    times = []
+    for _ in range(2):
+        with tempfile.TemporaryDirectory() as store:
+            job = plan_jobs(tasks, config, profile.seed, store)[0]
+            start = time.process_time()
+            run_job(job)
+            times.append(time.process_time() - start)
+    return {"seconds": times[1], "cold_s": max(0.0, times[0] - times[1]), "tasks": len(job.tasks),
+            "peak_mb": _peak_mb()}
 
 
 def _measurement_store(family: str, profile: ProfileConfig, store: str) -> tuple[list[Task], float]:
@@ -276,6 +283,25 @@ def _env_build_seconds(family: str, profile: ProfileConfig) -> float:
     return statistics.median(times)
 
 
+def _rollout_seconds(family: str, profile: ProfileConfig) -> dict[str, float]:
+    """Per rollout policy, the median CPU seconds of one episode of the rollout stages (`ENV_BUILDS` tasks, after
+    one untimed): its environment's construction and its steps, as long as the policy keeps the episode alive
+    (random actions topple walker and hopper in tens of steps)."""
+    from benchmark.tasks.rollout import POLICIES, fixed_policy_episode
+
+    tasks = _family_tasks(family, profile)
+    fixed_policy_episode(tasks[0], profile.seed, 0)
+    seconds = {}
+    for policy in POLICIES:
+        times = []
+        for task in tasks[1:1 + ENV_BUILDS]:
+            start = time.process_time()
+            fixed_policy_episode(task, profile.seed, 0, policy)
+            times.append(time.process_time() - start)
+        seconds[policy] = statistics.median(times)
+    return seconds
+
+
 def _probe_seconds(family: str, profile: ProfileConfig) -> float:
     """The CPU seconds of the inference stage's probes (`benchmark.pipeline.inference.PROBES`) of one seed: on the
     test tasks' codes and on the training tasks', one context per offline trajectory (an upper bound where
@@ -371,6 +397,7 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
                       "dvc_stage": _dvc_stage_seconds()},
         "collect": {}, "methods": {}, "eval_step_s": {}, "eval_call_s": {}, "testbed_step_s": {},
         "store_mb_per_transition": {}, "env_build_s": {}, "inference_probe_s": {}, "load_s_per_mb": {},
+        "rollout_episode_s": {},
         "synthetic_seeds": SYNTHETIC_SEEDS, "testbed_instances": len(HELD_OUT_INSTANCES)}
     progress(f"cost: process start-up {units['startup_s']}")
     loads: list[float] = []
@@ -401,8 +428,10 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
         units["collect"][family] = {
             "collector": profile.collect.collector, "batch_tasks": a["tasks"], "sac_step_s": step,
             "warmup_step_s": warm, "fixed_s": max(0.0, short["seconds"] - warmup * warm),
+            "cold_s": statistics.median(r["cold_s"] for r in (short, long, a, b)),
             "peak_mb": max(r["peak_mb"] for r in (short, long, a, b))}
         units["env_build_s"][family] = measured(1, _env_build_seconds, family, profile)
+        units["rollout_episode_s"][family] = measured(1, _rollout_seconds, family, profile)
         units["inference_probe_s"][family] = measured(1, _probe_seconds, family, profile)
         progress(f"cost: {family} collection {units['collect'][family]}, an environment's construction "
                  f"{units['env_build_s'][family]:.3f} s, inference probes {units['inference_probe_s'][family]:.1f} s")

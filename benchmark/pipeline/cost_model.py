@@ -186,6 +186,19 @@ def collection_jobs(units: dict[str, Any], params: Params, profile_name: str, fa
     return [batch * size / measured["batch_tasks"] + size * build for size in sizes]
 
 
+def rollout_jobs(units: dict[str, Any], profile: Any, family: str, n_tasks: int) -> list[float]:
+    """Seconds of the random and the zero-action rollout stages of ``family``: each episode as measured (its
+    environment and as many steps as the policy keeps it alive). A units file from before the episode was
+    measured charges full-horizon episodes at the collector's warm-up step (a lock-step of its batch's tasks)."""
+    episodes = n_tasks * profile.rollout.episodes_per_task
+    measured = units.get("rollout_episode_s", {}).get(family)
+    if measured is not None:
+        return [episodes * measured[policy] for policy in sorted(measured)]
+    collect = units["collect"][family]
+    return [episodes * (HORIZON * collect["warmup_step_s"] / collect["batch_tasks"]
+                        + env_build_seconds(units, family))] * 2
+
+
 def varying_factor_count(tasks: Sequence[Any]) -> int:
     """How many of the tasks' factors take more than one value among them (the scores skip constant ones)."""
     names = tasks[0].spec.factor_names if tasks else ()
@@ -239,26 +252,27 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
     stages: dict[str, list[Part]] = {}
 
     def add(name: str, jobs: list[float], n_workers: int, startup: float, on_executor: bool = False,
-            worker_start: float = start["heavy"]) -> None:
+            worker_start: float = start["heavy"], cold: float = 0.0) -> None:
         """A stage's part; ``on_executor``: its jobs run on the executor (collection, cells, inference), the
         others in the stage's own process. A local or Ray pool of two or more workers spawns them, each paying
-        ``worker_start`` (its imports) before its first job; one worker runs the jobs in the stage's process."""
+        ``worker_start`` (its imports) before its first job; one worker runs the jobs in the stage's process.
+        ``cold``: what a process's first job pays on top of the others, once per process that runs jobs."""
         if on_executor:
-            jobs = [j + per_job for j in jobs]
+            jobs = [j + per_job + (cold if executor == "slurm" else 0.0) for j in jobs]
         pooled = executor != "slurm" and min(n_workers, len(jobs)) > 1
-        stages.setdefault(name, []).append(Part(jobs, n_workers, startup, worker_start if pooled else 0.0))
+        if executor != "slurm" and not pooled:
+            startup += cold
+        stages.setdefault(name, []).append(Part(jobs, n_workers, startup, worker_start + cold if pooled else 0.0))
 
     inference: list[float] = []
     scoring: list[float] = []
     family_tasks = {family: _family_tasks(params, profile_name, family) for family in params.families}
     for family, tasks in family_tasks.items():
-        env_step = units["collect"][family]["warmup_step_s"] / units["collect"][family]["batch_tasks"]
-        episodes = len(tasks) * profile.rollout.episodes_per_task  # a new environment per episode
-        rollout = episodes * (HORIZON * env_step + env_build_seconds(units, family))
         add("tasks", [0.0], 1, light)
-        add("rollouts", [rollout, rollout], 1, 2 * light)
+        add("rollouts", rollout_jobs(units, profile, family, len(tasks)), 1, 2 * light)
         jobs = collection_jobs(units, params, profile_name, family, len(tasks))
-        add("collect", jobs, slots(profile.collect.workers, len(jobs)), heavy, on_executor=True)
+        add("collect", jobs, slots(profile.collect.workers, len(jobs)), heavy, on_executor=True,
+            cold=units["collect"][family].get("cold_s", 0.0))
         runs = [run_seconds(units, params, profile_name, m, family, tasks) for m in params.methods
                 for _ in range(profile.seeds)]
         add("cells", runs, slots(profile.workers, len(runs)), heavy, on_executor=True)
