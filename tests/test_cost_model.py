@@ -137,15 +137,16 @@ def test_environments_data_loading_and_the_inference_probes_are_charged_where_th
     episodes = profile.metatrain.eval_episodes
     # A run builds one environment per slot of its final evaluation (the curve's evaluator shares them).
     assert added("cells") == pytest.approx(sum(t.set != TRAIN_SET for t in tasks) * episodes * 1e-2 * runs)
-    # A rollout builds one per episode, for the random and the zero-action policy; a collector one per task.
+    # A rollout builds one per episode, for the random and the zero-action policy. A collection batch's are in
+    # its timed fixed cost already.
     assert added("rollouts") == pytest.approx(2 * len(tasks) * profile.rollout.episodes_per_task * 1e-2)
+    assert added("collect") == 0.0
     # A measured rollout episode (its environment and its steps, as long as it lasts) replaces that estimate.
     units["rollout_episode_s"] = {f: {"random": 0.25, "zero": 0.5} for f in FAMILIES}
     rollouts = len(tasks) * profile.rollout.episodes_per_task
     assert by_stage(predict(params, "smoke", units, "local", 1))["rollouts"].core_hours * 3600 == pytest.approx(
         rollouts * 0.75)
     del units["rollout_episode_s"]
-    assert added("collect") == pytest.approx(len(tasks) * 1e-2)
     # An inference seed builds its test slots' environments and probes its codes once.
     tested = sum(t.set in TEST_SETS for t in tasks)
     assert added("inference") == pytest.approx(runs * (tested * episodes * 1e-2 + len(params.families) * 0.5))

@@ -179,11 +179,11 @@ def collection_jobs(units: dict[str, Any], params: Params, profile_name: str, fa
     measured = units["collect"][family]
     batch = (measured["fixed_s"] + collect.warmup_steps * measured["warmup_step_s"]
              + (collect.sac_steps - collect.warmup_steps) * measured["sac_step_s"])
-    build = env_build_seconds(units, family)  # a batch builds one environment per task (its timed one, untimed)
+    # The timed batch built its tasks' environments, so they are in its fixed cost.
     if collect.collector == "shared":
-        return [batch + n_tasks * build]
+        return [batch]
     sizes = [min(collect.batch_tasks, n_tasks - start) for start in range(0, n_tasks, collect.batch_tasks)]
-    return [batch * size / measured["batch_tasks"] + size * build for size in sizes]
+    return [batch * size / measured["batch_tasks"] for size in sizes]
 
 
 def rollout_jobs(units: dict[str, Any], profile: Any, family: str, n_tasks: int) -> list[float]:
