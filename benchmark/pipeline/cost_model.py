@@ -312,6 +312,7 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
     add("identifiability", identifiability, slots(profile.workers, len(identifiability)), heavy, on_executor=True)
     for name in LIGHT_STAGES:
         add(name, [0.0], 1, analysis)
+    # DVC's own start is paid once for the whole `dvc repro`: charged to its first stage.
     stages["tasks"][0] = dataclasses.replace(stages["tasks"][0], startup=stages["tasks"][0].startup + start["dvc"])
     return [StageCost(name, sum(len(p.jobs) for p in parts), sum(p.core_seconds() for p in parts) / 3600.0,
                       sum(p.wall_seconds() for p in parts) / 3600.0)
