@@ -147,9 +147,15 @@ def run_seconds(units: dict[str, Any], params: Params, profile_name: str, method
     # An environment per evaluation slot, built once: the curve's evaluator and the final one share them.
     environments = final_slots * env_build_seconds(units, family)
     # The data it reads: the training and the curve's tasks when it is built, the evaluated tasks at the end.
-    loading = load_seconds(units, profile, family, sum(t.set == TRAIN_SET or t.set in profile.curve_sets
-                                                       for t in tasks) + sum(t.set != TRAIN_SET for t in tasks))
+    loading = load_seconds(units, profile, family, trainer_task_count(profile, tasks)
+                           + sum(t.set != TRAIN_SET for t in tasks))
     return steps + checkpoints * measured["checkpoint_s"] + evaluations + codes + environments + loading
+
+
+def trainer_task_count(profile: Any, tasks: Sequence[Any]) -> int:
+    """Tasks whose data a trainer loads when it is built (`benchmark.pipeline.runs.build_trainer`): the training
+    tasks and the learning curve's."""
+    return sum(t.set == TRAIN_SET or t.set in profile.curve_sets for t in tasks)
 
 
 def load_seconds(units: dict[str, Any], profile: Any, family: str, tasks: int) -> float:
@@ -266,6 +272,7 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
 
     inference: list[float] = []
     scoring: list[float] = []
+    add("tasks", [], 1, start["dvc"])  # DVC's own start, once for the whole `dvc repro`, before its first stage
     family_tasks = {family: _family_tasks(params, profile_name, family) for family in params.families}
     for family, tasks in family_tasks.items():
         add("tasks", [0.0], 1, light)
@@ -282,8 +289,7 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
         # the two swapped evaluations in environments of its own, the policy's codes of the test and training
         # tasks' offline contexts, the two probes of those codes, and the data it loads.
         contexts = sum(t.set in TEST_SETS or t.set == TRAIN_SET for t in tasks) * profile.collect.n_trajectories
-        loaded = sum(t.set == TRAIN_SET or t.set in profile.curve_sets for t in tasks) + sum(
-            t.set in TEST_SETS for t in tasks)  # the trainer's data, then the test tasks'
+        loaded = trainer_task_count(profile, tasks) + sum(t.set in TEST_SETS for t in tasks)  # then the test tasks'
         seed_fixed = (swapped + test_slots * env_build_seconds(units, family)
                       + units.get("inference_probe_s", {}).get(family, 0.0)
                       + load_seconds(units, profile, family, loaded))
@@ -302,9 +308,9 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
         encoder_phases = [p for p in measured["phase_lengths"] if p == "encoder" or p.startswith("generator:")]
         if "encoder" in encoder_phases:
             pretraining = sum(measured["phase_lengths"][p] * measured["step_s"].get(p, 0.0) for p in encoder_phases)
-            for family, tasks in family_tasks.items():  # each builds a trainer: the training and curve tasks' data
-                loaded = sum(t.set == TRAIN_SET or t.set in profile.curve_sets for t in tasks)
-                identifiability += [pretraining + load_seconds(units, profile, family, loaded)] * profile.seeds
+            for family, tasks in family_tasks.items():  # each builds a trainer
+                loading = load_seconds(units, profile, family, trainer_task_count(profile, tasks))
+                identifiability += [pretraining + loading] * profile.seeds
     instances = units.get("testbed_instances", 1)
     identifiability += [(m["per_step_s"] * profile.identifiability_steps + m["fixed_s"]) / instances
                         for name, m in units["testbed_step_s"].items() if name in params.methods
@@ -312,8 +318,6 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
     add("identifiability", identifiability, slots(profile.workers, len(identifiability)), heavy, on_executor=True)
     for name in LIGHT_STAGES:
         add(name, [0.0], 1, analysis)
-    # DVC's own start is paid once for the whole `dvc repro`: charged to its first stage.
-    stages["tasks"][0] = dataclasses.replace(stages["tasks"][0], startup=stages["tasks"][0].startup + start["dvc"])
     return [StageCost(name, sum(len(p.jobs) for p in parts), sum(p.core_seconds() for p in parts) / 3600.0,
                       sum(p.wall_seconds() for p in parts) / 3600.0)
             for name, parts in _grouped(stages).items()]
