@@ -146,7 +146,11 @@ def test_environments_data_loading_and_the_inference_probes_are_charged_where_th
     rollouts = len(tasks) * profile.rollout.episodes_per_task
     assert by_stage(predict(params, "smoke", units, "local", 1))["rollouts"].core_hours * 3600 == pytest.approx(
         rollouts * 0.75)
-    del units["rollout_episode_s"]
+    # Each of a family's two rollout stages is a process whose first episode pays its cold start once.
+    units["rollout_cold_s"] = dict.fromkeys(FAMILIES, 2.0)
+    assert by_stage(predict(params, "smoke", units, "local", 1))["rollouts"].core_hours * 3600 == pytest.approx(
+        rollouts * 0.75 + 2 * len(params.families) * 2.0)
+    del units["rollout_episode_s"], units["rollout_cold_s"]
     # An inference seed builds its test slots' environments and probes its codes once.
     tested = sum(t.set in TEST_SETS for t in tasks)
     assert added("inference") == pytest.approx(runs * (tested * episodes * 1e-2 + len(params.families) * 0.5))
@@ -350,6 +354,7 @@ def test_measuring_the_units_on_one_family(tmp_path):
     assert units["env_build_s"]["hopper-params"] > 0 and units["inference_probe_s"]["hopper-params"] > 0
     assert units["load_s_per_mb"]["hopper-params"] > 0 and units["collect"]["hopper-params"]["cold_s"] >= 0
     assert set(units["rollout_episode_s"]["hopper-params"]) == {"random", "zero"}
+    assert units["rollout_cold_s"]["hopper-params"] >= 0
     assert units["startup_s"]["dvc_stage"] >= 0
     assert units["startup_s"]["heavy"] > units["startup_s"]["light"] > 0 and units["startup_s"]["analysis"] > 0
     assert units["machine"]["cores"] >= 1 and units["machine"]["load_average_max"] >= 0

@@ -16,7 +16,7 @@ its peak memory is its own), process start-up included:
 - the disentanglement scores of one run's codes at the profile's rows, at two code sizes, and every method's code
   size on every family;
 - per family, the construction of one environment (an evaluation builds one per episode slot), an episode of
-  each rollout policy, and the inference stage's two probes of one seed's codes at the family's test and
+  each rollout policy (and what a process's first episode pays on top), and the inference stage's two probes of one seed's codes at the family's test and
   training rows;
 - DVC's own work per stage of a ``dvc repro``, beyond its one start.
 
@@ -283,14 +283,17 @@ def _env_build_seconds(family: str, profile: ProfileConfig) -> float:
     return statistics.median(times)
 
 
-def _rollout_seconds(family: str, profile: ProfileConfig) -> dict[str, float]:
+def _rollout_seconds(family: str, profile: ProfileConfig) -> tuple[dict[str, float], float]:
     """Per rollout policy, the median CPU seconds of one episode of the rollout stages (`ENV_BUILDS` tasks, after
-    one untimed): its environment's construction and its steps, as long as the policy keeps the episode alive
-    (random actions topple walker and hopper in tens of steps)."""
+    a first one): its environment's construction and its steps, as long as the policy keeps the episode alive
+    (random actions topple walker and hopper in tens of steps). Then what the process's first episode paid on
+    top of a warm one (its simulator's imports and first model compile), which each rollout stage pays once."""
+    start = time.process_time()
     from benchmark.tasks.rollout import POLICIES, fixed_policy_episode
 
     tasks = _family_tasks(family, profile)
-    fixed_policy_episode(tasks[0], profile.seed, 0)
+    fixed_policy_episode(tasks[0], profile.seed, 0, "random")
+    first = time.process_time() - start
     seconds = {}
     for policy in POLICIES:
         times = []
@@ -299,7 +302,7 @@ def _rollout_seconds(family: str, profile: ProfileConfig) -> dict[str, float]:
             fixed_policy_episode(task, profile.seed, 0, policy)
             times.append(time.process_time() - start)
         seconds[policy] = statistics.median(times)
-    return seconds
+    return seconds, max(0.0, first - seconds["random"])
 
 
 def _probe_seconds(family: str, profile: ProfileConfig) -> float:
@@ -397,7 +400,7 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
                       "dvc_stage": _dvc_stage_seconds()},
         "collect": {}, "methods": {}, "eval_step_s": {}, "eval_call_s": {}, "testbed_step_s": {},
         "store_mb_per_transition": {}, "env_build_s": {}, "inference_probe_s": {}, "load_s_per_mb": {},
-        "rollout_episode_s": {},
+        "rollout_episode_s": {}, "rollout_cold_s": {},
         "synthetic_seeds": SYNTHETIC_SEEDS, "testbed_instances": len(HELD_OUT_INSTANCES)}
     progress(f"cost: process start-up {units['startup_s']}")
     loads: list[float] = []
@@ -431,7 +434,8 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
             "cold_s": statistics.median(r["cold_s"] for r in (short, long, a, b)),
             "peak_mb": max(r["peak_mb"] for r in (short, long, a, b))}
         units["env_build_s"][family] = measured(1, _env_build_seconds, family, profile)
-        units["rollout_episode_s"][family] = measured(1, _rollout_seconds, family, profile)
+        units["rollout_episode_s"][family], units["rollout_cold_s"][family] = measured(
+            1, _rollout_seconds, family, profile)
         units["inference_probe_s"][family] = measured(1, _probe_seconds, family, profile)
         progress(f"cost: {family} collection {units['collect'][family]}, an environment's construction "
                  f"{units['env_build_s'][family]:.3f} s, inference probes {units['inference_probe_s'][family]:.1f} s")

@@ -276,7 +276,9 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
     family_tasks = {family: _family_tasks(params, profile_name, family) for family in params.families}
     for family, tasks in family_tasks.items():
         add("tasks", [0.0], 1, light)
-        add("rollouts", rollout_jobs(units, profile, family, len(tasks)), 1, 2 * light)
+        # Two stages, the random and the zero-action rollouts, each a process whose first episode starts cold.
+        rollout_cold = units.get("rollout_cold_s", {}).get(family, 0.0)
+        add("rollouts", rollout_jobs(units, profile, family, len(tasks)), 1, 2 * (light + rollout_cold))
         jobs = collection_jobs(units, params, profile_name, family, len(tasks))
         add("collect", jobs, slots(profile.collect.workers, len(jobs)), heavy, on_executor=True,
             cold=units["collect"][family].get("cold_s", 0.0))
