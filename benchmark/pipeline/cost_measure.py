@@ -16,8 +16,8 @@ its peak memory is its own), process start-up included:
 - the disentanglement scores of one run's codes at the profile's rows, at two code sizes, and every method's code
   size on every family;
 - per family, the construction of one environment (an evaluation builds one per episode slot), an episode of
-  each rollout policy (and what a process's first episode pays on top), and the inference stage's two probes of one seed's codes at the family's test and
-  training rows;
+  each rollout policy (and what a process's first episode pays on top), and the inference stage's two probes of
+  one seed's codes at the family's test and training rows;
 - DVC's own work per stage of a ``dvc repro``, beyond its one start.
 
 Per-step costs of the methods are measured on one family (the grid's first) and used for all: the families differ
