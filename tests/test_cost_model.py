@@ -354,7 +354,7 @@ def test_measuring_the_units_on_one_family(tmp_path):
     assert units["env_build_s"]["hopper-params"] > 0 and units["inference_probe_s"]["hopper-params"] > 0
     assert units["load_s_per_mb"]["hopper-params"] > 0 and units["collect"]["hopper-params"]["cold_s"] >= 0
     assert set(units["rollout_episode_s"]["hopper-params"]) == {"random", "zero"}
-    assert units["rollout_cold_s"]["hopper-params"] >= 0
+    assert units["rollout_cold_s"]["hopper-params"] > 0  # its simulator's imports and first compile
     assert units["startup_s"]["dvc_stage"] >= 0
     assert units["startup_s"]["heavy"] > units["startup_s"]["light"] > 0 and units["startup_s"]["analysis"] > 0
     assert units["machine"]["cores"] >= 1 and units["machine"]["load_average_max"] >= 0
