@@ -223,7 +223,7 @@ stages:
       - benchmark/learning/task_encoder.py
       - benchmark/learning/training.py
       - benchmark/pipeline/identifiability.py
-      - benchmark/pipeline/testbed_selection.py
+      - benchmark/pipeline/selection_files.py
       - benchmark/testbed
       - benchmark/pipeline/runs.py
       # every method's testbed setting, chosen on the tuning instances (`python -m benchmark testbed-select`)

@@ -1,3 +1,3 @@
-from benchmark.pipeline.cli import main
+from benchmark.cli import main
 
 raise SystemExit(main())

@@ -20,13 +20,22 @@ ALLOWED = {
     "benchmark.analysis": {"benchmark.common", "benchmark.tasks", "benchmark.data", "benchmark.analysis"},
     # The synthetic testbed trains encoders (learning) and scores their codes (analysis); it reads no files.
     "benchmark.testbed": {"benchmark.common", "benchmark.learning", "benchmark.analysis", "benchmark.testbed"},
-    "benchmark.pipeline": {"benchmark"},
+    "benchmark.pipeline": {"benchmark.common", "benchmark.tasks", "benchmark.data", "benchmark.learning",
+                           "benchmark.analysis", "benchmark.testbed", "benchmark.pipeline"},
+    # The cost model times the pipeline's units and reads its profiles; the studies run the pipeline's runs and
+    # may cost their levers with the cost model; the command line dispatches to all three.
+    "benchmark.cost": {"benchmark.common", "benchmark.tasks", "benchmark.data", "benchmark.learning",
+                       "benchmark.analysis", "benchmark.testbed", "benchmark.pipeline", "benchmark.cost"},
+    "benchmark.studies": {"benchmark.common", "benchmark.tasks", "benchmark.data", "benchmark.learning",
+                          "benchmark.analysis", "benchmark.testbed", "benchmark.pipeline", "benchmark.cost",
+                          "benchmark.studies"},
+    "benchmark.cli": {"benchmark"},
     "catal": {"benchmark.common", "benchmark.learning", "catal"},
     "baselines": {"benchmark.common", "benchmark.learning", "baselines"},
 }
-"""What each package may import (prefixes). `benchmark.pipeline` sits on top and may import all of the
-harness, but neither it nor any other part of ``benchmark`` imports ``catal`` or ``baselines``: the registry
-names them by import path."""
+"""What each package may import (prefixes). `benchmark.pipeline` sits on the harness, the cost model and the
+studies sit on the pipeline, and `benchmark.cli` on top may import all of it; no part of ``benchmark`` imports
+``catal`` or ``baselines``: the registry names them by import path."""
 
 
 def _modules() -> dict[str, Path]:
@@ -72,8 +81,9 @@ MODULES = _modules()
 
 
 def _may_import(package: str, target: str) -> bool:
-    return target == "benchmark" or any(target == a or target.startswith(a + ".") or a == "benchmark" and
-                                        target.startswith("benchmark") for a in ALLOWED[package])
+    return target in {"benchmark", "benchmark.__init__"} or any(
+        target == a or target.startswith(a + ".") or a == "benchmark" and target.startswith("benchmark")
+        for a in ALLOWED[package])
 
 
 @pytest.mark.parametrize("module", sorted(m for m in MODULES if _package(m) in ALLOWED))
@@ -121,7 +131,7 @@ def test_light_commands_load_no_torch():
     process: tasks, aggregate, tables, statistics, disentanglement, figures 2, 3, 5, 6, report)."""
     analysis = sorted(m for m in MODULES if _package(m) == "benchmark.analysis")
     code = ("import sys\n"
-            "import benchmark.pipeline.cli\n"
+            "import benchmark.cli\n"
             f"for name in {analysis!r}: __import__(name)\n"
             "from benchmark.pipeline.config import load_params\n"
             "from benchmark.learning.registry import METHODS\n"
@@ -148,14 +158,32 @@ def test_the_testbed_reads_and_writes_no_files(module):
 
 
 def test_the_command_line_module_only_dispatches():
-    """Every command lives in its group's module under `benchmark.pipeline.commands`, not in cli.py."""
-    tree = ast.parse(MODULES["benchmark.pipeline.cli"].read_text(encoding="utf-8"))
+    """Every command lives in its layer's command module (`benchmark.pipeline.commands.*`,
+    `benchmark.cost.commands`, `benchmark.studies.commands`), not in cli.py, and every one is registered."""
+    tree = ast.parse(MODULES["benchmark.cli"].read_text(encoding="utf-8"))
     functions = sorted(node.name for node in tree.body if isinstance(node, ast.FunctionDef))
     assert {"build_parser", "main"} <= set(functions), functions
     assert not [f for f in functions if f.startswith("cmd_")], f"commands defined in cli.py: {functions}"
-    assert len(MODULES["benchmark.pipeline.cli"].read_text(encoding="utf-8").splitlines()) < 200
-    groups = sorted(m.rsplit(".", 1)[1] for m in MODULES if m.startswith("benchmark.pipeline.commands.")
-                    and m.rsplit(".", 1)[1] != "common")
-    from benchmark.pipeline.commands import GROUPS
-    assert sorted(g.__name__.rsplit(".", 1)[1] for g in GROUPS) == groups, "a command module is not registered"
+    assert len(MODULES["benchmark.cli"].read_text(encoding="utf-8").splitlines()) < 200
+    groups = sorted([m for m in MODULES if m.startswith("benchmark.pipeline.commands.")
+                     and m.rsplit(".", 1)[1] != "common"] + ["benchmark.cost.commands", "benchmark.studies.commands"])
+    from benchmark.cli import GROUPS
+    assert sorted(g.__name__ for g in GROUPS) == groups, "a command module is not registered"
 
+
+def test_the_pipeline_never_imports_the_cost_model_or_the_studies():
+    """`dvc repro` runs the pipeline alone: a stage must not depend on a study or the cost model (their code is
+    not among the stages' deps)."""
+    for module, path in MODULES.items():
+        if _package(module) != "benchmark.pipeline":
+            continue
+        for imported, line in _imports(path):
+            assert not imported.startswith(("benchmark.cost", "benchmark.studies", "benchmark.cli")), \
+                f"{path.relative_to(REPO)}:{line} imports {imported}"
+
+
+def test_no_module_is_too_long_to_read_in_one_sitting():
+    """A module holds one responsibility; past about 600 lines it holds several (docs/architecture.md, "Style")."""
+    long = {str(path.relative_to(REPO)): n for path in MODULES.values()
+            if (n := len(path.read_text(encoding="utf-8").splitlines())) > 620}
+    assert not long, f"modules over 620 lines: {long}"

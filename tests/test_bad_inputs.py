@@ -13,7 +13,7 @@ import pytest
 import yaml
 from repo_paths import REPO
 
-from benchmark.pipeline.cli import main
+from benchmark.cli import main
 
 PARAMS_TEXT = (REPO / "params.yaml").read_text(encoding="utf-8")
 

@@ -10,7 +10,7 @@ import sys
 import pytest
 from repo_paths import REPO
 
-from benchmark.pipeline.cli import build_parser, main
+from benchmark.cli import build_parser, main
 from benchmark.tasks.manifest import read_manifest
 
 COMMANDS = ["families", "tasks", "build-tasks", "rollout", "collect", "train", "evaluate", "run-cell", "aggregate",

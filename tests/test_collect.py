@@ -224,8 +224,8 @@ def test_an_unknown_collector_is_refused():
 def test_an_imported_store_is_replaced_only_with_force(reference_store, tmp_path, monkeypatch):
     import warnings
 
+    from benchmark.cli import build_parser
     from benchmark.data.minari_io import export_minari, import_minari
-    from benchmark.pipeline.cli import build_parser
 
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))  # export and import set it; restored
     tasks = hopper_tasks(3)

@@ -1,4 +1,4 @@
-"""The cost model (`benchmark.pipeline.cost_model`): the schedule, how predictions follow the profile's counts, the
+"""The cost model (`benchmark.cost.model`): the schedule, how predictions follow the profile's counts, the
 refusals of a bad units file, and the measurement itself on one family."""
 
 from __future__ import annotations
@@ -13,8 +13,7 @@ import pytest
 from repo_paths import REPO
 
 from benchmark.common.errors import ConfigError
-from benchmark.pipeline.config import load_params
-from benchmark.pipeline.cost_model import (
+from benchmark.cost.model import (
     UNITS_FORMAT,
     _family_tasks,
     at_speed,
@@ -26,6 +25,7 @@ from benchmark.pipeline.cost_model import (
     resources,
     varying_factor_count,
 )
+from benchmark.pipeline.config import load_params
 from benchmark.tasks.families import HORIZON
 from benchmark.tasks.manifest import TEST_SETS, TRAIN_SET
 
@@ -226,7 +226,7 @@ def test_an_evaluation_pays_one_policy_forward_per_lock_step_whatever_its_episod
 
 
 def test_the_evaluation_fit_separates_the_forward_from_the_environment_steps():
-    from benchmark.pipeline.cost_measure import _evaluation_fit
+    from benchmark.cost.measure import _evaluation_fit
 
     forward, env_step = 2e-3, 1e-4
     points = [(calls * forward + steps * env_step, calls, steps) for calls, steps in ((200, 700), (200, 2900))]
@@ -254,7 +254,7 @@ def test_a_bad_units_file_is_refused_in_one_line(tmp_path):
 def test_the_cost_command_prints_every_stage_without_torch(tmp_path):
     path = tmp_path / "units-smoke.json"
     path.write_text(json.dumps(flat_units()))
-    code = ("import sys\nfrom benchmark.pipeline.cli import main\n"
+    code = ("import sys\nfrom benchmark.cli import main\n"
             f"code = main(['cost', '--profile', 'smoke', '--units', {str(path)!r}, '--executor', 'ray', '--workers', '64'])\n"
             "assert code == 0\nprint('torch' in sys.modules)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True).stdout
@@ -273,7 +273,7 @@ def test_units_measured_beside_other_work_say_so_when_a_prediction_is_printed(tm
     assert "load average up to 2.90 on 2 cores" in measurement_note(busy)
     path = tmp_path / "units-smoke.json"
     path.write_text(json.dumps(busy))
-    code = ("from benchmark.pipeline.cli import main\n"
+    code = ("from benchmark.cli import main\n"
             f"assert main(['cost', '--profile', 'smoke', '--units', {str(path)!r}]) == 0\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True).stdout
     notes = [line for line in out.splitlines() if line.startswith("note: ")]
@@ -283,7 +283,7 @@ def test_units_measured_beside_other_work_say_so_when_a_prediction_is_printed(tm
 
 def test_a_prediction_scales_to_the_speed_a_trace_recorded(tmp_path):
     """A trace whose median reading is twice the units' own doubles every stage's hours, and says so."""
-    from benchmark.pipeline.cost_speed import trace_speed
+    from benchmark.cost.speed import trace_speed
 
     params = load_params(REPO / "params.yaml")
     units = flat_units()
@@ -307,7 +307,7 @@ def test_a_prediction_scales_to_the_speed_a_trace_recorded(tmp_path):
 
 
 def test_a_bad_speed_trace_or_a_units_file_without_a_speed_is_refused_in_one_line(tmp_path):
-    from benchmark.pipeline.cost_speed import read_trace, speed_ratio
+    from benchmark.cost.speed import read_trace, speed_ratio
 
     trace = tmp_path / "speed.csv"
     with pytest.raises(ConfigError, match="trace: cannot be read"):
@@ -326,7 +326,7 @@ def test_a_bad_speed_trace_or_a_units_file_without_a_speed_is_refused_in_one_lin
 
 
 def test_the_speed_reading_is_positive_and_a_trace_appends_to_itself(tmp_path):
-    from benchmark.pipeline.cost_speed import read_trace, speed_reading, trace_speed
+    from benchmark.cost.speed import read_trace, speed_reading, trace_speed
 
     assert speed_reading() > 0
     trace = tmp_path / "speed.csv"
@@ -339,7 +339,7 @@ def test_the_speed_reading_is_positive_and_a_trace_appends_to_itself(tmp_path):
 def test_measuring_the_units_on_one_family(tmp_path):
     """The real measurement at smoke's shapes, on one family with two methods (a pretrained encoder and a
     reference): every unit is positive and the prediction runs on it."""
-    from benchmark.pipeline.cost_measure import measure_units
+    from benchmark.cost.measure import measure_units
 
     params = load_params(REPO / "params.yaml")
     params = dataclasses.replace(params, families=("hopper-params",), methods=("focal", "task-blind"))
@@ -371,7 +371,7 @@ def test_measuring_the_units_on_one_family(tmp_path):
 def test_the_collectors_timed_warm_up_grows_with_the_profiles_warm_up():
     """A warm-up step is fitted from the difference of two timed batches; where the profile's warm-up is most of a
     batch (paper-shapes: 40k random steps, then 100 updates) the difference is a tenth of it, not 400 steps."""
-    from benchmark.pipeline.cost_measure import collect_points
+    from benchmark.cost.measure import collect_points
 
     params = load_params(REPO / "params.yaml")
     points = {name: collect_points(params.profiles[name].collect.collector, params.profiles[name].collect.warmup_steps)
@@ -384,12 +384,12 @@ def test_each_measurement_runs_at_the_thread_count_its_stage_sets():
     34x the CPU seconds of the identifiability stage's one thread."""
     import torch
 
-    from benchmark.pipeline.cost_measure import _in_fresh_process
+    from benchmark.cost.measure import _in_fresh_process
 
     assert _in_fresh_process(1, torch.get_num_threads) == 1
 
 
 def test_the_command_offers_the_model_executors():
-    from benchmark.pipeline.commands.cost import EXECUTOR_NAMES
-    from benchmark.pipeline.cost_model import EXECUTORS
+    from benchmark.cost.commands import EXECUTOR_NAMES
+    from benchmark.cost.model import EXECUTORS
     assert EXECUTOR_NAMES == EXECUTORS

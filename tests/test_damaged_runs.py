@@ -297,7 +297,7 @@ def _cli_run(cell, root: Path) -> list[str]:
 
 
 def test_evaluate_prints_its_fallback_and_repair_on_stderr(cell, tmp_path, capsys):
-    from benchmark.pipeline.cli import main
+    from benchmark.cli import main
 
     root, run = copy_root(cell, tmp_path)
     intact = run_files(run)
@@ -313,7 +313,7 @@ def test_evaluate_prints_its_fallback_and_repair_on_stderr(cell, tmp_path, capsy
 
 
 def test_train_prints_its_fallback_on_stderr(cell, tmp_path, capsys):
-    from benchmark.pipeline.cli import main
+    from benchmark.cli import main
 
     root, run = copy_root(cell, tmp_path)
     intact = run_files(run)
@@ -331,7 +331,7 @@ def test_train_prints_its_fallback_on_stderr(cell, tmp_path, capsys):
 @pytest.mark.parametrize("with_score", [True, False], ids=["checksum", "unreadable"])
 def test_a_damaged_codes_file_is_one_line_in_the_disentanglement_stage(cell, tmp_path, monkeypatch, capsys,
                                                                        with_score):
-    from benchmark.pipeline.cli import main
+    from benchmark.cli import main
 
     project = tmp_path / "project"
     run = project / "results" / "smoke" / "runs" / FAMILY / METHOD / "seed0"

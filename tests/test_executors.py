@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 from repo_paths import REPO
 
+from benchmark.cli import build_parser, main
 from benchmark.common.errors import ConfigError
 from benchmark.common.executors import (
     SLURM_LOG_DIR,
@@ -28,7 +29,6 @@ from benchmark.common.executors import (
     WorkerLostError,
     ray_available,
 )
-from benchmark.pipeline.cli import build_parser, main
 
 # Nothing here imports torch at module level: spawned workers import this module to find the unit functions,
 # and the cheap ones should start in a fraction of a second.

@@ -215,7 +215,7 @@ def test_testbed_instances_share_the_design_but_not_the_draws():
     (["--method", "nope"], "nope"),
 ])
 def test_the_sweep_refuses_a_bad_variant_in_one_line_before_training(capsys, argv, message):
-    from benchmark.pipeline.cli import main
+    from benchmark.cli import main
 
     assert main(["testbed-sweep", "--steps", "1", *argv]) == 2
     err = capsys.readouterr().err
@@ -251,7 +251,7 @@ def test_a_nan_score_is_refused_rather_than_written():
 def test_the_stage_writes_the_same_bytes_on_one_worker_and_on_two(tmp_path, monkeypatch) -> None:
     """The stage's rows are an executor's units, each seeding its own training: the file does not depend on how
     many workers ran them or which finished first."""
-    from benchmark.pipeline.cli import main
+    from benchmark.cli import main
 
     monkeypatch.chdir(REPO)
     outs = {}

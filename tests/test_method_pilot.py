@@ -11,11 +11,11 @@ import pytest
 import torch
 from tiny_data import TINY_COLLECT
 
-from benchmark.pipeline import method_pilot
-from benchmark.pipeline.cli import main
-from benchmark.pipeline.commands.pilots import METHOD_PILOT_STUDIES
+from benchmark.cli import main
 from benchmark.pipeline.config import ProfileConfig
 from benchmark.pipeline.runs import build_trainer
+from benchmark.studies import method_pilot
+from benchmark.studies.commands import METHOD_PILOT_STUDIES
 from benchmark.tasks.config import SplitConfig
 
 
@@ -119,8 +119,8 @@ def test_the_command_writes_each_arm_and_a_summary_and_rewrites_the_same_bytes(t
 def test_the_budget_study_measures_each_point_and_shares_the_profiles_own_point(tmp_path, tiny_profile,
                                                                                  monkeypatch, capsys):
     from benchmark.analysis.figures import figure_budget
-    from benchmark.pipeline import budget_study
-    from benchmark.pipeline.commands.pilots import BUDGET_RESOURCES
+    from benchmark.studies import budget as budget_study
+    from benchmark.studies.commands import BUDGET_RESOURCES
 
     assert BUDGET_RESOURCES == tuple(budget_study.RESOURCES)
     monkeypatch.setitem(budget_study.RESOURCES, "meta_steps", ("metatrain.meta_steps", (40, 80)))
@@ -148,7 +148,7 @@ def test_the_budget_study_measures_each_point_and_shares_the_profiles_own_point(
 def test_budget_points_accumulate_in_one_file_point_by_point(tmp_path):
     """Points finished one by one, and resources studied by separate invocations, merge into budget.csv: a
     point studied again replaces its row, the others stay, in the study's resource order."""
-    from benchmark.pipeline.commands.pilots import _merged
+    from benchmark.studies.commands import _merged
 
     def rows(*points):
         return pd.DataFrame([{"family": "hopper-params", "resource": r, "value": v, "gain": g} for r, v, g in points])

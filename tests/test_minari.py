@@ -19,6 +19,7 @@ import pytest
 from repo_paths import REPO
 from tiny_data import tiny_hopper_family
 
+from benchmark.cli import main
 from benchmark.data.minari_io import (
     CHECKSUM_KEY,
     METADATA_FILE,
@@ -27,7 +28,6 @@ from benchmark.data.minari_io import (
     import_minari,
 )
 from benchmark.data.store import load_task_dataset, read_store_manifest
-from benchmark.pipeline.cli import main
 from benchmark.tasks.manifest import write_manifest
 
 

@@ -8,8 +8,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmark.pipeline.cli import main
-from benchmark.pipeline.reference_pilot import candidate_family, fixed_policies_below_data, overrides_label
+from benchmark.cli import main
+from benchmark.studies.reference_pilot import candidate_family, fixed_policies_below_data, overrides_label
 from benchmark.tasks.families import FAMILIES
 
 TINY = ["--sac-steps", "250", "--updates-per-step", "1", "--meta-steps", "2", "--seeds", "2", "--trajectories", "1",
@@ -71,14 +71,14 @@ def test_a_fixed_policy_counts_as_beaten_only_by_twice_the_noise_of_the_differen
 
 
 def test_a_pilot_at_other_sizes_gets_its_own_file_and_work_directory():
-    from benchmark.pipeline.reference_pilot import PilotSizes, sizes_label
+    from benchmark.studies.reference_pilot import PilotSizes, sizes_label
 
     assert sizes_label(PilotSizes()) == ""
     assert sizes_label(PilotSizes(sac_steps=12000, meta_steps=2500)) == "sac_steps=12000-meta_steps=2500"
 
 
 def test_the_paper_pilots_learning_curve_reads_the_episodes_that_end_in_each_window():
-    from benchmark.pipeline.paper_pilot import learning_curve
+    from benchmark.studies.paper_pilot import learning_curve
 
     # Three episodes of 4, 3 and 3 steps, rewards 1 / 2 / 3 per step; the last one cut by the budget.
     rewards = np.array([1, 1, 1, 1, 2, 2, 2, 3, 3, 3], dtype=np.float32)
@@ -91,7 +91,7 @@ def test_the_paper_pilots_learning_curve_reads_the_episodes_that_end_in_each_win
 
 
 def test_where_a_paper_pilot_curve_ends_is_the_mean_of_its_last_windows():
-    from benchmark.pipeline.paper_pilot import COLUMNS, final_points
+    from benchmark.studies.paper_pilot import COLUMNS, final_points
 
     rows = pd.DataFrame([("ant-dir", "a/0", "direction 0", "shared", 1000 * (i + 1), 1, float(i), i / 10)
                          for i in range(6)], columns=list(COLUMNS))
@@ -104,7 +104,7 @@ def test_where_a_paper_pilot_curve_ends_is_the_mean_of_its_last_windows():
 def test_the_paper_pilot_collects_its_five_tasks_both_ways_and_resumes(tmp_path):
     from benchmark.analysis.figures import figure_paper_pilot
     from benchmark.data.config import SACConfig
-    from benchmark.pipeline.paper_pilot import COLLECTORS, paper_pilot, pilot_tasks
+    from benchmark.studies.paper_pilot import COLLECTORS, paper_pilot, pilot_tasks
 
     tasks = pilot_tasks()
     assert [t.family for t, _ in tasks] == ["ant-dir", "ant-dir", "walker-params", "walker-params", "halfcheetah-vel"]
@@ -127,7 +127,7 @@ def test_the_paper_pilots_units_give_the_same_bytes_on_two_workers_as_in_one_pro
     from benchmark.analysis.statistics import frame_csv
     from benchmark.common.executors import LocalExecutor
     from benchmark.data.config import SACConfig
-    from benchmark.pipeline.paper_pilot import paper_pilot
+    from benchmark.studies.paper_pilot import paper_pilot
 
     config = SACConfig(hidden_sizes=(16, 16), batch_size=16)
     sizes = {"steps": 250, "warmup": 200, "window": 100, "progress": lambda _: None}

@@ -136,7 +136,7 @@ def test_a_stage_output_from_an_earlier_version_is_refused_in_one_line(tmp_path,
 
     from repo_paths import REPO
 
-    from benchmark.pipeline.cli import main
+    from benchmark.cli import main
 
     shutil.copytree(REPO / "results" / "mini", tmp_path / "results" / "mini")
     shutil.copy(REPO / "params.yaml", tmp_path / "params.yaml")

@@ -154,7 +154,7 @@ def test_the_train_command_trains_a_seeds_whole_stacked_group(hopper, tmp_path, 
     import yaml
     from repo_paths import REPO
 
-    from benchmark.pipeline.cli import main
+    from benchmark.cli import main
     from benchmark.tasks.manifest import write_manifest
 
     tasks, store = hopper

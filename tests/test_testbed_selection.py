@@ -13,7 +13,8 @@ import pytest
 import torch
 
 from benchmark.common.errors import CatalBenchError
-from benchmark.pipeline.testbed_selection import read_selection, run_selection, write_selection
+from benchmark.pipeline.selection_files import read_selection
+from benchmark.studies.testbed_selection import run_selection, write_selection
 from benchmark.testbed.instances import (
     DESIGNS,
     HELD_OUT_INSTANCES,
@@ -169,7 +170,7 @@ def test_the_catal_variants_run_everywhere_at_the_published_selection() -> None:
     from repo_paths import REPO
 
     from benchmark.learning.registry import TESTBED_SELECTED, method
-    from benchmark.pipeline.commands.testbed import SELECTION_DIR
+    from benchmark.pipeline.commands.common import SELECTION_DIR
 
     published = read_selection(REPO / SELECTION_DIR).settings
     for name, setting in TESTBED_SELECTED.items():

@@ -14,6 +14,9 @@ from benchmark.tasks.families import FAMILIES
 from benchmark.tasks.manifest import PROBE_PREFIX, TEST_SETS, TRAIN_SET, Task
 
 DEFAULT_PARAMS = "params.yaml"
+SELECTION_DIR = Path("results/testbed-selection")
+"""Where ``testbed-select`` writes ``trials.csv`` and ``chosen.json``, and the ``identifiability`` stage reads
+them (a dvc dependency of the stage; `benchmark.pipeline.selection_files`)."""
 
 class OneLineParser(argparse.ArgumentParser):
     """argparse with a usage mistake as one line (``error: <command>: <what>; see --help``), not a usage block.

@@ -1,4 +1,4 @@
-"""The cost model's units, measured on this machine at a profile's shapes (`benchmark.pipeline.cost_model` reads them).
+"""The cost model's units, measured on this machine at a profile's shapes (`benchmark.cost.model` reads them).
 
 Every unit is timed on the suite's own components in CPU seconds (one torch thread per process: a core's time, which
 another process on the machine does not inflate as it does the wall-clock), each measurement in a fresh process (so
@@ -21,7 +21,7 @@ its peak memory is its own), process start-up included:
 - DVC's own work per stage of a ``dvc repro``, beyond its one start.
 
 Per-step costs of the methods are measured on one family (the grid's first) and used for all: the families differ
-in the first layer's width only. After every unit the machine's speed is read (`benchmark.pipeline.cost_speed`),
+in the first layer's width only. After every unit the machine's speed is read (`benchmark.cost.speed`),
 and their median is recorded with the units, so that a prediction can be set to another moment's speed.
 """
 
@@ -42,10 +42,10 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from benchmark.cost.model import UNITS_FORMAT, code_rows_per_task, varying_factor_count
+from benchmark.cost.speed import speed_reading
 from benchmark.data.config import CollectConfig
 from benchmark.pipeline.config import Params, ProfileConfig
-from benchmark.pipeline.cost_model import UNITS_FORMAT, code_rows_per_task, varying_factor_count
-from benchmark.pipeline.cost_speed import speed_reading
 from benchmark.tasks.families import HORIZON
 from benchmark.tasks.manifest import TEST_SETS, TRAIN_SET, Task
 

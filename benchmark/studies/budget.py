@@ -33,8 +33,8 @@ from benchmark.data.collect import collect, finished_tasks
 from benchmark.data.store import read_store_manifest
 from benchmark.pipeline.config import ProfileConfig
 from benchmark.pipeline.inference import measure_run
-from benchmark.pipeline.method_pilot import pilot_method_config, pilot_profile, pilot_tasks
 from benchmark.pipeline.runs import build_trainer, evaluate_run, identity_digest, is_evaluated, load_trained
+from benchmark.studies.method_pilot import pilot_method_config, pilot_profile, pilot_tasks
 
 RESOURCES: dict[str, tuple[str, tuple[int, ...]]] = {
     "n_train": ("splits.n_train", (8, 16, 24)),

@@ -1,4 +1,5 @@
-"""Running the testbed selection (`benchmark.testbed.selection`) and reading its result.
+"""Running the testbed selection (`benchmark.testbed.selection`) and writing its result; the identifiability
+stage reads it through `benchmark.pipeline.selection_files`.
 
 Every trial's training on one tuning instance with one seed is a unit of work, written as one JSON file under
 the work directory as soon as it is scored (atomically), so a killed selection resumes where it stopped and
@@ -23,14 +24,11 @@ import pandas as pd
 
 from benchmark.common.errors import CatalBenchError
 from benchmark.common.io import atomic_write_text
+from benchmark.pipeline.selection_files import CHOSEN_FILE, TRIAL_COLUMNS, TRIALS_FILE
 from benchmark.testbed.instances import TUNING_INSTANCES, TUNING_SEEDS, TestbedInstance
 from benchmark.testbed.selection import CRITERION, SPACES, TRIALS, choose, trial_label, trials
-from benchmark.testbed.table import TABLE_COLUMNS, testbed_row
+from benchmark.testbed.table import testbed_row
 from benchmark.testbed.training import TestbedTraining, config_for_testbed
-
-TRIALS_FILE = "trials.csv"
-CHOSEN_FILE = "chosen.json"
-TRIAL_COLUMNS = ("trial", *TABLE_COLUMNS)
 
 
 def _unit_path(work_dir: Path, method: str, index: int, instance: str, seed: int) -> Path:
@@ -127,42 +125,3 @@ def write_selection(out_dir: Path, table: pd.DataFrame, result: Mapping[str, obj
         table = table.sort_values("method", key=lambda c: c.map(order.index), kind="stable")
     atomic_write_text(trials_path, frame_csv(table))
     atomic_write_text(chosen_path, json.dumps(result, indent=2, sort_keys=True) + "\n")
-
-
-@dataclasses.dataclass(frozen=True)
-class Selection:
-    """A published selection: each method's chosen overrides, and its tuning rows (the winning trial's)."""
-
-    settings: dict[str, dict[str, object]]
-    """Per method, the chosen value of every field of its space (overrides of `config_for_testbed`)."""
-    tuning_rows: pd.DataFrame
-
-
-def read_selection(out_dir: Path) -> Selection:
-    """The selection in ``out_dir``; a missing or malformed file is an error naming it."""
-    chosen_path, trials_path = out_dir / CHOSEN_FILE, out_dir / TRIALS_FILE
-    for path in (chosen_path, trials_path):
-        if not path.exists():
-            raise CatalBenchError(f"{path}: missing; run `python -m benchmark testbed-select` to make it")
-    try:
-        methods = json.loads(chosen_path.read_text())["methods"]
-        settings = {name: dict(entry["setting"]) for name, entry in methods.items()}
-        labels = {name: trial_label(entry["chosen"]) for name, entry in methods.items()}
-    except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:
-        raise CatalBenchError(f"{chosen_path}: not a selection file (expected methods.<name>.chosen and .setting; "
-                              f"{exc!r})") from None
-    text_columns = ("between_spread", "within_spread", "factors", "note")  # empty for unscored rows
-    table = pd.read_csv(trials_path, dtype={column: str for column in text_columns})
-    missing = [c for c in TRIAL_COLUMNS if c not in table.columns]
-    if missing:
-        raise CatalBenchError(f"{trials_path}: missing columns {', '.join(missing)}")
-    winners = [table[(table["method"] == m) & (table["trial"] == labels[m])] for m in settings]
-    tuning = pd.concat(winners, ignore_index=True) if winners else table.iloc[:0]
-    for name, rows in zip(settings, winners, strict=True):
-        if rows.empty:
-            raise CatalBenchError(f"{trials_path}: no rows of {name}'s chosen trial {labels[name]}")
-    tuning = tuning.drop(columns="trial")[list(TABLE_COLUMNS)]
-    for column in text_columns:
-        tuning[column] = tuning[column].fillna("")
-    return Selection(settings, tuning)
-

@@ -1,20 +1,38 @@
-"""Pilots behind protocol choices: ``reference-pilot`` (reference policies only), ``method-pilot`` (the methods'
-encoders under the protocol: the collector's channel, PEARL's TD-to-KL balance, encoder convergence),
-``budget-study`` (which resource buys task inference per core-minute) and ``paper-pilot`` (the data at the paper's
-budget)."""
+"""The studies' commands: measurements behind protocol and method settings, run by hand, never by ``dvc repro``.
+
+- ``reference-pilot``: does a family need task inference at a given size? (reference policies only);
+- ``method-pilot``: the methods' encoders under the protocol (the collector's channel, PEARL's TD-to-KL balance,
+  encoder convergence);
+- ``budget-study``: which resource buys task inference per core-minute;
+- ``paper-pilot``: the data at the paper's SAC budget;
+- ``testbed-select``: every method's testbed setting, chosen on the tuning instances with the same budget (the
+  ``identifiability`` stage reads its files);
+- ``testbed-sweep``: config variants on chosen testbed instances and seeds.
+
+Each study's computation is its own module in `benchmark.studies`; its command here owns the files.
+docs/studies/ has a page per study."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from benchmark.common.errors import ConfigError
+from benchmark.common.errors import ConfigError, UsageError
 from benchmark.common.executors import add_executor_arguments
 from benchmark.common.io import atomic_write_text
-from benchmark.pipeline.commands.common import DEFAULT_PARAMS, given, positive_int, text_value
+from benchmark.pipeline.commands.common import (
+    DEFAULT_PARAMS,
+    SELECTION_DIR,
+    given,
+    positive_int,
+    selected_profile,
+    text_value,
+    with_profile,
+)
 from benchmark.tasks.families import FAMILIES
 
 if TYPE_CHECKING:
@@ -23,6 +41,27 @@ if TYPE_CHECKING:
 PILOT_DIR = Path("results/pilots/reference-pilot")
 """Where ``reference-pilot`` writes: ``<family>-<overrides>[-<sizes>].csv`` (the sizes that differ from the
 defaults), with the store and runs below ``work/`` under the same name (kept, so a killed pilot resumes)."""
+
+SELECTION_WORK_DIR = Path("work/testbed-selection")
+"""Where ``testbed-select`` keeps one file per scored unit, for resuming."""
+SWEEP_DIR = Path("results/pilots/testbed-sweep")
+"""Where ``testbed-sweep`` writes by default: ``<method>.csv`` and, with ``--factor-map``,
+``<method>-factor-map.csv``."""
+
+
+def _progress(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def _seed_list(text: str) -> list[int]:
+    """``--seeds`` / ``--testbed-seeds``: comma-separated non-negative integers."""
+    try:
+        seeds = [int(part) for part in text.split(",")]
+    except ValueError:
+        seeds = []
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise ConfigError("seeds", "comma-separated distinct non-negative integers, e.g. 10,11,12", got=text)
+    return seeds
 
 
 def _env_overrides(items: list[str]) -> dict[str, object]:
@@ -42,7 +81,7 @@ def _env_overrides(items: list[str]) -> dict[str, object]:
 def cmd_reference_pilot(args: argparse.Namespace) -> int:
     from benchmark.analysis.statistics import frame_csv
     from benchmark.common.console import format_table
-    from benchmark.pipeline.reference_pilot import (
+    from benchmark.studies.reference_pilot import (
         MEAN_ROWS,
         PilotSizes,
         fixed_policies_below_data,
@@ -81,15 +120,15 @@ METHOD_PILOT_DIR = Path("results/pilots/method-pilot")
 named unless it is mini), with the stores and runs below ``work/<family>-<profile>/``, which the studies share
 (an arm of the same label, collector and identity is trained once)."""
 METHOD_PILOT_STUDIES = ("collector-channel", "pearl-balance", "encoder-convergence")
-"""`benchmark.pipeline.method_pilot.STUDY_NAMES`, named here so that ``--help`` does not import torch (a test
+"""`benchmark.studies.method_pilot.STUDY_NAMES`, named here so that ``--help`` does not import torch (a test
 keeps the two equal)."""
 
 
 def cmd_method_pilot(args: argparse.Namespace) -> int:
     from benchmark.analysis.statistics import frame_csv
     from benchmark.common.console import format_table
-    from benchmark.pipeline import method_pilot
     from benchmark.pipeline.config import load_params
+    from benchmark.studies import method_pilot
 
     profile_name = args.profile
     profile = load_params(args.params).selected(profile_name)
@@ -117,7 +156,7 @@ BUDGET_DIR = Path("results/budget")
 """Where ``budget-study`` writes ``budget.csv`` (one row per point), ``budget_runs.csv`` (every run measured) and
 the figure ``budget.png`` / ``.pdf``, with its stores and runs below ``work/`` (kept, so a killed study resumes)."""
 BUDGET_RESOURCES = ("n_train", "pretrain_steps", "meta_steps", "n_trajectories", "context_size", "data_draw")
-"""`benchmark.pipeline.budget_study.RESOURCES`' names, here so that ``--help`` does not import torch (a test
+"""`benchmark.studies.budget.RESOURCES`' names, here so that ``--help`` does not import torch (a test
 keeps the two equal)."""
 
 
@@ -127,8 +166,8 @@ def cmd_budget_study(args: argparse.Namespace) -> int:
     from benchmark.analysis import figures
     from benchmark.analysis.statistics import frame_csv
     from benchmark.common.console import format_table
-    from benchmark.pipeline.budget_study import budget_study
     from benchmark.pipeline.config import load_params
+    from benchmark.studies.budget import budget_study
 
     params = load_params(args.params)
     profile = params.selected(args.profile)
@@ -188,7 +227,7 @@ def cmd_paper_pilot(args: argparse.Namespace) -> int:
     from benchmark.common.console import format_table
     from benchmark.common.executors import executor_from_args
     from benchmark.pipeline.config import load_params
-    from benchmark.pipeline.paper_pilot import END_WINDOWS, final_points, paper_pilot
+    from benchmark.studies.paper_pilot import END_WINDOWS, final_points, paper_pilot
 
     profile = load_params(args.params).selected("paper")
     collect = profile.collect
@@ -211,6 +250,73 @@ def cmd_paper_pilot(args: argparse.Namespace) -> int:
                        [[r.family, r.label, r.collector, int(r.env_steps), round(r.mean_return, 1),
                          "-" if math.isnan(r.target_speed) else round(r.target_speed, 3)]
                         for r in ends.itertuples()]), end="")
+    return 0
+
+
+def cmd_testbed_sweep(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    import torch
+
+    from benchmark.analysis.statistics import frame_csv
+    from benchmark.common.console import format_table
+    from benchmark.learning.registry import method, parse_method_config
+    from benchmark.testbed.sweep import Variant, sweep, variant_means
+    from benchmark.testbed.training import TestbedTraining, config_for_testbed
+
+    method(args.method)  # an unknown name fails before any training
+    if args.steps < 1:
+        raise ConfigError("--steps", "must be at least 1", got=args.steps)
+    training = TestbedTraining(steps=args.steps, log_every=0)
+    base = config_for_testbed(args.method, training)
+    variants = []
+    for text in given(args.variant, ["{}"]):  # every variant checked before any training starts
+        try:
+            overrides = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise UsageError(f"testbed-sweep: --variant {text!r} is not JSON ({exc.msg})") from None
+        if not isinstance(overrides, dict):
+            raise UsageError(f"testbed-sweep: --variant {text!r} must be a JSON object of config fields")
+        parsed = parse_method_config(args.method, overrides, where="--variant")  # types, ranges, allowed fields
+        config = dataclasses.replace(base, **{k: getattr(parsed, k) for k in overrides})
+        variants.append(Variant(json.dumps(overrides, sort_keys=True), config))
+    torch.set_num_threads(1)
+    scores, factor_map = sweep(args.method, variants, _seed_list(args.testbed_seeds), _seed_list(args.seeds),
+                               training, factor_map=args.factor_map, progress=_progress)
+    out = Path(given(args.out, SWEEP_DIR / f"{args.method}.csv"))
+    atomic_write_text(out, frame_csv(scores))
+    print(out)
+    if args.factor_map:
+        map_out = out.with_name(f"{out.stem}-factor-map.csv")
+        atomic_write_text(map_out, frame_csv(factor_map))
+        print(map_out)
+    means = variant_means(scores)
+    print(format_table(list(means.columns), means.round(3).values.tolist()), end="")
+    return 0
+
+
+def cmd_testbed_select(args: argparse.Namespace) -> int:
+    import torch
+
+    from benchmark.common.console import format_table
+    from benchmark.learning.registry import method
+    from benchmark.studies.testbed_selection import run_selection, write_selection
+    from benchmark.testbed.training import TestbedTraining, has_encoder_phase
+
+    params, _, _ = selected_profile(args)
+    methods = given(args.method, [m for m in params.methods if not method(m).reference])
+    for name in methods:
+        method(name)  # an unknown name fails before any training
+    methods = [m for m in methods if has_encoder_phase(m)]
+    torch.set_num_threads(1)
+    out_dir = Path(args.out_dir)
+    table, result = run_selection(methods, TestbedTraining(steps=args.steps, log_every=0),
+                                  Path(given(args.work_dir, SELECTION_WORK_DIR)), _progress)
+    write_selection(out_dir, table, result)
+    print(out_dir)
+    chosen = result["methods"]
+    print(format_table(["method", "chosen overrides (of the testbed defaults)"],
+                       [[m, json.dumps(chosen[m]["chosen"], sort_keys=True)] for m in methods]), end="")
     return 0
 
 
@@ -305,3 +411,46 @@ def register(commands: argparse._SubParsersAction) -> None:
     sub.add_argument("--out-dir", type=text_value, help=f"output directory (default: {PAPER_PILOT_DIR})")
     add_executor_arguments(sub)
     sub.set_defaults(run=cmd_paper_pilot)
+
+    sub = with_profile(commands.add_parser(
+        "testbed-select", help="choose every method's testbed setting on the tuning instances (same budget each)",
+        description="Train each method's trials (the same number for every method: a grid over two of its "
+                    "settings, its defaults among them; benchmark/testbed/selection.py) on every tuning "
+                    "instance of the synthetic testbed with every tuning seed, and choose the trial with the "
+                    "highest mean MIG. Writes trials.csv (every unit's scores) and chosen.json to --out-dir; the "
+                    "identifiability stage reads both. The held-out instances are never trained on here. A "
+                    "killed selection resumes from --work-dir."))
+    sub.add_argument("--method", action="append",
+                     help="only this method (repeatable; default: params.yaml's methods; Offline PEARL and the "
+                          "references have no encoder phase and are left out)")
+    sub.add_argument("--steps", type=positive_int, default=2000,
+                     help="encoder steps per trial (default: %(default)s, the testbed's size)")
+    sub.add_argument("--out-dir", type=text_value, default=str(SELECTION_DIR),
+                     help="where trials.csv and chosen.json go (default: %(default)s)")
+    sub.add_argument("--work-dir", type=text_value,
+                     help=f"one file per scored unit, for resuming (default: {SELECTION_WORK_DIR})")
+    sub.set_defaults(run=cmd_testbed_select)
+
+    sub = commands.add_parser(
+        "testbed-sweep", help="train one method's config variants on the synthetic testbed and score each",
+        description="Train METHOD under each --variant (JSON config overrides, checked as params.yaml's "
+                    "method_configs are) on every testbed instance of --testbed-seeds and every seed of "
+                    "--seeds, and score it as the identifiability stage does (Î AUROC, MIG, DCI, SAP, the "
+                    "smallest z_l spread ratio). --testbed-seeds are data seeds of the plain design; the "
+                    "pipeline reports on the held-out instances (benchmark/testbed/instances.py), so explore on "
+                    "others. --factor-map also writes each latent dimension's squared correlation with each "
+                    "true factor and Î's AUROC per factor.")
+    sub.add_argument("--method", default="catal", help="the method to sweep (default: %(default)s)")
+    sub.add_argument("--variant", action="append", metavar="JSON",
+                     help="config overrides of one variant, e.g. '{\"lambda_cons\": 20}' (repeatable; default: "
+                          "the method's defaults, '{}')")
+    sub.add_argument("--seeds", default="10,11,12",
+                     help="method seeds, comma-separated (default: %(default)s, which the pipeline does not "
+                          "publish)")
+    sub.add_argument("--testbed-seeds", default="0",
+                     help="testbed instances (the data seed of the same design), comma-separated; the pipeline "
+                          "publishes 0 (default: %(default)s)")
+    sub.add_argument("--steps", type=int, default=2000, help="encoder steps (default: %(default)s)")
+    sub.add_argument("--factor-map", action="store_true", help="also write where each factor went")
+    sub.add_argument("--out", type=text_value, help=f"output CSV (default: {SWEEP_DIR}/<method>.csv)")
+    sub.set_defaults(run=cmd_testbed_sweep)

@@ -1,6 +1,8 @@
 """Command-line entry point: ``python -m benchmark <command>`` (also installed as ``catal-bench``).
 
-A dispatcher: the commands live with their layer in `benchmark.pipeline.commands`, one module per group.
+A dispatcher over the three command layers: the pipeline's stages (`benchmark.pipeline.commands`, one module per
+group), the cost model (`benchmark.cost.commands`) and the studies (`benchmark.studies.commands`). It sits above
+all three, so that none of them imports another's commands.
 `main` parses the arguments, runs the command, and turns user errors
 (`benchmark.common.errors.CatalBenchError`) and operating-system errors into one line on stderr and exit
 status 2.
@@ -16,9 +18,14 @@ from collections.abc import Sequence
 from benchmark import __version__
 from benchmark.common.allocator import tune_allocator
 from benchmark.common.errors import CatalBenchError
+from benchmark.cost import commands as cost_commands
+from benchmark.pipeline import commands as pipeline_commands
 from benchmark.pipeline import profile_switch
-from benchmark.pipeline.commands import GROUPS
 from benchmark.pipeline.commands.common import OneLineParser
+from benchmark.studies import commands as study_commands
+
+GROUPS = (*pipeline_commands.GROUPS, study_commands, cost_commands)
+"""Every command group, in the order ``--help`` lists their commands."""
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,5 +1,5 @@
 """``cost``: each stage's predicted core-hours and wall-clock for a profile on an executor, from units measured on
-this machine (``--measure``; `benchmark.pipeline.cost_model`)."""
+this machine (``--measure``; `benchmark.cost.model`)."""
 
 from __future__ import annotations
 
@@ -12,12 +12,12 @@ from benchmark.common.io import atomic_write_text
 from benchmark.pipeline.commands.common import given, positive_int, selected_profile, text_value, with_profile
 
 EXECUTOR_NAMES = ("local", "ray", "slurm")
-"""`benchmark.pipeline.cost_model.EXECUTORS`, here for ``--help`` (the same tuple; a test keeps them equal)."""
+"""`benchmark.cost.model.EXECUTORS`, here for ``--help`` (the same tuple; a test keeps them equal)."""
 
 
 def cmd_cost(args: argparse.Namespace) -> int:
     from benchmark.common.console import format_table
-    from benchmark.pipeline.cost_model import (
+    from benchmark.cost.model import (
         at_speed,
         measurement_note,
         predict,
@@ -29,10 +29,10 @@ def cmd_cost(args: argparse.Namespace) -> int:
     params, name, _ = selected_profile(args)
     path = Path(given(args.units, units_path(name)))
     if args.measure:
-        from benchmark.pipeline.commands.testbed import SELECTION_DIR
+        from benchmark.cost.measure import measure_units
+        from benchmark.pipeline.commands.common import SELECTION_DIR
         from benchmark.pipeline.config import check_method_configs
-        from benchmark.pipeline.cost_measure import measure_units
-        from benchmark.pipeline.testbed_selection import read_selection
+        from benchmark.pipeline.selection_files import read_selection
 
         check_method_configs(params)
         settings = read_selection(Path(SELECTION_DIR)).settings
@@ -42,7 +42,7 @@ def cmd_cost(args: argparse.Namespace) -> int:
     units = read_units(path, name)
     stages = predict(params, name, units, args.executor, args.workers)
     if args.speed:
-        from benchmark.pipeline.cost_speed import read_trace, speed_ratio
+        from benchmark.cost.speed import read_trace, speed_ratio
 
         readings = read_trace(args.speed)
         ratio = speed_ratio(readings, units["machine"].get("speed_s"), str(path))
@@ -90,7 +90,7 @@ def register(commands: argparse._SubParsersAction) -> None:
 
     sub = commands.add_parser(
         "speed", help="read this machine's speed now, or trace it beside a run",
-        description="The CPU seconds of a fixed piece of work (larger is slower; benchmark.pipeline.cost_speed). "
+        description="The CPU seconds of a fixed piece of work (larger is slower; benchmark.cost.speed). "
                     "Without --trace, one reading is printed. With --trace FILE, a reading is appended to FILE "
                     "every --every seconds until killed (or --count readings), beside a run whose wall-clock is "
                     "to be set against `cost --speed FILE`. docs/performance.md, 'The machine's speed'.")
@@ -101,7 +101,7 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 
 def cmd_speed(args: argparse.Namespace) -> int:
-    from benchmark.pipeline.cost_speed import speed_reading, trace_speed
+    from benchmark.cost.speed import speed_reading, trace_speed
 
     if args.trace is None:
         print(f"{speed_reading():.4f}")

@@ -1,5 +1,5 @@
 """The cost model: each stage's core-hours and wall-clock for a profile on an executor, from units measured on this
-machine (`benchmark.pipeline.cost_measure`, ``python -m benchmark cost --measure``). docs/performance.md, "The
+machine (`benchmark.cost.measure`, ``python -m benchmark cost --measure``). docs/performance.md, "The
 cost model", states what it counts and what it leaves out.
 
 A stage is a list of jobs (a collection batch, a run, an inference unit), each a sum of measured unit costs times
@@ -326,7 +326,7 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
 
 
 def at_speed(stages: Sequence[StageCost], ratio: float) -> list[StageCost]:
-    """``stages`` on a machine ``ratio`` times slower than the one the units were measured on (`cost_speed`): every
+    """``stages`` on a machine ``ratio`` times slower than the one the units were measured on (`benchmark.cost.speed`): every
     unit is CPU-bound, so every hour scales alike."""
     return [dataclasses.replace(s, core_hours=s.core_hours * ratio, wall_hours=s.wall_hours * ratio) for s in stages]
 

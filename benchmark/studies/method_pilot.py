@@ -1,6 +1,6 @@
 """Method pilots: the methods under test on one family's pilot data, at a profile's training sizes.
 
-The reference pilot (`benchmark.pipeline.reference_pilot`) asks whether a family needs task inference; these
+The reference pilot (`benchmark.studies.reference_pilot`) asks whether a family needs task inference; these
 studies ask how the protocol treats the methods' encoders (docs/protocol.md, "Reference settings and
 departures"). Each is a fixed list of arms, so a study is rerun exactly by naming it:
 
