@@ -169,6 +169,13 @@ stages:
       - benchmark/analysis/claims.py
       - benchmark/analysis/paper_data/published_tables.csv
       - benchmark/analysis/statistics.py
+      - benchmark/analysis/statistics_config.py
+      - benchmark/analysis/statistics_report.py
+      - benchmark/analysis/across_families.py
+      - benchmark/analysis/comparisons.py
+      - benchmark/analysis/csv_format.py
+      - benchmark/analysis/intervals.py
+      - benchmark/analysis/testability.py
       - benchmark/analysis/tables.py
       - benchmark/analysis/signal.py
       - benchmark/analysis/verdicts.py
@@ -248,7 +255,9 @@ stages:
   fig2:
     cmd: python -m benchmark figure fig2 --profile ${profile}
     deps:
-      - benchmark/analysis/figures.py
+      - benchmark/analysis/figures/embedding.py
+      - benchmark/analysis/figures/fig2.py
+      - benchmark/analysis/figures/style.py
       - results/${profile}/runs
     outs:
       - paper_figures/${profile}/fig2.png:
@@ -258,7 +267,9 @@ stages:
   fig3:
     cmd: python -m benchmark figure fig3 --profile ${profile}
     deps:
-      - benchmark/analysis/figures.py
+      - benchmark/analysis/figures/across_seeds.py
+      - benchmark/analysis/figures/fig3.py
+      - benchmark/analysis/figures/style.py
       - results/${profile}/scores.csv
     outs:
       - paper_figures/${profile}/fig3.png:
@@ -268,7 +279,8 @@ stages:
   fig4:
     cmd: python -m benchmark figure fig4 --profile ${profile}
     deps:
-      - benchmark/analysis/figures.py
+      - benchmark/analysis/figures/fig4.py
+      - benchmark/analysis/figures/style.py
       - benchmark/learning/framework.py
       - benchmark/learning/training.py
       - catal
@@ -280,7 +292,9 @@ stages:
   fig5:
     cmd: python -m benchmark figure fig5 --profile ${profile}
     deps:
-      - benchmark/analysis/figures.py
+      - benchmark/analysis/figures/across_seeds.py
+      - benchmark/analysis/figures/fig5.py
+      - benchmark/analysis/figures/style.py
       - results/${profile}/curves.csv
     outs:
       - paper_figures/${profile}/fig5.png:
@@ -290,7 +304,8 @@ stages:
   aggregate-figure:
     cmd: python -m benchmark figure aggregate --profile ${profile}
     deps:
-      - benchmark/analysis/figures.py
+      - benchmark/analysis/figures/aggregate.py
+      - benchmark/analysis/figures/style.py
       - results/${profile}/statistics
     outs:
       - paper_figures/${profile}/aggregate.png:
@@ -300,7 +315,9 @@ stages:
   fig6:
     cmd: python -m benchmark figure fig6 --profile ${profile}
     deps:
-      - benchmark/analysis/figures.py
+      - benchmark/analysis/figures/embedding.py
+      - benchmark/analysis/figures/fig6.py
+      - benchmark/analysis/figures/style.py
       - results/${profile}/runs
     outs:
       - paper_figures/${profile}/fig6.png:
@@ -332,7 +349,8 @@ stages:
   inference-figure:
     cmd: python -m benchmark figure inference --profile ${profile}
     deps:
-      - benchmark/analysis/figures.py
+      - benchmark/analysis/figures/inference.py
+      - benchmark/analysis/figures/style.py
       - benchmark/analysis/inference.py
       - results/${profile}/inference.csv
     outs:
@@ -365,6 +383,13 @@ stages:
       - benchmark/analysis/report.py
       - benchmark/analysis/signal.py
       - benchmark/analysis/statistics.py
+      - benchmark/analysis/statistics_config.py
+      - benchmark/analysis/statistics_report.py
+      - benchmark/analysis/across_families.py
+      - benchmark/analysis/comparisons.py
+      - benchmark/analysis/csv_format.py
+      - benchmark/analysis/intervals.py
+      - benchmark/analysis/testability.py
       - benchmark/analysis/verdicts.py
       - benchmark/analysis/paper_data/published_tables.csv
       - results/${profile}/inference.csv

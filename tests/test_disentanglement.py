@@ -288,8 +288,8 @@ def test_scoring_the_runs_in_a_pool_gives_the_same_bytes_and_refuses_a_damaged_f
 
 
 def test_the_figure_claims_read_only_the_methods_the_stage_loads_for_them(codes_files, tmp_path):
+    from benchmark.analysis.csv_format import frame_csv
     from benchmark.analysis.figure_claims import figure_claims, judge_figure_claims
-    from benchmark.analysis.statistics import frame_csv
     from benchmark.pipeline.commands.analysis import FIGURE_CLAIM_METHODS
 
     other = tmp_path / "focal-0.npz"

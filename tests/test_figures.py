@@ -19,8 +19,20 @@ from matplotlib.text import Text
 from matplotlib.transforms import Bbox
 from scipy import stats
 
-from benchmark.analysis import figures as F
+from benchmark.analysis.claims import REFERENCE_POLICIES
 from benchmark.analysis.disentanglement import RunCodes, load_codes
+from benchmark.analysis.figures import (
+    FIGURE_NAMES,
+    across_seeds,
+    aggregate,
+    embedding,
+    fig2,
+    fig3,
+    fig4,
+    fig5,
+    fig6,
+    style,
+)
 from benchmark.analysis.tables import method_label
 from benchmark.data.store import npz_bytes
 from benchmark.learning.config import MetaTrainConfig
@@ -95,7 +107,7 @@ def _episodes(methods=("corro", "catal"), seeds=3) -> pd.DataFrame:
     rows = []
     for m, method in enumerate(methods):
         for seed in range(seeds):
-            for k, (set_name, _, _) in enumerate(F.FIG3_SETS):
+            for k, (set_name, _, _) in enumerate(fig3.FIG3_SETS):
                 for task in range(2):
                     for episode in range(2):
                         rows.append({"method": method, "family": "halfcheetah-vel", "setting": set_name,
@@ -129,82 +141,82 @@ def _built_twice(tmp_path, write) -> dict[str, bytes]:
 
 
 def test_figure2_bytes_are_stable(tmp_path, codes):
-    _built_twice(tmp_path, lambda out: F.figure2(codes, out))
+    _built_twice(tmp_path, lambda out: fig2.figure2(codes, out))
     assert {p.name for p in (tmp_path / "a").iterdir()} == {"fig2.png", "fig2.pdf"}
 
 
 def test_figure3_bytes_are_stable_and_matplotlib_state_is_left_alone(tmp_path):
     before = dict(mpl.rcParams)
-    _built_twice(tmp_path, lambda out: F.figure3(_episodes(), out))
+    _built_twice(tmp_path, lambda out: fig3.figure3(_episodes(), out))
     assert dict(mpl.rcParams) == before
 
 
 def test_figure4_bytes_are_stable(tmp_path):
-    _built_twice(tmp_path, lambda out: F.figure4(F.FrameworkSpec.from_dict(describe_method("catal")), out))
+    _built_twice(tmp_path, lambda out: fig4.figure4(fig4.FrameworkSpec.from_dict(describe_method("catal")), out))
 
 
 def test_figure5_bytes_are_stable(tmp_path):
-    _built_twice(tmp_path, lambda out: F.figure5(_curves(), out))
+    _built_twice(tmp_path, lambda out: fig5.figure5(_curves(), out))
 
 
 def test_figure6_bytes_are_stable(tmp_path, codes):
-    _built_twice(tmp_path, lambda out: F.figure6(codes, out))
+    _built_twice(tmp_path, lambda out: fig6.figure6(codes, out))
 
 
 # ---------------------------------------------------------------------------------------------------- content
 
 
 def test_figure2_panels(codes):
-    fig = F.build_figure2(codes)
+    fig = fig2.build_figure2(codes)
     titles = [ax.get_title(loc="left") for ax in fig.axes if ax.get_title(loc="left")]
     assert titles == ["(a) CORRO: mass + friction vary", "(b) CATAL: mass + friction vary",
                       "(c) CORRO: velocity vary", "(d) CORRO: mass vary"]
-    assert F.NO_RUNS not in _texts(fig)
+    assert style.NO_RUNS not in _texts(fig)
     # Without CORRO, its three panels say so and CATAL's is still drawn.
-    fig = F.build_figure2([r for r in codes if r.method == "catal"])
-    assert _texts(fig).count(F.NO_RUNS) == 3
+    fig = fig2.build_figure2([r for r in codes if r.method == "catal"])
+    assert _texts(fig).count(style.NO_RUNS) == 3
     # A seed that CORRO does not have: every CORRO panel is empty, nothing raises.
-    assert _texts(F.build_figure2(codes, seed=1)).count(F.NO_RUNS) == 3
-    assert _texts(F.build_figure2([])).count(F.NO_RUNS) == 4
+    assert _texts(fig2.build_figure2(codes, seed=1)).count(style.NO_RUNS) == 3
+    assert _texts(fig2.build_figure2([])).count(style.NO_RUNS) == 4
 
 
 def test_figure3_scores_and_missing_method():
-    scores = F.factor_count_scores(_episodes())
+    scores = fig3.factor_count_scores(_episodes())
     # seed 0 of CORRO on 1 factor: returns 0, 1 per task -> mean 0.5.
     row = scores[(scores["method"] == "corro") & (scores["seed"] == 0) & (scores["n_factors"] == 1)]
     assert row["score"].tolist() == [0.5]
     assert sorted(scores["n_factors"].unique()) == [1, 2, 3]
-    fig = F.build_figure3(_episodes(methods=("catal",), seeds=1))
+    fig = fig3.build_figure3(_episodes(methods=("catal",), seeds=1))
     assert "CORRO (no runs)" in _texts(fig)
-    assert F.NO_RUNS in _texts(F.build_figure3(_episodes().iloc[0:0]))
+    assert style.NO_RUNS in _texts(fig3.build_figure3(_episodes().iloc[0:0]))
     # The episode frame may name its set column "set" (as returns.csv does).
-    assert not F.factor_count_scores(_episodes().rename(columns={"setting": "set"})).empty
+    assert not fig3.factor_count_scores(_episodes().rename(columns={"setting": "set"})).empty
 
 
 def test_figure4_is_drawn_from_catal_own_names():
     encoder = build_encoder("catal", 17, 6)
-    spec = F.FrameworkSpec.from_dict(describe_method("catal"))
+    spec = fig4.FrameworkSpec.from_dict(describe_method("catal"))
     assert set(spec.loss_terms) == set(encoder.loss_weights)
     assert spec.phases == tuple(s.name for s in phase_schedule(encoder, MetaTrainConfig()))
     assert [name for name, _ in spec.modules] == [name for name, _ in encoder.named_children()]
     assert spec.latent_split == (("shared", 2), ("local", 4), ("global", 2))
     assert spec.policy_dims == tuple(range(2, 8))
-    texts = _texts(F.build_figure4(spec))
+    texts = _texts(fig4.build_figure4(spec))
     for name in (*encoder.loss_weights, *spec.phases, *(n for n, _ in spec.modules), "evaluate_run"):
         assert any(name in text for text in texts), name
     for term, weight in encoder.loss_weights.items():
         assert any(f"λ = {weight:g}" in text for text in texts), term
     # An ablation draws fewer losses: the diagram follows the code, not a drawing.
-    ablation = F.FrameworkSpec.from_dict(describe_method("catal-icr"))
+    ablation = fig4.FrameworkSpec.from_dict(describe_method("catal-icr"))
     assert set(ablation.loss_terms) == {"recon", "kl"}  # the prior p(z) stays in the base framework
-    assert "indep" not in _texts(F.build_figure4(ablation))
+    assert "indep" not in _texts(fig4.build_figure4(ablation))
     # Another method's stages: CORRO's generator phase comes first.
-    assert F.FrameworkSpec.from_dict(describe_method("corro")).phases[0] == "generator:generator"
-    assert "cvae_kl" in _texts(F.build_figure4(F.FrameworkSpec.from_dict(describe_method("corro"))))
+    assert fig4.FrameworkSpec.from_dict(describe_method("corro")).phases[0] == "generator:generator"
+    assert "cvae_kl" in _texts(fig4.build_figure4(fig4.FrameworkSpec.from_dict(describe_method("corro"))))
 
 
 def test_figure5_bands_and_single_seed():
-    fig = F.build_figure5(_curves())
+    fig = fig5.build_figure5(_curves())
     panels = [ax for ax in fig.axes if ax.get_visible()]
     # Baselines and ablations in separate rows, CATAL in both.
     assert [ax.get_title() for ax in panels] == ["halfcheetah", "ant", "", ""]
@@ -213,20 +225,20 @@ def test_figure5_bands_and_single_seed():
     # A band per method with more than one seed (Offline PEARL has one): CORRO + CATAL, CATAL + CATAL-I.
     assert all(len([c for c in ax.collections if isinstance(c, PolyCollection)]) == 2 for ax in panels)
     # One seed everywhere: lines without bands; a requested family without runs says so.
-    fig = F.build_figure5(_curves(seeds=1), families=["halfcheetah-vel", "ant-dir", "walker-params"],
+    fig = fig5.build_figure5(_curves(seeds=1), families=["halfcheetah-vel", "ant-dir", "walker-params"],
                           methods=["catal", "csro"])
     panels = [ax for ax in fig.axes if ax.get_visible()]
     assert all(not [c for c in ax.collections if isinstance(c, PolyCollection)] for ax in panels)
-    assert _texts(fig).count(F.NO_RUNS) == 1 and "CSRO (no runs)" in _texts(fig)
-    assert F.NO_RUNS in _texts(F.build_figure5(_curves().iloc[0:0]))
+    assert _texts(fig).count(style.NO_RUNS) == 1 and "CSRO (no runs)" in _texts(fig)
+    assert style.NO_RUNS in _texts(fig5.build_figure5(_curves().iloc[0:0]))
 
 
 def test_figure6_panels(codes):
-    fig = F.build_figure6(codes)
+    fig = fig6.build_figure6(codes)
     assert [ax.get_title() for ax in fig.axes if ax.get_visible()] == ["halfcheetah (CATAL)", "ant (CATAL)"]
     assert {"0.5×", "1.0×", "1.5×"} <= set(_texts(fig))
-    assert _texts(F.build_figure6(codes, method="csro")).count(F.NO_RUNS) == 2
-    assert _texts(F.build_figure6(codes, embedding="pca", families=["walker-params"])).count(F.NO_RUNS) == 1
+    assert _texts(fig6.build_figure6(codes, method="csro")).count(style.NO_RUNS) == 2
+    assert _texts(fig6.build_figure6(codes, embedding="pca", families=["walker-params"])).count(style.NO_RUNS) == 1
 
 
 # ---------------------------------------------------------------------------------------------------- helpers
@@ -234,20 +246,20 @@ def test_figure6_panels(codes):
 
 def test_mean_ci_is_the_t_interval():
     values = [1.0, 2.0, 4.0]
-    mean, low, high = F.mean_ci(values)
+    mean, low, high = across_seeds.mean_ci(values)
     expected = stats.t.interval(0.95, 2, loc=np.mean(values), scale=stats.sem(values))
     assert mean == pytest.approx(7 / 3) and (low, high) == pytest.approx(expected)
-    mean, low, high = F.mean_ci([3.0])
+    mean, low, high = across_seeds.mean_ci([3.0])
     assert mean == 3.0 and math.isnan(low) and math.isnan(high)
-    assert all(math.isnan(v) for v in F.mean_ci([]))
+    assert all(math.isnan(v) for v in across_seeds.mean_ci([]))
 
 
 def test_curve_summary_weighs_tasks_equally():
     frame = pd.DataFrame({"method": "catal", "family": "toy", "seed": 0, "step": 0, "set": "recombination",
                           "task_id": ["a", "a", "b"], "episode": [0, 1, 0], "return": [0.0, 2.0, 10.0]})
-    summary = F.curve_summary(frame)
+    summary = fig5.curve_summary(frame)
     assert summary[["n", "mean"]].values.tolist() == [[1, 5.5]] and math.isnan(summary.loc[0, "low"])
-    assert F.curve_summary(frame, setting="ood").empty
+    assert fig5.curve_summary(frame, setting="ood").empty
 
 
 def test_load_curves(tmp_path):
@@ -257,23 +269,23 @@ def test_load_curves(tmp_path):
         path.write_text("step,set,task_id,episode,return,length\n0,recombination,t/0,0,1.5,200\n"
                         "1000,recombination,t/0,0,2.5,200\n")
         paths[("catal", "toy", seed)] = path
-    frame = F.load_curves(paths)
-    assert list(frame.columns) == list(F.CURVE_COLUMNS) and frame["seed"].tolist() == [0, 0, 1, 1]
-    assert F.load_curves({}).empty
+    frame = fig5.load_curves(paths)
+    assert list(frame.columns) == list(fig5.CURVE_COLUMNS) and frame["seed"].tolist() == [0, 0, 1, 1]
+    assert fig5.load_curves({}).empty
 
 
 def test_embedding_is_seeded_and_handles_small_inputs():
     z = np.random.default_rng(0).normal(size=(12, 4))
-    a, b = F.embed_codes(z), F.embed_codes(z)
+    a, b = embedding.embed_codes(z), embedding.embed_codes(z)
     assert a.shape == (12, 2) and np.array_equal(a, b)
-    assert F.embed_codes(z[:3]).shape == (3, 2)  # PCA below 5 points
-    assert F.embed_codes(z[:, :1]).shape == (12, 2)
-    assert np.array_equal(F.embed_codes(np.ones((6, 3))), np.zeros((6, 2)))
-    assert F.embed_codes(np.zeros((0, 3))).shape == (0, 2)
+    assert embedding.embed_codes(z[:3]).shape == (3, 2)  # PCA below 5 points
+    assert embedding.embed_codes(z[:, :1]).shape == (12, 2)
+    assert np.array_equal(embedding.embed_codes(np.ones((6, 3))), np.zeros((6, 2)))
+    assert embedding.embed_codes(np.zeros((0, 3))).shape == (0, 2)
 
 
 def test_method_colours_are_fixed():
-    one, two = F.method_colours(["catal", "corro"]), F.method_colours(["corro", "pearl", "catal", "mine"])
+    one, two = style.method_colours(["catal", "corro"]), style.method_colours(["corro", "pearl", "catal", "mine"])
     assert one["catal"] == two["catal"] and one["corro"] == two["corro"] and one["catal"] != one["corro"]
     assert "mine" in two
 
@@ -283,9 +295,9 @@ def test_aggregate_figure_is_byte_identical_and_profiles_fall():
                         "min_runs_per_family": 3, "iqm": [0.8, 0.6], "ci_low": [0.7, 0.5], "ci_high": [0.9, 0.7]})
     runs = pd.DataFrame({"setting": "id", "method": ["catal"] * 3 + ["corro"] * 3, "family": "hopper-params",
                          "seed": [0, 1, 2] * 2, "normalised": [0.7, 0.8, 0.9, 0.5, 0.6, 0.7]})
-    first = F.figure_bytes(F.build_aggregate_figure(iqm, runs), "png")
-    assert first == F.figure_bytes(F.build_aggregate_figure(iqm, runs), "png")
-    profile = F.performance_profile(np.array([0.7, 0.8, 0.9]), np.array([0.0, 0.75, 0.95]))
+    first = style.figure_bytes(aggregate.build_aggregate_figure(iqm, runs), "png")
+    assert first == style.figure_bytes(aggregate.build_aggregate_figure(iqm, runs), "png")
+    profile = aggregate.performance_profile(np.array([0.7, 0.8, 0.9]), np.array([0.0, 0.75, 0.95]))
     assert profile.tolist() == pytest.approx([1.0, 2 / 3, 0.0])
 
 
@@ -340,22 +352,22 @@ def wide_codes(tmp_path_factory) -> list[RunCodes]:
 
 def _build(name: str, codes, wide_codes):
     if name == "fig2":
-        return F.build_figure2(codes)
+        return fig2.build_figure2(codes)
     if name == "fig3":
-        return F.build_figure3(_episodes(methods=("corro", "catal", "task-blind", "oracle")))
+        return fig3.build_figure3(_episodes(methods=("corro", "catal", "task-blind", "oracle")))
     if name == "fig4":
-        return F.build_figure4(F.FrameworkSpec.from_dict(describe_method("catal")))
+        return fig4.build_figure4(fig4.FrameworkSpec.from_dict(describe_method("catal")))
     if name == "fig5":
-        return F.build_figure5(_wide_curves())
+        return fig5.build_figure5(_wide_curves())
     if name == "fig6":
-        return F.build_figure6(wide_codes)
-    return F.build_aggregate_figure(*_wide_statistics())
+        return fig6.build_figure6(wide_codes)
+    return aggregate.build_aggregate_figure(*_wide_statistics())
 
 
 def _drawn(fig):
     """``fig`` drawn in the figures' style (ticks are made at draw time) and the renderer that drew it."""
     canvas = FigureCanvasAgg(fig)
-    with F.figure_style():
+    with style.figure_style():
         canvas.draw()
     return canvas.get_renderer()
 
@@ -420,7 +432,7 @@ def _overlap(a: Bbox, b: Bbox, tolerance: float = 0.5) -> bool:
     return (min(a.x1, b.x1) - max(a.x0, b.x0) > tolerance) and (min(a.y1, b.y1) - max(a.y0, b.y0) > tolerance)
 
 
-@pytest.mark.parametrize("name", F.FIGURE_NAMES)
+@pytest.mark.parametrize("name", FIGURE_NAMES)
 def test_no_text_overlaps_and_all_text_lies_in_the_figure(name, codes, wide_codes):
     fig = _build(name, codes, wide_codes)
     renderer = _drawn(fig)
@@ -470,10 +482,10 @@ def test_every_grid_entry_has_its_own_colour_and_references_are_dashed(name, cod
         seen = {_colour(a) for a in artists}
         assert len(seen) == 1, f"{name}: {entry} is drawn in {len(seen)} colours"
         colours[entry] = seen.pop()
-        assert colours[entry] == F.method_colours([entry])[entry]
+        assert colours[entry] == style.method_colours([entry])[entry]
         lines = [a for a in artists if isinstance(a, (Line2D, Rectangle))]
         styles = {a.get_linestyle() for a in lines if not (isinstance(a, Rectangle) and a.get_fill())}
-        if F.is_reference(entry):
+        if style.is_reference(entry):
             assert lines and styles == {"--"}, f"{name}: {entry} is drawn {styles}, not dashed"
         else:
             assert styles <= {"-"}, f"{name}: {entry} is drawn {styles}"
@@ -487,17 +499,17 @@ def test_every_grid_entry_has_its_own_colour_and_references_are_dashed(name, cod
         shown = mpl.colors.to_rgb(handle.get_color() if isinstance(handle, Line2D) else handle.get_facecolor())
         assert shown == colour, f"{name}: the legend shows {entry} in another colour"
         if isinstance(handle, Line2D):
-            assert handle.get_linestyle() == ("--" if F.is_reference(entry) else "-"), entry
+            assert handle.get_linestyle() == ("--" if style.is_reference(entry) else "-"), entry
 
 
 def test_colours_are_fixed_distinct_and_references_grey_and_black():
-    grid = F.method_colours(GRID)
+    grid = style.method_colours(GRID)
     assert len(set(grid.values())) == len(GRID)
-    assert set(F.REFERENCE_POLICIES) <= set(F.REFERENCE_STYLES)
+    assert set(REFERENCE_POLICIES) <= set(style.REFERENCE_STYLES)
     # The same entry has the same colour whatever else the figure shows.
-    assert F.method_colours(["catal", "oracle"]) == {m: grid[m] for m in ("catal", "oracle")}
+    assert style.method_colours(["catal", "oracle"]) == {m: grid[m] for m in ("catal", "oracle")}
     # Methods the suite does not know get colours of their own, none a reference's or a method's.
-    extra = F.method_colours([*GRID, "mine", "yours"])
+    extra = style.method_colours([*GRID, "mine", "yours"])
     assert len(set(extra.values())) == len(GRID) + 2
     # No method is grey: grey and black are the references'.
     for method in GRID[:-2]:

@@ -118,7 +118,7 @@ def test_the_command_writes_each_arm_and_a_summary_and_rewrites_the_same_bytes(t
 
 def test_the_budget_study_measures_each_point_and_shares_the_profiles_own_point(tmp_path, tiny_profile,
                                                                                  monkeypatch, capsys):
-    from benchmark.analysis.figures import figure_budget
+    from benchmark.analysis.figures.budget import figure_budget
     from benchmark.studies import budget as budget_study
     from benchmark.studies.commands import BUDGET_RESOURCES
 

@@ -102,7 +102,7 @@ def test_where_a_paper_pilot_curve_ends_is_the_mean_of_its_last_windows():
 
 
 def test_the_paper_pilot_collects_its_five_tasks_both_ways_and_resumes(tmp_path):
-    from benchmark.analysis.figures import figure_paper_pilot
+    from benchmark.analysis.figures.paper_pilot import figure_paper_pilot
     from benchmark.data.config import SACConfig
     from benchmark.studies.paper_pilot import COLLECTORS, paper_pilot, pilot_tasks
 
@@ -124,7 +124,7 @@ def test_the_paper_pilot_collects_its_five_tasks_both_ways_and_resumes(tmp_path)
 
 
 def test_the_paper_pilots_units_give_the_same_bytes_on_two_workers_as_in_one_process(tmp_path):
-    from benchmark.analysis.statistics import frame_csv
+    from benchmark.analysis.csv_format import frame_csv
     from benchmark.common.executors import LocalExecutor
     from benchmark.data.config import SACConfig
     from benchmark.studies.paper_pilot import paper_pilot

@@ -15,7 +15,7 @@ from benchmark.analysis.report import (
     _testability_section,
 )
 from benchmark.analysis.signal import SIGNAL_COLUMNS
-from benchmark.analysis.statistics import TESTABILITY_COLUMNS
+from benchmark.analysis.testability import TESTABILITY_COLUMNS
 from benchmark.analysis.verdicts import NullDecisions
 
 

@@ -10,12 +10,19 @@ import pandas as pd
 import pytest
 from scipy import stats as scipy_stats
 
+from benchmark.analysis import across_families as AF
 from benchmark.analysis import claims as C
+from benchmark.analysis import comparisons as CMP
+from benchmark.analysis import csv_format as CSV
+from benchmark.analysis import intervals as IV
 from benchmark.analysis import statistics as S
+from benchmark.analysis import statistics_config as SC
+from benchmark.analysis import statistics_report as SR
+from benchmark.analysis import testability as T
 from benchmark.analysis import verdicts as V
 from benchmark.common.errors import ConfigError
 
-FAST = S.StatisticsConfig(bootstrap_reps=2000, seed=11)
+FAST = SC.StatisticsConfig(bootstrap_reps=2000, seed=11)
 
 
 def _frame(cells: dict[tuple[str, str, str], list[float]]) -> pd.DataFrame:
@@ -74,7 +81,7 @@ def test_seed_summary_hand_checked() -> None:
 
 def test_bootstrap_mean_ci_is_near_the_normal_interval() -> None:
     values = np.random.default_rng(5).normal(10.0, 2.0, size=200)
-    low, high = S.bootstrap_mean_ci(values, reps=4000, rng=np.random.default_rng(1))
+    low, high = IV.bootstrap_mean_ci(values, reps=4000, rng=np.random.default_rng(1))
     half_width = 1.96 * values.std(ddof=1) / math.sqrt(len(values))
     assert low == pytest.approx(values.mean() - half_width, abs=0.05)
     assert high == pytest.approx(values.mean() + half_width, abs=0.05)
@@ -94,36 +101,36 @@ def test_holm_on_a_hand_computed_example() -> None:
 
 def test_effect_sizes_hand_checked() -> None:
     a, b = [1.0, 2.0, 3.0], [3.0, 4.0, 5.0]
-    assert S.cohens_d(a, b) == pytest.approx(-2.0)  # pooled sd 1
+    assert IV.cohens_d(a, b) == pytest.approx(-2.0)  # pooled sd 1
     # J(4) = Γ(2) / (sqrt(2) Γ(1.5)) = 1 / (sqrt(2) * sqrt(pi) / 2)
-    assert S.hedges_g(a, b) == pytest.approx(-2.0 * 2.0 / (math.sqrt(2.0) * math.sqrt(math.pi)))
-    assert S.hedges_g(a, b) == pytest.approx(-2.0 * (1 - 3 / (4 * 4 - 1)), rel=0.01)
-    assert math.isnan(S.cohens_d([1.0], b)) and math.isnan(S.cohens_d([1.0, 1.0], [2.0, 2.0]))
+    assert IV.hedges_g(a, b) == pytest.approx(-2.0 * 2.0 / (math.sqrt(2.0) * math.sqrt(math.pi)))
+    assert IV.hedges_g(a, b) == pytest.approx(-2.0 * (1 - 3 / (4 * 4 - 1)), rel=0.01)
+    assert math.isnan(IV.cohens_d([1.0], b)) and math.isnan(IV.cohens_d([1.0, 1.0], [2.0, 2.0]))
 
 
 def test_interquartile_mean_equals_scipy_trim_mean() -> None:
     rng = np.random.default_rng(2)
     by_family = [rng.normal(size=5), rng.normal(size=5) + 3.0, rng.normal(size=7)]
     expected = scipy_stats.trim_mean(np.concatenate(by_family), 0.25)
-    assert S.interquartile_mean(by_family) == pytest.approx(expected, abs=1e-12)
+    assert IV.interquartile_mean(by_family) == pytest.approx(expected, abs=1e-12)
     # Hand case: sorted -100, 1, 2, 3, 4, 5, 6, 100; 2 cut at each end; mean of 2, 3, 4, 5 across the families.
-    assert S.interquartile_mean([[1.0, 2.0, 3.0, 4.0], [5.0, 6.0, 100.0, -100.0]]) == 3.5
+    assert IV.interquartile_mean([[1.0, 2.0, 3.0, 4.0], [5.0, 6.0, 100.0, -100.0]]) == 3.5
 
 
 def test_probability_of_improvement_hand_cases() -> None:
-    assert S.probability_of_improvement([[5.0, 6.0], [10.0]], [[1.0, 2.0], [3.0, 4.0]]) == 1.0
-    assert S.probability_of_improvement([[1.0, 2.0], [3.0]], [[1.0, 2.0], [3.0]]) == 0.5
-    assert S.probability_of_improvement([[1.0, 2.0]], [[5.0, 6.0]]) == 0.0
+    assert IV.probability_of_improvement([[5.0, 6.0], [10.0]], [[1.0, 2.0], [3.0, 4.0]]) == 1.0
+    assert IV.probability_of_improvement([[1.0, 2.0], [3.0]], [[1.0, 2.0], [3.0]]) == 0.5
+    assert IV.probability_of_improvement([[1.0, 2.0]], [[5.0, 6.0]]) == 0.0
     # Family A: x > y in 2 of 3 pairs; family B: a tie (1/2); average (2/3 + 1/2) / 2 = 7/12.
     x, y = [[1.0, 3.0, 5.0], [1.0]], [[2.0], [1.0]]
-    assert S.probability_of_improvement(x, y) == pytest.approx(7 / 12)
+    assert IV.probability_of_improvement(x, y) == pytest.approx(7 / 12)
     via_scipy = np.mean([scipy_stats.mannwhitneyu(xk, yk).statistic / (len(xk) * len(yk)) for xk, yk in zip(x, y)])
-    assert S.probability_of_improvement(x, y) == pytest.approx(via_scipy)
+    assert IV.probability_of_improvement(x, y) == pytest.approx(via_scipy)
 
 
 def test_stratified_bootstrap_resamples_within_strata_only() -> None:
     strata = [np.arange(0.0, 4.0), np.arange(100.0, 106.0), np.array([1000.0, 1001.0])]
-    resampled = S.stratified_resample(strata, reps=500, rng=np.random.default_rng(0))
+    resampled = IV.stratified_resample(strata, reps=500, rng=np.random.default_rng(0))
     assert [r.shape for r in resampled] == [(500, 4), (500, 6), (500, 2)]
     for original, draws in zip(strata, resampled):
         assert set(np.unique(draws)) <= set(original)  # nothing crosses strata
@@ -136,7 +143,7 @@ def test_stratified_bootstrap_resamples_within_strata_only() -> None:
         counts.append(((pooled >= 100) & (pooled < 1000)).sum(axis=-1))
         return pooled.mean(axis=-1)
 
-    S.bootstrap_interval([strata], count_second, 300, 0.95, np.random.default_rng(1))
+    IV.bootstrap_interval([strata], count_second, 300, 0.95, np.random.default_rng(1))
     assert np.all(counts[0] == 6)
 
 
@@ -203,8 +210,8 @@ def test_power_against_the_textbook_value() -> None:
 
 def test_comparisons_are_paired_and_holm_corrected_per_claim_group() -> None:
     scores = _with_references(_synthetic())
-    comparisons = S.compare_to_reference(scores, FAST)
-    assert list(comparisons.columns) == list(S.COMPARISON_COLUMNS)
+    comparisons = CMP.compare_to_reference(scores, FAST)
+    assert list(comparisons.columns) == list(CMP.COMPARISON_COLUMNS)
     assert len(comparisons) == 5 * 4 * 2 and set(comparisons["method"]) == {"catal"}
     assert set(comparisons["test"]) == {"paired"}
     assert set(comparisons["group"]) == {"Table 1", "Table 2"}
@@ -219,7 +226,7 @@ def test_comparisons_are_paired_and_holm_corrected_per_claim_group() -> None:
     # The family-wise rule decides every paper claim as one family: never more held than per group.
     paper = comparisons[comparisons["source"] == C.PAPER]
     assert (paper["verdict_all_claims"] == V.HELD).sum() <= (paper["verdict"] == V.HELD).sum()
-    assert set(comparisons.loc[comparisons["source"] != C.PAPER, "verdict_all_claims"]) <= {S.NOT_A_PAPER_CLAIM}
+    assert set(comparisons.loc[comparisons["source"] != C.PAPER, "verdict_all_claims"]) <= {CMP.NOT_A_PAPER_CLAIM}
 
 
 def _pair(scores: pd.DataFrame, family: str, setting: str, other: str) -> tuple[np.ndarray, ...]:
@@ -235,7 +242,7 @@ def test_one_seed_is_untestable_not_a_crash() -> None:
     result = S.compute_statistics(scores, FAST)
     comparisons = result.comparisons
     assert set(comparisons["verdict"]) == {V.UNTESTABLE}
-    assert set(comparisons["reason"]) == {S.REASON_NO_REFERENCES}
+    assert set(comparisons["reason"]) == {T.REASON_NO_REFERENCES}
     for column in ("p_holm", "ci_low", "ci_high", "cohens_d", "hedges_g", "min_detectable"):
         assert comparisons[column].isna().all(), column
     assert comparisons["prob_superiority"].isin([0.0, 0.5, 1.0]).all()  # still descriptive
@@ -249,7 +256,7 @@ def test_one_seed_is_untestable_not_a_crash() -> None:
 def test_mixed_seed_counts_only_skip_what_cannot_be_tested() -> None:
     cells = {("catal", "hopper-params", "id"): [5.0, 6.0, 7.0], ("pearl", "hopper-params", "id"): [1.0],
              ("focal", "hopper-params", "id"): [1.0, 2.5, 3.0]}
-    comparisons = S.compare_to_reference(_with_references(_frame(cells)), FAST).set_index("other")
+    comparisons = CMP.compare_to_reference(_with_references(_frame(cells)), FAST).set_index("other")
     assert comparisons.loc["pearl", "verdict"] == V.INCONCLUSIVE
     # focal's p is corrected as the only hypothesis of the cell (pearl's NaN is not counted).
     test = V.difference_test([5.0, 6.0, 7.0], [1.0, 2.5, 3.0], [0, 1, 2], [0, 1, 2])
@@ -259,16 +266,16 @@ def test_mixed_seed_counts_only_skip_what_cannot_be_tested() -> None:
 def test_iqm_and_improvement_against_direct_computation() -> None:
     scores = _with_references(_synthetic())
     result = S.compute_statistics(scores, FAST)
-    normalised = S.normalise_scores(scores, FAST.normalisation)
-    assert set(result.iqm["setting"]) == {"id", "ood", S.OVERALL}
+    normalised = AF.normalise_scores(scores, FAST.normalisation)
+    assert set(result.iqm["setting"]) == {"id", "ood", AF.OVERALL}
     for row in result.iqm.itertuples(index=False):
-        pooled = normalised["setting"] == row.setting if row.setting != S.OVERALL else normalised["setting"].notna()
+        pooled = normalised["setting"] == row.setting if row.setting != AF.OVERALL else normalised["setting"].notna()
         runs = normalised.loc[pooled & (normalised["method"] == row.method), "normalised"].to_numpy()
         assert row.iqm == pytest.approx(scipy_stats.trim_mean(runs, 0.25))
-        strata = 4 if row.setting != S.OVERALL else 8  # families, or families x settings
+        strata = 4 if row.setting != AF.OVERALL else 8  # families, or families x settings
         assert (row.n_families, row.n_runs) == (strata, 5 * strata)
         assert row.ci_low <= row.iqm <= row.ci_high
-    for row in result.improvement[result.improvement["setting"] != S.OVERALL].itertuples(index=False):
+    for row in result.improvement[result.improvement["setting"] != AF.OVERALL].itertuples(index=False):
         terms = []
         for family in _synthetic()["family"].unique():
             cell = (scores["family"] == family) & (scores["setting"] == row.setting)
@@ -283,43 +290,43 @@ def test_normalisation_choices() -> None:
     cells = {("catal", "hopper-params", "id"): [10.0, 30.0], ("pearl", "hopper-params", "ood"): [20.0],
              ("catal", "ant-dir", "id"): [5.0, 5.0]}
     scores = _frame(cells)
-    observed = S.normalise_scores(scores, S.Normalisation()).set_index(["method", "family", "setting", "seed"])
+    observed = AF.normalise_scores(scores, SC.Normalisation()).set_index(["method", "family", "setting", "seed"])
     assert observed.loc[("catal", "hopper-params", "id", 1), "normalised"] == 1.0
     assert observed.loc[("pearl", "hopper-params", "ood", 0), "normalised"] == 0.5
     assert observed.loc[("catal", "ant-dir", "id", 0), "normalised"] == 0.0  # zero range: scale 1, not a division by 0
-    random_policy = S.Normalisation(low={"hopper-params": 0.0})
-    given = S.normalise_scores(scores, random_policy).set_index(["method", "family", "setting", "seed"])
+    random_policy = SC.Normalisation(low={"hopper-params": 0.0})
+    given = AF.normalise_scores(scores, random_policy).set_index(["method", "family", "setting", "seed"])
     assert given.loc[("catal", "hopper-params", "id", 0), "normalised"] == pytest.approx(1 / 3)
-    z = S.normalise_scores(scores, S.Normalisation(kind="z-score"))
+    z = AF.normalise_scores(scores, SC.Normalisation(kind="z-score"))
     hopper = z.loc[z["family"] == "hopper-params", "normalised"]
     assert hopper.mean() == pytest.approx(0.0) and hopper.std(ddof=0) == pytest.approx(1.0)
-    assert S.normalise_scores(scores, S.Normalisation(kind="none"))["normalised"].equals(
-        S.normalise_scores(scores, S.Normalisation(kind="none"))["score"])
+    assert AF.normalise_scores(scores, SC.Normalisation(kind="none"))["normalised"].equals(
+        AF.normalise_scores(scores, SC.Normalisation(kind="none"))["score"])
     with pytest.raises(ConfigError, match="must not be below low"):
-        S.normalisation_references(scores, S.Normalisation(low={"ant-dir": 10.0}, high={"ant-dir": 1.0}))
+        AF.normalisation_references(scores, SC.Normalisation(low={"ant-dir": 10.0}, high={"ant-dir": 1.0}))
     with pytest.raises(ConfigError, match="unknown normalisation"):
-        S.Normalisation(kind="rank")  # type: ignore[arg-type]
+        SC.Normalisation(kind="rank")  # type: ignore[arg-type]
 
 
 def test_normalisation_makes_the_iqm_scale_free() -> None:
     # Multiplying one family's returns by 1000 must not change normalised aggregates (it would change raw ones).
     scores = _with_references(_synthetic(n_seeds=3))
     scaled = scores.assign(score=np.where(scores["family"] == "walker-params", 1000.0, 1.0) * scores["score"])
-    config = S.StatisticsConfig(bootstrap_reps=500)
-    pd.testing.assert_frame_equal(S.interquartile_means(scores, config), S.interquartile_means(scaled, config))
-    raw = S.StatisticsConfig(bootstrap_reps=500, normalisation=S.Normalisation(kind="none"))
-    assert not S.interquartile_means(scores, raw)["iqm"].equals(S.interquartile_means(scaled, raw)["iqm"])
+    config = SC.StatisticsConfig(bootstrap_reps=500)
+    pd.testing.assert_frame_equal(AF.interquartile_means(scores, config), AF.interquartile_means(scaled, config))
+    raw = SC.StatisticsConfig(bootstrap_reps=500, normalisation=SC.Normalisation(kind="none"))
+    assert not AF.interquartile_means(scores, raw)["iqm"].equals(AF.interquartile_means(scaled, raw)["iqm"])
 
 
 def test_config_is_validated() -> None:
     with pytest.raises(ConfigError, match="bootstrap_reps"):
-        S.StatisticsConfig(bootstrap_reps=0)
+        SC.StatisticsConfig(bootstrap_reps=0)
     with pytest.raises(ConfigError, match="confidence"):
-        S.StatisticsConfig(confidence=1.5)
+        SC.StatisticsConfig(confidence=1.5)
     with pytest.raises(ConfigError, match="holm_by"):
-        S.StatisticsConfig(holm_by=("method",))
+        SC.StatisticsConfig(holm_by=("method",))
     with pytest.raises(ConfigError, match="reference method has no runs"):
-        S.compare_to_reference(_synthetic(2), S.StatisticsConfig(reference="nobody"))
+        CMP.compare_to_reference(_synthetic(2), SC.StatisticsConfig(reference="nobody"))
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -328,15 +335,15 @@ def test_config_is_validated() -> None:
 
 def test_outputs_are_byte_identical_and_independent_of_row_order(tmp_path) -> None:  # type: ignore[no-untyped-def]
     scores = _synthetic(n_seeds=3)
-    first = S.statistics_files(S.compute_statistics(scores, FAST))
+    first = SR.statistics_files(S.compute_statistics(scores, FAST))
     shuffled = scores.sample(frac=1.0, random_state=7).reset_index(drop=True)
-    assert S.statistics_files(S.compute_statistics(shuffled, FAST)) == first
-    paths = S.write_statistics(S.compute_statistics(scores, FAST), tmp_path)
-    assert [p.name for p in paths] == list(S.STATISTICS_FILES)
+    assert SR.statistics_files(S.compute_statistics(shuffled, FAST)) == first
+    paths = SR.write_statistics(S.compute_statistics(scores, FAST), tmp_path)
+    assert [p.name for p in paths] == list(SR.STATISTICS_FILES)
     assert {p.name: p.read_text(encoding="utf-8") for p in paths} == first
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary files left
     # Another seed moves the intervals.
-    assert S.statistics_files(S.compute_statistics(scores, S.StatisticsConfig(bootstrap_reps=2000, seed=12))) \
+    assert SR.statistics_files(S.compute_statistics(scores, SC.StatisticsConfig(bootstrap_reps=2000, seed=12))) \
         != first
 
 
@@ -349,7 +356,7 @@ def test_an_interval_depends_only_on_its_own_data() -> None:
 
 def test_csv_format_is_fixed_and_reads_back() -> None:
     result = S.compute_statistics(_synthetic(n_seeds=1), FAST)
-    text = S.frame_csv(result.comparisons)
+    text = CSV.frame_csv(result.comparisons)
     assert "\r" not in text and text.endswith("\n")
     first_row = text.splitlines()[1].split(",")
     assert first_row[:5] == ["halfcheetah-vel", "id", "catal", "pearl", "paper"] and "nan" in first_row
@@ -359,7 +366,8 @@ def test_csv_format_is_fixed_and_reads_back() -> None:
 
 def test_runs_all_worse_than_the_random_policy_still_normalise():
     """Every run below the given random-policy score: the scale spans [best run, random], scores stay ordered."""
-    from benchmark.analysis.statistics import Normalisation, normalise_scores
+    from benchmark.analysis.across_families import normalise_scores
+    from benchmark.analysis.statistics_config import Normalisation
 
     scores = pd.DataFrame({"method": ["catal", "focal"], "family": ["hopper-params"] * 2, "setting": ["id"] * 2,
                            "seed": [0, 0], "score": [2.0, 1.0]})
@@ -394,9 +402,9 @@ def _paper_grid(rng: np.random.Generator, n_seeds: int = 3, shift: float = 0.0) 
 
 def test_claims_csv_holds_exactly_the_papers_claims() -> None:
     scores = _paper_grid(np.random.default_rng(0))
-    result = S.compute_statistics(scores, S.StatisticsConfig(bootstrap_reps=100))
-    claims = S.claims_table(result.comparisons)
-    assert list(claims.columns) == list(S.CLAIMS_COLUMNS)
+    result = S.compute_statistics(scores, SC.StatisticsConfig(bootstrap_reps=100))
+    claims = SR.claims_table(result.comparisons)
+    assert list(claims.columns) == list(SR.CLAIMS_COLUMNS)
     paper = claims[claims["source"] == C.PAPER]
     keys = sorted(zip(paper["family"], paper["setting"], paper["method"]))
     assert keys == sorted(C.paper_claim_keys(sorted(set(scores["family"]))))
@@ -411,10 +419,10 @@ def test_reference_policies_are_bounds_not_claims() -> None:
     bounds = scores[scores["method"] == "catal"].assign(method=C.TASK_BLIND, score=lambda f: f["score"] - 10.0)
     oracle = bounds.assign(method=C.ORACLE, score=lambda f: f["score"] + 30.0)
     frame = pd.concat([scores, bounds, oracle], ignore_index=True)
-    config = S.StatisticsConfig(bootstrap_reps=100, normalisation=S.Normalisation(kind="reference-policies"))
+    config = SC.StatisticsConfig(bootstrap_reps=100, normalisation=SC.Normalisation(kind="reference-policies"))
     result = S.compute_statistics(frame, config)
     assert not set(result.comparisons["other"]) & set(C.REFERENCE_POLICIES)
-    assert set(result.margins["basis"]) == {S.MARGIN_BASIS_REFERENCE}
+    assert set(result.margins["basis"]) == {T.MARGIN_BASIS_REFERENCE}
     assert result.margins["margin"].to_numpy() == pytest.approx(0.05 * 30.0)
     normalised = result.normalised_runs.groupby("method")["normalised"].mean()
     assert normalised[C.TASK_BLIND] == pytest.approx(0.0) and normalised[C.ORACLE] == pytest.approx(1.0)
@@ -433,36 +441,36 @@ def test_a_cell_whose_references_do_not_separate_tests_nothing_and_has_no_scale(
              (C.TASK_BLIND, "halfcheetah-vel", "id"): [-150.0, -148.0, -146.0],
              (C.ORACLE, "halfcheetah-vel", "id"): [-90.0, -88.0, -86.0]}  # 60 above, std 2
     frame = _frame(cells)
-    assert not S.references_separate(frame, "hopper-params", "id")
-    assert S.references_separate(frame, "halfcheetah-vel", "id")
-    config = S.StatisticsConfig(bootstrap_reps=100)
-    cells_ = S.cell_testability(frame, config).set_index("family")
+    assert not T.references_separate(frame, "hopper-params", "id")
+    assert T.references_separate(frame, "halfcheetah-vel", "id")
+    config = SC.StatisticsConfig(bootstrap_reps=100)
+    cells_ = T.cell_testability(frame, config).set_index("family")
     assert not cells_.loc["hopper-params", "testable"] and "0.10 of their pooled seed std" in \
         cells_.loc["hopper-params", "reason"]
     assert cells_.loc["halfcheetah-vel", "testable"] and cells_.loc["halfcheetah-vel", "gap_in_noise"] == 30.0
-    scales = S.normalisation_references(frame, config.normalisation, S.cell_testability(frame, config))
+    scales = AF.normalisation_references(frame, config.normalisation, T.cell_testability(frame, config))
     scales = scales.set_index("family")
     assert scales.loc["hopper-params", "kind"] == V.UNTESTABLE and math.isnan(scales.loc["hopper-params", "scale"])
     assert (scales.loc["halfcheetah-vel", "offset"], scales.loc["halfcheetah-vel", "scale"]) == (-148.0, 60.0)
-    margins = S.practical_margins(frame, config).set_index("family")
-    assert margins.loc["hopper-params", "basis"] == S.MARGIN_BASIS_NONE
+    margins = T.practical_margins(frame, config).set_index("family")
+    assert margins.loc["hopper-params", "basis"] == T.MARGIN_BASIS_NONE
     assert math.isnan(margins.loc["hopper-params", "margin"])
     assert margins.loc["halfcheetah-vel", "margin"] == pytest.approx(0.05 * 60.0)
-    comparisons = S.compare_to_reference(frame, config).set_index("family")
+    comparisons = CMP.compare_to_reference(frame, config).set_index("family")
     assert comparisons.loc["hopper-params", "verdict"] == V.UNTESTABLE
     assert comparisons.loc["halfcheetah-vel", "verdict"] != V.UNTESTABLE
     # A family whose data carries no behaviour tests nothing, however far apart its references are.
-    no_data = S.StatisticsConfig(bootstrap_reps=100, data_carries_behaviour={"halfcheetah-vel": False})
-    cell = S.cell_testability(frame, no_data).set_index("family").loc["halfcheetah-vel"]
-    assert not cell["testable"] and cell["reason"] == S.REASON_NO_BEHAVIOUR
+    no_data = SC.StatisticsConfig(bootstrap_reps=100, data_carries_behaviour={"halfcheetah-vel": False})
+    cell = T.cell_testability(frame, no_data).set_index("family").loc["halfcheetah-vel"]
+    assert not cell["testable"] and cell["reason"] == T.REASON_NO_BEHAVIOUR
 
 
 def test_no_scale_or_margin_is_built_from_a_random_policy() -> None:
-    assert "random_policy" not in {f.name for f in dataclasses.fields(S.StatisticsConfig)}
-    assert "random_policy" not in {f.name for f in dataclasses.fields(S.Normalisation)}
-    result = S.compute_statistics(_with_references(_synthetic(n_seeds=3)), S.StatisticsConfig(bootstrap_reps=50))
+    assert "random_policy" not in {f.name for f in dataclasses.fields(SC.StatisticsConfig)}
+    assert "random_policy" not in {f.name for f in dataclasses.fields(SC.Normalisation)}
+    result = S.compute_statistics(_with_references(_synthetic(n_seeds=3)), SC.StatisticsConfig(bootstrap_reps=50))
     assert set(result.normalisation["kind"]) <= {"reference-policies", V.UNTESTABLE}
-    assert set(result.margins["basis"]) <= {S.MARGIN_BASIS_REFERENCE, S.MARGIN_BASIS_NONE}
+    assert set(result.margins["basis"]) <= {T.MARGIN_BASIS_REFERENCE, T.MARGIN_BASIS_NONE}
 
 
 def test_the_testable_bar_is_stable_at_three_seeds_where_references_truly_separate() -> None:
@@ -478,7 +486,7 @@ def test_the_testable_bar_is_stable_at_three_seeds_where_references_truly_separa
             blind, oracle = rng.normal(0.0, 1.0, 3), rng.normal(true_gap, 1.0, 3)
             rows += [{"method": m, "family": "hopper-params", "setting": f"cell{i}", "seed": k, "score": v}
                      for m, values in ((C.TASK_BLIND, blind), (C.ORACLE, oracle)) for k, v in enumerate(values)]
-        return float(S.cell_testability(pd.DataFrame(rows), S.StatisticsConfig())["testable"].mean())
+        return float(T.cell_testability(pd.DataFrame(rows), SC.StatisticsConfig())["testable"].mean())
 
     assert testable_rate(3.0) > 0.95
     assert 0.07 < testable_rate(0.0) < 0.13
@@ -503,7 +511,7 @@ def false_verdict_rates(n_simulations: int, alpha: float = 0.05, seed: int = 0) 
     rng = np.random.default_rng(seed)
     held = contradicted = families = held_claims = contradicted_claims = 0
     for _ in range(n_simulations):
-        comparisons = S.compare_to_reference(_null_grid(rng), S.StatisticsConfig(bootstrap_reps=1, alpha=alpha))
+        comparisons = CMP.compare_to_reference(_null_grid(rng), SC.StatisticsConfig(bootstrap_reps=1, alpha=alpha))
         paper = comparisons[comparisons["source"] == C.PAPER]
         held_claims += int((paper["verdict"] == V.HELD).sum())
         contradicted_claims += int((paper["verdict"] == V.CONTRADICTED).sum())
@@ -530,7 +538,7 @@ def test_identical_methods_are_falsely_held_or_contradicted_at_most_alpha_per_fa
     # Not vacuous: a real advantage is found by the same code.
     scores = _null_grid(np.random.default_rng(5), n_seeds=5)
     scores.loc[scores["method"] == "catal", "score"] += 4.0
-    comparisons = S.compare_to_reference(scores, S.StatisticsConfig(bootstrap_reps=1))
+    comparisons = CMP.compare_to_reference(scores, SC.StatisticsConfig(bootstrap_reps=1))
     assert (comparisons["verdict"] == V.HELD).mean() > 0.5
 
 
@@ -550,8 +558,8 @@ def test_the_expected_false_decisions_match_a_direct_simulation(null_rates) -> N
     """`null_decisions` on one null grid predicts the mean number of false verdicts that running the whole
     statistics on fresh null grids gives."""
     scores = _null_grid(np.random.default_rng(9))
-    config = S.StatisticsConfig(bootstrap_reps=1, null_reps=4000)
-    null = S.null_decisions(scores, S.compare_to_reference(scores, config), config)
+    config = SC.StatisticsConfig(bootstrap_reps=1, null_reps=4000)
+    null = S.null_decisions(scores, CMP.compare_to_reference(scores, config), config)
     assert null.claims == 83
     direct = null_rates
     # 40 grids of 83 claims: the direct mean count has a Monte-Carlo SE of about 0.15.

@@ -66,8 +66,8 @@ import pandas as pd
 from sklearn.ensemble import GradientBoostingRegressor, RandomForestRegressor
 from sklearn.metrics import mutual_info_score, r2_score
 
+from benchmark.analysis.csv_format import frame_csv
 from benchmark.analysis.decodability import mean_decodability
-from benchmark.analysis.statistics import frame_csv
 from benchmark.analysis.tables import family_short_name, method_label, sort_families, sort_frame, sort_methods
 from benchmark.common.errors import ConfigError, DataIntegrityError
 from benchmark.common.io import atomic_write_text
@@ -577,7 +577,7 @@ def disentanglement_table(runs: Iterable[RunCodes], config: DisentanglementConfi
 
 
 def disentanglement_csv(frame: pd.DataFrame) -> str:
-    """Either frame as deterministic CSV text (`benchmark.analysis.statistics.frame_csv`: ``%.6g``, ``nan``, "\\n")."""
+    """Either frame as deterministic CSV text (`benchmark.analysis.csv_format.frame_csv`: ``%.6g``, ``nan``, "\\n")."""
     return frame_csv(frame)
 
 

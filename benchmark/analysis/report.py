@@ -21,7 +21,7 @@ from scipy import stats
 from benchmark.analysis.claims import BEYOND, PAPER, REFERENCE_POLICIES
 from benchmark.analysis.inference import break_points, method_means, relative_columns
 from benchmark.analysis.signal import NOISE_MULTIPLE, signal_flags
-from benchmark.analysis.statistics import REFERENCE_SEPARATION, RULE_TEXT, NullDecisions, null_sentence
+from benchmark.analysis.statistics_report import RULE_TEXT, null_sentence
 from benchmark.analysis.tables import (
     TABLE1,
     TABLE2,
@@ -30,7 +30,8 @@ from benchmark.analysis.tables import (
     published_tables,
     render_markdown,
 )
-from benchmark.analysis.verdicts import MAX_SEEDS, UNTESTABLE, VERDICTS
+from benchmark.analysis.testability import REFERENCE_SEPARATION
+from benchmark.analysis.verdicts import MAX_SEEDS, UNTESTABLE, VERDICTS, NullDecisions
 from benchmark.tasks.families import FAMILIES
 
 CAVEAT_SIMULATOR = (

@@ -32,7 +32,7 @@ The rule (``docs/statistics.md`` states it for readers). For a claim with per-se
    A difference whose interval reaches inside the margin is never "contradicted": it is "equivalent" if the
    data pin it down, "inconclusive" otherwise.
    - ``untestable``: set by the caller, never by this rule, for a claim in a cell that cannot test it
-     (`benchmark.analysis.statistics.cell_testability`); such a claim is not one of the family's hypotheses.
+     (`benchmark.analysis.testability.cell_testability`); such a claim is not one of the family's hypotheses.
 
 Power (`seeds_needed`, `minimum_detectable_effect`): for the paired (or one-sample) t-test at the Bonferroni
 level ``α/m`` — the first and strictest Holm step, so a conservative answer — with power `POWER`, from the

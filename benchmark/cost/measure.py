@@ -49,7 +49,7 @@ from benchmark.pipeline.config import Params, ProfileConfig
 from benchmark.tasks.families import HORIZON
 from benchmark.tasks.manifest import TEST_SETS, TRAIN_SET, Task
 
-ANALYSIS_IMPORTS = "import benchmark.analysis.report, benchmark.analysis.figures, benchmark.analysis.disentanglement"
+ANALYSIS_IMPORTS = "import benchmark.analysis.report, benchmark.analysis.figures.fig5, benchmark.analysis.disentanglement"
 """What a light stage imports before its work (pandas, matplotlib, SciPy): about 2 CPU s, against 0.4 for a bare
 ``python -m benchmark``."""
 STEPS_PER_PHASE = 30

@@ -22,7 +22,7 @@ def describe_method(method: str = "catal", config: Any = None, obs_dim: int = 17
     """Fig. 4's input: build ``method``'s encoder (its registered defaults unless ``config``) and read the
     diagram off it. Sizes only change layer widths, not what is drawn (defaults: HalfCheetah's).
 
-    The keys are the fields of `benchmark.analysis.figures.FrameworkSpec`; ``evaluation`` names the
+    The keys are the fields of `benchmark.analysis.figures.fig4.FrameworkSpec`; ``evaluation`` names the
     meta-testing step (`benchmark.pipeline.runs.evaluate_run`).
     """
     state = torch.random.get_rng_state()

@@ -79,7 +79,7 @@ def _env_overrides(items: list[str]) -> dict[str, object]:
 
 
 def cmd_reference_pilot(args: argparse.Namespace) -> int:
-    from benchmark.analysis.statistics import frame_csv
+    from benchmark.analysis.csv_format import frame_csv
     from benchmark.common.console import format_table
     from benchmark.studies.reference_pilot import (
         MEAN_ROWS,
@@ -125,7 +125,7 @@ keeps the two equal)."""
 
 
 def cmd_method_pilot(args: argparse.Namespace) -> int:
-    from benchmark.analysis.statistics import frame_csv
+    from benchmark.analysis.csv_format import frame_csv
     from benchmark.common.console import format_table
     from benchmark.pipeline.config import load_params
     from benchmark.studies import method_pilot
@@ -163,8 +163,8 @@ keeps the two equal)."""
 def cmd_budget_study(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from benchmark.analysis import figures
-    from benchmark.analysis.statistics import frame_csv
+    from benchmark.analysis.csv_format import frame_csv
+    from benchmark.analysis.figures.budget import figure_budget
     from benchmark.common.console import format_table
     from benchmark.pipeline.config import load_params
     from benchmark.studies.budget import budget_study
@@ -182,7 +182,7 @@ def cmd_budget_study(args: argparse.Namespace) -> int:
         merged = _merged(out_dir / "budget.csv", point)
         atomic_write_text(out_dir / "budget.csv", frame_csv(merged))
         atomic_write_text(out_dir / "budget_runs.csv", frame_csv(_merged(out_dir / "budget_runs.csv", point_runs)))
-        figures.figure_budget(merged, out_dir)
+        figure_budget(merged, out_dir)
 
     budget_study(args.family, profile, given(args.resource, list(BUDGET_RESOURCES)), methods, out_dir / "work",
                  on_point=publish)
@@ -222,8 +222,8 @@ PAPER_PILOT_DIR = Path("results/paper-pilot")
 def cmd_paper_pilot(args: argparse.Namespace) -> int:
     import torch
 
-    from benchmark.analysis import figures
-    from benchmark.analysis.statistics import frame_csv
+    from benchmark.analysis.csv_format import frame_csv
+    from benchmark.analysis.figures.paper_pilot import figure_paper_pilot
     from benchmark.common.console import format_table
     from benchmark.common.executors import executor_from_args
     from benchmark.pipeline.config import load_params
@@ -241,7 +241,7 @@ def cmd_paper_pilot(args: argparse.Namespace) -> int:
         rows = paper_pilot(out_dir / "work", collect.sac, steps, collect.warmup_steps, args.window, profile.seed,
                            executor=executor)
     atomic_write_text(out_dir / "data.csv", frame_csv(rows))
-    for path in figures.figure_paper_pilot(rows, out_dir):
+    for path in figure_paper_pilot(rows, out_dir):
         print(path)
     print(out_dir / "data.csv")
     ends = final_points(rows)
@@ -258,7 +258,7 @@ def cmd_testbed_sweep(args: argparse.Namespace) -> int:
 
     import torch
 
-    from benchmark.analysis.statistics import frame_csv
+    from benchmark.analysis.csv_format import frame_csv
     from benchmark.common.console import format_table
     from benchmark.learning.registry import method, parse_method_config
     from benchmark.testbed.sweep import Variant, sweep, variant_means

@@ -125,7 +125,7 @@ class PilotUnit(NamedTuple):
 
 def run_pilot_unit(unit: PilotUnit) -> str:
     """Collect ``unit`` and write its rows atomically to ``unit.out`` (units communicate through files)."""
-    from benchmark.analysis.statistics import frame_csv
+    from benchmark.analysis.csv_format import frame_csv
 
     with progress_bar(total=unit.steps, desc=f"{unit.family}, {unit.collector}", unit="step",
                       position=unit.position, leave=False) as bar:

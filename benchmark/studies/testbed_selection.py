@@ -106,7 +106,7 @@ def write_selection(out_dir: Path, table: pd.DataFrame, result: Mapping[str, obj
     """Write ``trials.csv`` and ``chosen.json``. Methods of an existing selection in ``out_dir`` that this one
     did not run are kept (a selection run per method, e.g. one per core, adds up), if it used the same
     procedure; otherwise it is an error."""
-    from benchmark.analysis.statistics import frame_csv
+    from benchmark.analysis.csv_format import frame_csv
 
     chosen_path, trials_path = out_dir / CHOSEN_FILE, out_dir / TRIALS_FILE
     result = dict(result)

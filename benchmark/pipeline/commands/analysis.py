@@ -95,13 +95,9 @@ def cmd_statistics(args: argparse.Namespace) -> int:
 
     from benchmark.analysis.claims import FIG3_SETS, REFERENCE_POLICIES
     from benchmark.analysis.signal import carries_behaviour
-    from benchmark.analysis.statistics import (
-        Normalisation,
-        StatisticsConfig,
-        compute_statistics,
-        iqm_metrics,
-        write_statistics,
-    )
+    from benchmark.analysis.statistics import compute_statistics
+    from benchmark.analysis.statistics_config import Normalisation, StatisticsConfig
+    from benchmark.analysis.statistics_report import iqm_metrics, write_statistics
     from benchmark.analysis.tables import run_scores
 
     _params, name, profile = selected_profile(args)
@@ -135,9 +131,9 @@ for the claims, not the grid's 1.2 GB at the paper's shapes."""
 
 
 def cmd_disentanglement(args: argparse.Namespace) -> int:
+    from benchmark.analysis.csv_format import frame_csv
     from benchmark.analysis.disentanglement import DisentanglementConfig, write_disentanglement
     from benchmark.analysis.figure_claims import figure_claims, judge_figure_claims
-    from benchmark.analysis.statistics import frame_csv
     from benchmark.common.executors import executor_from_args
     from benchmark.pipeline.code_scores import score_runs
 
@@ -162,34 +158,44 @@ FIGURES = ("fig2", "fig3", "fig4", "fig5", "fig6", "aggregate", "inference")
 def cmd_figure(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from benchmark.analysis import figures
-
     params, name, profile = selected_profile(args)
     root = results_dir(name)
     out = Path("paper_figures") / name
     if args.name == "fig2":
-        paths = figures.figure2(_run_codes(params, name, profile), out)
+        from benchmark.analysis.figures import fig2
+
+        paths = fig2.figure2(_run_codes(params, name, profile), out)
     elif args.name == "fig3":
-        paths = figures.figure3(_episode_scores(name), out)
+        from benchmark.analysis.figures import fig3
+
+        paths = fig3.figure3(_episode_scores(name), out)
     elif args.name == "fig4":
+        from benchmark.analysis.figures import fig4
         from benchmark.learning.framework import (
             describe_method,  # drawn from the code: the one figure with torch
         )
 
-        paths = figures.figure4(figures.FrameworkSpec.from_dict(describe_method("catal")), out)
+        paths = fig4.figure4(fig4.FrameworkSpec.from_dict(describe_method("catal")), out)
     elif args.name == "fig5":
+        from benchmark.analysis.figures import fig5
+
         curves = pd.read_csv(root / "curves.csv").rename(columns={"setting": "set"})
-        paths = figures.figure5(curves, out)
+        paths = fig5.figure5(curves, out)
     elif args.name == "inference":
+        from benchmark.analysis.figures import inference
         from benchmark.analysis.inference import method_means, relative_columns
 
-        paths = figures.figure_inference(method_means(relative_columns(pd.read_csv(root / "inference.csv"))), out)
+        paths = inference.figure_inference(method_means(relative_columns(pd.read_csv(root / "inference.csv"))), out)
     elif args.name == "aggregate":
+        from benchmark.analysis.figures import aggregate
+
         statistics = root / "statistics"
-        paths = figures.figure_aggregate(pd.read_csv(statistics / "stats_iqm.csv"),
-                                         pd.read_csv(statistics / "stats_normalised_runs.csv"), out)
+        paths = aggregate.figure_aggregate(pd.read_csv(statistics / "stats_iqm.csv"),
+                                           pd.read_csv(statistics / "stats_normalised_runs.csv"), out)
     else:
-        paths = figures.figure6(_run_codes(params, name, profile), out)
+        from benchmark.analysis.figures import fig6
+
+        paths = fig6.figure6(_run_codes(params, name, profile), out)
     for path in paths:
         print(path)
     return 0
@@ -206,13 +212,9 @@ def cmd_report(args: argparse.Namespace) -> int:
         report_markdown,
     )
     from benchmark.analysis.signal import SIGNAL_COLUMNS
-    from benchmark.analysis.statistics import (
-        CLAIMS_COLUMNS,
-        NULL_COLUMNS,
-        TESTABILITY_COLUMNS,
-        null_decisions_from_row,
-    )
+    from benchmark.analysis.statistics_report import CLAIMS_COLUMNS, NULL_COLUMNS, null_decisions_from_row
     from benchmark.analysis.tables import SCORE_RULE
+    from benchmark.analysis.testability import TESTABILITY_COLUMNS
     from benchmark.common.provenance import library_versions
 
     params, name, profile = selected_profile(args)

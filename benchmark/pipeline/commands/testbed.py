@@ -60,7 +60,7 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
     import pandas as pd
     import torch
 
-    from benchmark.analysis.statistics import frame_csv
+    from benchmark.analysis.csv_format import frame_csv
     from benchmark.common.executors import executor_from_args
     from benchmark.learning.registry import method
     from benchmark.pipeline.identifiability import family_unit_row, profile_training, synthetic_unit_row

@@ -116,7 +116,7 @@ def cmd_run_cell(args: argparse.Namespace) -> int:
 def cmd_inference(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from benchmark.analysis.statistics import frame_csv
+    from benchmark.analysis.csv_format import frame_csv
     from benchmark.common.executors import executor_from_args
     from benchmark.common.io import atomic_write_text
     from benchmark.common.progress import progress
