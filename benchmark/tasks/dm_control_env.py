@@ -23,7 +23,6 @@ where it is not). To render dm_control frames in the same process, set ``MUJOCO_
 
 from __future__ import annotations
 
-import logging
 import math
 import os
 from typing import Any, ClassVar
@@ -37,20 +36,6 @@ from dm_control import suite
 
 X_VELOCITY_METHOD = {"cheetah": "speed", "hopper": "speed", "walker": "horizontal_velocity"}
 """The domain's ``Physics`` method that reads its forward velocity, reported as ``info["x_velocity"]``."""
-
-
-class _DropSettotalmassDeprecation(logging.Filter):
-    """Recent MuJoCo (4.0.1 here) warns, on every compile of cheetah.xml, that ``settotalmass`` is deprecated.
-
-    dm_control routes MuJoCo's warnings to absl logging; this one would be printed at every ``make_env``. The
-    attribute still works (the compiled torso mass is 6.25 kg, total 14 kg); only that line is dropped.
-    """
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        return "settotalmass" not in record.getMessage()
-
-
-logging.getLogger("absl").addFilter(_DropSettotalmassDeprecation())
 
 
 def parse_env_id(env_id: str) -> tuple[str, str]:

@@ -21,6 +21,7 @@ import numpy as np
 from benchmark.common.errors import ConfigError
 from benchmark.tasks.families import HORIZON, FamilySpec
 from benchmark.tasks.manifest import Task
+from benchmark.tasks.quiet_warnings import install as quiet_known_warnings
 
 RENDER_KEYWORDS = ("render_mode", "width", "height", "camera_id", "camera_name", "default_camera_config",
                    "max_geom", "visual_options")
@@ -119,10 +120,12 @@ def make_env(task: Task, horizon: int = HORIZON, render: Mapping[str, Any] | Non
             DmControlEnv,  # dm_control is imported only for its families
         )
 
+        quiet_known_warnings()  # after dm_control's import, which installs its own warning route
         # The wrappers gym.make adds (its env checker is disabled for every family anyway).
         env = gym.wrappers.TimeLimit(gym.wrappers.OrderEnforcing(DmControlEnv(family.env_id, **family.env_kwargs)),
                                      max_episode_steps=horizon)
     else:
+        quiet_known_warnings()
         env = gym.make(family.env_id, max_episode_steps=horizon, disable_env_checker=True, **family.env_kwargs,
                        **render)
     base = env.unwrapped
