@@ -175,6 +175,8 @@ stages:
       - benchmark/analysis/comparisons.py
       - benchmark/analysis/csv_format.py
       - benchmark/analysis/intervals.py
+      - benchmark/analysis/null_report.py
+      - benchmark/analysis/null_simulation.py
       - benchmark/analysis/testability.py
       - benchmark/analysis/tables.py
       - benchmark/analysis/signal.py
@@ -388,7 +390,12 @@ stages:
       - benchmark/analysis/across_families.py
       - benchmark/analysis/comparisons.py
       - benchmark/analysis/csv_format.py
+      - benchmark/analysis/decodability.py
+      - benchmark/analysis/disentanglement.py
       - benchmark/analysis/intervals.py
+      - benchmark/analysis/null_report.py
+      - benchmark/analysis/null_simulation.py
+      - benchmark/analysis/tables.py
       - benchmark/analysis/testability.py
       - benchmark/analysis/verdicts.py
       - benchmark/analysis/paper_data/published_tables.csv

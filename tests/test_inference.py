@@ -12,6 +12,7 @@ import torch
 from tiny_data import TINY_COLLECT
 
 from benchmark.analysis.inference import break_points, relative_columns
+from benchmark.analysis.testability import TESTABILITY_COLUMNS
 from benchmark.data.collect import collect
 from benchmark.learning.config import BRACConfig, MetaTrainConfig
 from benchmark.learning.registry import parse_method_config
@@ -89,19 +90,30 @@ def _table(methods_rows):
     return pd.DataFrame(rows)
 
 
+def _cells(family, testable=("recombination", "id", "ood")):
+    """``stats_testability.csv`` rows of ``family``: the named settings testable, the rest not."""
+    return pd.DataFrame([(family, s, s in testable, "" if s in testable else "below the bar", 1.0, 1.0)
+                         for s in ("recombination", "id", "ood")], columns=list(TESTABILITY_COLUMNS))
+
+
 def test_the_words_name_the_link_that_breaks():
     references = [("task-blind", [(100.0, 100.0), (102.0, 102.0), (98.0, 98.0)], -0.1),
                   ("oracle", [(130.0, 110.0), (132.0, 111.0), (128.0, 109.0)], 0.9)]
+    family = _table(references)["family"].iloc[0]
+    every = _cells(family)
     carried_unused = _table([*references, ("focal", [(101.0, 101.0), (99.0, 99.0), (100.0, 100.0)], 0.8)])
-    line = break_points(carried_unused, ["focal"])[0]
+    line = break_points(carried_unused, ["focal"], every)[0]
     assert "the codes carry the task but the policies barely use them" in line
+    assert "every test setting's cell can test a claim" in line
     not_carried = _table([*references, ("focal", [(101.0, 101.0), (99.0, 99.0), (100.0, 100.0)], 0.1)])
-    assert "the codes do not carry the task" in break_points(not_carried, ["focal"])[0]
+    assert "the codes do not carry the task" in break_points(not_carried, ["focal"], every)[0]
     holds = _table([*references, ("focal", [(125.0, 105.0), (127.0, 106.0), (126.0, 104.0)], 0.8)])
-    assert "the chain holds" in break_points(holds, ["focal"])[0]
-    flat = [("task-blind", [(100.0, 100.0), (102.0, 102.0), (98.0, 98.0)], -0.1),
-            ("oracle", [(101.0, 100.0), (99.0, 99.0), (100.0, 100.0)], 0.9)]
-    assert "knowing the task does not pay here" in break_points(_table([*flat, flat[0]]), ["task-blind"])[0]
+    assert "the chain holds" in break_points(holds, ["focal"], every)[0]
+    # The one testability rule decides, not this table's own gains: the same runs read differently by the cells.
+    only_ood = break_points(holds, ["focal"], _cells(family, ("ood",)))[0]
+    assert "the chain holds" in only_ood and "only the OOD cell can test a claim" in only_ood
+    none = break_points(holds, ["focal"], _cells(family, ()))[0]
+    assert "no test setting's cell can test a claim, so no method can show task inference here" in none
     relative = relative_columns(holds).set_index(["method", "seed"])
     # Gains in the references' pooled seed std (2 here), decodability over the oracle's.
     assert relative.loc[("focal", 0), "gain"] == pytest.approx((125.0 - 100.0) / 2.0)

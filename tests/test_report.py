@@ -4,37 +4,44 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pandas as pd
 
+from benchmark.analysis.null_report import mc_percent, sign_sentence
+from benchmark.analysis.null_simulation import NullRule, null_summary
 from benchmark.analysis.report import (
     _decided_sentence,
     _identifiability_section,
     _reading_section,
-    _sign_sentence,
     _signal_section,
     _testability_section,
 )
 from benchmark.analysis.signal import SIGNAL_COLUMNS
 from benchmark.analysis.testability import TESTABILITY_COLUMNS
-from benchmark.analysis.verdicts import NullDecisions
 
 
 def _signal(rows):
     return pd.DataFrame(rows, columns=list(SIGNAL_COLUMNS))
 
 
-def test_the_signal_section_flags_a_family_where_knowing_the_task_does_not_pay():
+def test_the_signal_section_speaks_of_knowing_the_task_only_through_the_cells():
     signal = _signal([
         # data beats random and zero action by 2x noise, oracle beats task-blind by 3 noise units
         ("hopper-params", 10.0, 20.0, 80.0, 100.0, 130.0, 115.0, 10.0, 2.5, 10.0),
-        # oracle = task-blind: this family does not test task inference
+        # oracle close to task-blind over the family: its cells decide, not this row
         ("ant-dir", 0.0, 0.0, 50.0, 40.0, 41.0, 40.5, 5.0, 0.3, 5.0),
     ])
-    text = "\n".join(_signal_section(signal))
+    cells = pd.DataFrame([("hopper-params", s, True, "", 30.0, 3.0) for s in ("recombination", "id", "ood")]
+                         + [("ant-dir", "id", False, "below the bar", 0.5, 0.1),
+                            ("ant-dir", "ood", True, "", 9.0, 1.8)], columns=list(TESTABILITY_COLUMNS))
+    text = "\n".join(_signal_section(signal, cells))
     assert "| hopper | 10.0 | 20.0 | 80.0 | 100.0 | 130.0 | 115.0 | 10.0 | 2.5 | 3.0 |" in text
     assert "| ant | 0.0 | 0.0 | 50.0 | 40.0 | 41.0 | 40.5 | 5.0 | 0.3 | 0.2 |" in text
-    flag = next(line for line in text.splitlines() if "oracle does not beat task-blind" in line)
-    assert flag.startswith("- ant:")
+    # ant's family gap is 0.2 of its noise, yet its OOD cell passes the one rule: the summary says so.
+    summary = next(line for line in text.splitlines() if line.startswith("- Where knowing the task pays"))
+    assert "hopper: every test setting's cell can test a claim" in summary
+    assert "ant: only the OOD cell can test a claim" in summary
+    assert "do not test task inference" not in text and "oracle does not beat task-blind" not in text
 
 
 def test_the_identifiability_section_pools_instances_by_role_and_leaves_out_methods_without_an_encoder_phase():
@@ -80,38 +87,71 @@ TESTABILITY = pd.DataFrame([("hopper-params", "id", True, "", 30.0, 3.0),
                             ("ant-dir", "id", False, "the oracle beats task-blind by 0.20 of their pooled seed std, "
                              "below 1.25: knowing the task does not measurably pay", 1.0, 0.2)],
                            columns=list(TESTABILITY_COLUMNS))
-NULL = NullDecisions(claims=2, reps=4000, expected_held=0.09, expected_contradicted=0.08, p_any_held=0.09,
-                     p_any_contradicted=0.08, held_95=1, contradicted_95=1)
+PRIMARY = NullRule("one family per cell", (0, 0))
+
+
+def _null(observed=(1, 0), positive=1, claims=2, cells=(0, 0)):
+    """The real null of ``claims`` claims (3 seeds, margin 0.5 seed std) under the primary rule."""
+    return null_summary([3] * (max(cells, default=-1) + 1), list(cells)[:claims], [0.5] * claims,
+                        [NullRule(PRIMARY.name, tuple(cells)[:claims])], [observed], positive, 0.05, 4000,
+                        np.random.default_rng(0))
+
+
+NULL = _null(cells=(0, 1))
 
 
 def _claims(verdicts, families=("hopper-params", "hopper-params", "ant-dir")):
     return pd.DataFrame({"family": list(families), "setting": "id", "group": "Table 1", "source": "paper",
                          "verdict": list(verdicts), "difference": [3.0, -1.0, 0.5][:len(verdicts)],
                          "seeds_needed": [3.0, 12.0, float("nan")][:len(verdicts)],
-                         "power_at_paper_effect": [0.9, 0.4, float("nan")][:len(verdicts)], "seeds": 3})
+                         "power_at_paper_effect": [0.9, 0.4, float("nan")][:len(verdicts)],
+                         "power_at_paper_effect_if_se": [0.3, 0.1, float("nan")][:len(verdicts)],
+                         "margin": 0.5, "equivalence_half_width": [4.0, 8.0, float("nan")][:len(verdicts)],
+                         "seeds": 3})
 
 
 def test_the_reading_speaks_of_testable_cells_and_sets_the_decided_claims_beside_the_null():
     claims = _claims(["held", "inconclusive", "untestable"])
-    aggregate = pd.DataFrame({"setting": ["overall"], "other": ["focal"], "verdict": ["inconclusive"]})
+    aggregate = pd.DataFrame({"setting": ["overall"], "other": ["focal"], "verdict": ["inconclusive"],
+                              "n_families": [1]})
     text = "\n".join(_reading_section(claims, aggregate, TESTABILITY, NULL))
     assert "1 of 2 family x setting cells can test a claim: hopper id." in text
-    assert "Of the 2 testable claims, 1 held and 0 contradicted: no more than identical methods give by chance" in text
-    assert "on average 0.09 false *held*" in text
+    held = NULL.primary.held
+    odds = mc_percent(held.p_at_least, held.p_at_least_se)
+    assert (f"Of the 2 testable claims, 1 held and 0 contradicted under one family of hypotheses per cell: no more "
+            f"than identical methods give by chance (at least 1 held in {odds} of their draws)") in text
+    assert held.p_at_least > 0.05 and "| one family per cell | paired t, Holm | 2 | 1 | 0 |" in text
     assert "CATAL > FOCAL: inconclusive" in text
-    # The paper's effect sizes at our seeds: 0.9 + 0.4 expected held, 1 observed.
-    assert "about 1 of them would be *held*; here 1 is." in text and "median 7" in text
+    # The paper's effect sizes at our seeds, under both readings of its ±: 0.9 + 0.4 expected held, 1 observed.
+    assert "so about 1.3 of these claims would be *held*" in text and "Of these 2, 1 is *held* here." in text
+    assert "80 % power at the first reading: median 8" in text  # of 3 and 12
+
+
+def test_the_power_sentence_names_both_readings_of_the_papers_plus_minus():
+    claims = _claims(["held", "inconclusive"], families=("hopper-params",) * 2).assign(
+        power_at_paper_effect_if_se=[0.3, 0.1])
+    text = "\n".join(_reading_section(claims, pd.DataFrame(columns=["setting", "other", "verdict"]),
+                                       TESTABILITY, NULL))
+    assert "does not say is a standard deviation or a standard error" in text
+    assert "Read as seed standard deviations" in text and "about 1.3 of these claims" in text
+    assert "read as standard errors over 5 seeds (effects √5 times smaller), 0.20 and about 0.4" in text
+    assert "no gain from pairing, not on the paired differences' own sd, which from 3 seeds" in text
 
 
 def test_a_null_table_never_produces_held_language():
     """Claims that identical methods would give: nothing in the sentences says the paper held."""
-    for verdicts in (["inconclusive", "inconclusive", "untestable"], ["held", "inconclusive", "untestable"]):
-        text = _decided_sentence(_claims(verdicts), NULL, 0.05)
-        assert "no more than identical methods give by chance" in text and "more held" not in text
+    nothing = _decided_sentence(_claims(["inconclusive", "inconclusive", "untestable"]), NULL, 0.05)
+    assert "0 held and 0 contradicted under one family of hypotheses per cell: nothing decided" in nothing
+    one = _decided_sentence(_claims(["held", "inconclusive", "untestable"]), NULL, 0.05)
+    assert "no more than identical methods give by chance" in one and "more than identical methods" not in \
+        one.replace("no more than identical methods", "")
     # Only a count beyond the null's 95th percentile reads as more than chance.
+    # Only a count that identical methods reach in under 5 % of draws reads as more than chance.
     many = _claims(["held", "held", "held"], families=("hopper-params",) * 3)
-    assert "more held claims than identical methods give in 95 % of draws" in _decided_sentence(many, NULL, 0.05)
-    untested = _decided_sentence(_claims(["held"], families=("hopper-params",)), NullDecisions(0, 10, 0.0, 0.0, 0.0, 0.0), 0.05)
+    three = _null(observed=(3, 0), positive=3, claims=3, cells=(0, 0, 0))
+    assert three.primary.held.p_at_least < 0.05
+    assert "more than identical methods give by chance (at least 3 held in" in _decided_sentence(many, three, 0.05)
+    untested = _decided_sentence(_claims(["untestable"], families=("ant-dir",)), _null((0, 0), 0, 0, ()), 0.05)
     assert "No paper claim is testable here" in untested
 
 
@@ -121,13 +161,17 @@ def test_the_testability_section_states_each_gap_in_the_references_own_noise():
     assert "| ant | id | 1.0 | 0.20 | no | the oracle beats task-blind by 0.20" in text
 
 
-def test_the_sign_count_is_set_beside_what_coins_give():
-    claims = pd.DataFrame({"source": ["paper", "paper", "paper", "beyond", "paper", "paper"],
-                           "verdict": ["inconclusive", "inconclusive", "held", "held", "inconclusive", "untestable"],
-                           "difference": [3.0, -1.0, 2.0, 5.0, math.nan, 4.0]})
-    text = _sign_sentence(claims)
-    assert "the paper's sign in 2 of the 3 testable paper claims" in text
-    assert "identical methods give 0 to 3 of 3" in text and "inside what chance gives" in text
+def test_the_sign_count_is_set_beside_a_null_that_keeps_the_shared_runs():
+    """Mini's structure (four cells of 8 claims, one of 4, two of 1): 27 of 38 is inside chance, although
+    independent coins would put it outside."""
+    cells = [c for c, size in enumerate((8, 8, 8, 8, 4, 1, 1)) for _ in range(size)]
+    null = null_summary([3] * 7, cells, [0.5] * 38, [NullRule(PRIMARY.name, tuple(cells))], [(0, 0)], 27, 0.05,
+                        20_000, np.random.default_rng(1))
+    text = sign_sentence(null)
+    assert "the paper's sign in 27 of the 38 testable paper claims" in text
+    assert f"within {null.sign.q025} to {null.sign.q975}" in text and "27 is inside what chance gives" in text
+    assert "As independent fair coins the range would be 13 to 25, too narrow" in text
+    assert null.sign.q025 <= 10 and null.sign.q975 >= 28 and 0.06 < null.sign.p_at_least < 0.11
 
 
 def test_a_stage_output_from_an_earlier_version_is_refused_in_one_line(tmp_path, monkeypatch, capsys):

@@ -52,13 +52,15 @@ def test_flags_name_each_problem_in_words(tmp_path):
     write_results(tmp_path, {"focal": [20.0, 22.0], "catal": [20.5, 21.5], "task-blind": [20.0, 22.0],
                              "oracle": [21.0, 22.0]}, data_return=21.0)
     flags = signal_flags(signal_frame(tmp_path, [FAMILY], ["focal", "catal"]), {FAMILY: "hopper"})
-    assert len(flags) == 4 and all(line.startswith("hopper: ") for line in flags)
-    assert "zero-action" in flags[0] and "does not test task inference" in flags[1]
-    assert "no method shows task inference" in flags[2] and "noise" in flags[3]
+    # Whether knowing the task pays is the testability rule's, per cell: no family flag speaks of it.
+    assert len(flags) == 3 and all(line.startswith("hopper: ") for line in flags)
+    assert "zero-action" in flags[0] and "references' seed noise" in flags[0]
+    assert "no method shows task inference" in flags[1] and "noise" in flags[2]
+    assert not any("oracle" in line for line in flags)
 
 
 def test_one_seed_gives_no_noise_and_every_comparison_is_flagged(tmp_path):
     write_results(tmp_path, {"focal": [30.0], "task-blind": [20.0], "oracle": [60.0]})
     frame = signal_frame(tmp_path, [FAMILY], ["focal"])
     assert math.isnan(frame.iloc[0].seed_std) and math.isnan(frame.iloc[0].spread_over_noise)
-    assert len(signal_flags(frame)) == 4
+    assert len(signal_flags(frame)) == 3

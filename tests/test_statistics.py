@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
@@ -15,6 +16,7 @@ from benchmark.analysis import claims as C
 from benchmark.analysis import comparisons as CMP
 from benchmark.analysis import csv_format as CSV
 from benchmark.analysis import intervals as IV
+from benchmark.analysis import null_simulation as NS
 from benchmark.analysis import statistics as S
 from benchmark.analysis import statistics_config as SC
 from benchmark.analysis import statistics_report as SR
@@ -22,7 +24,7 @@ from benchmark.analysis import testability as T
 from benchmark.analysis import verdicts as V
 from benchmark.common.errors import ConfigError
 
-FAST = SC.StatisticsConfig(bootstrap_reps=2000, seed=11)
+FAST = SC.StatisticsConfig(bootstrap_reps=2000, null_reps=2000, seed=11)
 
 
 def _frame(cells: dict[tuple[str, str, str], list[float]]) -> pd.DataFrame:
@@ -208,25 +210,60 @@ def test_power_against_the_textbook_value() -> None:
     assert math.isnan(V.seeds_needed(math.nan, 1.0, 0.05)) and math.isnan(V.minimum_detectable_effect(1.0, 1, 0.05))
 
 
-def test_comparisons_are_paired_and_holm_corrected_per_claim_group() -> None:
+def test_comparisons_are_paired_and_holm_corrected_per_cell() -> None:
     scores = _with_references(_synthetic())
     comparisons = CMP.compare_to_reference(scores, FAST)
     assert list(comparisons.columns) == list(CMP.COMPARISON_COLUMNS)
     assert len(comparisons) == 5 * 4 * 2 and set(comparisons["method"]) == {"catal"}
     assert set(comparisons["test"]) == {"paired"}
     assert set(comparisons["group"]) == {"Table 1", "Table 2"}
-    for _, group in comparisons.groupby(["group", "family", "setting"]):
-        greater = [V.difference_test(*_pair(scores, r.family, r.setting, r.other)).one_sided_p(True)
-                   for r in group.itertuples(index=False)]
-        assert group["p_holm_greater"].to_numpy() == pytest.approx(V.holm_correction(greater))
+    # The primary rule: Table 1's and Table 2's paper claims of one cell are one Holm family (they share CATAL's
+    # runs); the per-table rule's verdicts are what Holm per claim group gives.
+    for keys, rule in ((["source", "family", "setting"], "verdict"), (["group", "family", "setting"],
+                                                                       "verdict_per_table")):
+        for _, group in comparisons.groupby(keys):
+            tests = [V.difference_test(*_pair(scores, r.family, r.setting, r.other))
+                     for r in group.itertuples(index=False)]
+            if rule == "verdict":
+                greater = [t.one_sided_p(True) for t in tests]
+                assert group["p_holm_greater"].to_numpy() == pytest.approx(V.holm_correction(greater))
+            expected = [j.verdict for j in V.judge_claims(tests, group["margin"].tolist(), FAST.alpha)]
+            assert group[rule].tolist() == expected, (rule, keys)
+    assert comparisons.groupby(["family", "setting"])["group"].nunique().max() == 2  # the rules differ here
+    # Welch's t per cell: the same families, the tests unpaired.
+    for _, group in comparisons.groupby(["source", "family", "setting"]):
+        tests = [V.difference_test(*_pair(scores, r.family, r.setting, r.other)[:2])
+                 for r in group.itertuples(index=False)]
+        assert group["verdict_welch"].tolist() == [j.verdict for j in V.judge_claims(
+            tests, group["margin"].tolist(), FAST.alpha)]
     # A 2-sd advantage with 5 seeds is held somewhere; every verdict follows from its own interval.
     assert V.HELD in set(comparisons["verdict"]) and comparisons["testable"].all()
     for row in comparisons.itertuples(index=False):
         assert row.verdict == V.verdict_from(row.difference, row.ci_low, row.ci_high, row.margin)
-    # The family-wise rule decides every paper claim as one family: never more held than per group.
+        assert row.equivalence_half_width == pytest.approx((row.ci_high - row.ci_low) / 2)
+    # The family-wise rule decides every paper claim as one family: never more held than per cell.
     paper = comparisons[comparisons["source"] == C.PAPER]
     assert (paper["verdict_all_claims"] == V.HELD).sum() <= (paper["verdict"] == V.HELD).sum()
     assert set(comparisons.loc[comparisons["source"] != C.PAPER, "verdict_all_claims"]) <= {CMP.NOT_A_PAPER_CLAIM}
+
+
+def test_power_rests_on_the_pooled_std_not_on_a_three_seed_paired_sd() -> None:
+    """Two paired claims whose methods have the same pooled std get the same power at the same paper effect,
+    however tightly their seeds pair (at mini a paired sd of 6 % of the pooled one gave a contradicted claim
+    power 1.0); the SE reading's effect is √5 smaller."""
+    catal, seeds = np.array([1.0, 3.0, -1.0]), [0, 1, 2]
+    tight = np.array([0.0, 2.0, -2.0])   # paired differences all 1: paired sd 0
+    loose = np.array([2.0, -2.0, 0.0])   # the same values, shuffled against CATAL's seeds
+    pooled = V.pooled_seed_std(catal, tight)
+    assert pooled == pytest.approx(V.pooled_seed_std(catal, loose))
+    columns = [CMP._power_columns(V.difference_test(catal, other, seeds, seeds), 1.2, pooled, 0.05 / 8)
+               for other in (tight, loose)]
+    assert columns[0] == columns[1]
+    assert columns[0]["power_at_paper_effect"] == pytest.approx(
+        V.power(1.2 * pooled, math.sqrt(2) * pooled, 3, 0.05 / 8))
+    assert columns[0]["power_at_paper_effect_if_se"] == pytest.approx(
+        V.power(1.2 / math.sqrt(C.SE_READING_SEEDS) * pooled, math.sqrt(2) * pooled, 3, 0.05 / 8))
+    assert columns[0]["power_at_paper_effect_if_se"] < columns[0]["power_at_paper_effect"] < 0.9
 
 
 def _pair(scores: pd.DataFrame, family: str, setting: str, other: str) -> tuple[np.ndarray, ...]:
@@ -250,7 +287,7 @@ def test_one_seed_is_untestable_not_a_crash() -> None:
     # No testable cell: no scale, no aggregate run, and every aggregate claim is untestable.
     assert result.iqm.empty and result.improvement.empty and result.normalised_runs.empty
     assert set(result.aggregate["verdict"]) == {V.UNTESTABLE}
-    assert result.null.claims == 0 and result.null.expected_held == 0.0
+    assert result.null.claims == 0 and result.null.primary.held.mean == 0.0 and result.null.sign.q975 == 0
 
 
 def test_mixed_seed_counts_only_skip_what_cannot_be_tested() -> None:
@@ -312,15 +349,15 @@ def test_normalisation_makes_the_iqm_scale_free() -> None:
     # Multiplying one family's returns by 1000 must not change normalised aggregates (it would change raw ones).
     scores = _with_references(_synthetic(n_seeds=3))
     scaled = scores.assign(score=np.where(scores["family"] == "walker-params", 1000.0, 1.0) * scores["score"])
-    config = SC.StatisticsConfig(bootstrap_reps=500)
+    config = SC.StatisticsConfig(bootstrap_reps=500, null_reps=2000)
     pd.testing.assert_frame_equal(AF.interquartile_means(scores, config), AF.interquartile_means(scaled, config))
-    raw = SC.StatisticsConfig(bootstrap_reps=500, normalisation=SC.Normalisation(kind="none"))
+    raw = SC.StatisticsConfig(bootstrap_reps=500, null_reps=2000, normalisation=SC.Normalisation(kind="none"))
     assert not AF.interquartile_means(scores, raw)["iqm"].equals(AF.interquartile_means(scaled, raw)["iqm"])
 
 
 def test_config_is_validated() -> None:
     with pytest.raises(ConfigError, match="bootstrap_reps"):
-        SC.StatisticsConfig(bootstrap_reps=0)
+        SC.StatisticsConfig(bootstrap_reps=0, null_reps=2000)
     with pytest.raises(ConfigError, match="confidence"):
         SC.StatisticsConfig(confidence=1.5)
     with pytest.raises(ConfigError, match="holm_by"):
@@ -343,8 +380,8 @@ def test_outputs_are_byte_identical_and_independent_of_row_order(tmp_path) -> No
     assert {p.name: p.read_text(encoding="utf-8") for p in paths} == first
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary files left
     # Another seed moves the intervals.
-    assert SR.statistics_files(S.compute_statistics(scores, SC.StatisticsConfig(bootstrap_reps=2000, seed=12))) \
-        != first
+    another = SC.StatisticsConfig(bootstrap_reps=2000, null_reps=2000, seed=12)
+    assert SR.statistics_files(S.compute_statistics(scores, another)) != first
 
 
 def test_an_interval_depends_only_on_its_own_data() -> None:
@@ -402,7 +439,7 @@ def _paper_grid(rng: np.random.Generator, n_seeds: int = 3, shift: float = 0.0) 
 
 def test_claims_csv_holds_exactly_the_papers_claims() -> None:
     scores = _paper_grid(np.random.default_rng(0))
-    result = S.compute_statistics(scores, SC.StatisticsConfig(bootstrap_reps=100))
+    result = S.compute_statistics(scores, SC.StatisticsConfig(bootstrap_reps=100, null_reps=2000))
     claims = SR.claims_table(result.comparisons)
     assert list(claims.columns) == list(SR.CLAIMS_COLUMNS)
     paper = claims[claims["source"] == C.PAPER]
@@ -419,7 +456,8 @@ def test_reference_policies_are_bounds_not_claims() -> None:
     bounds = scores[scores["method"] == "catal"].assign(method=C.TASK_BLIND, score=lambda f: f["score"] - 10.0)
     oracle = bounds.assign(method=C.ORACLE, score=lambda f: f["score"] + 30.0)
     frame = pd.concat([scores, bounds, oracle], ignore_index=True)
-    config = SC.StatisticsConfig(bootstrap_reps=100, normalisation=SC.Normalisation(kind="reference-policies"))
+    config = SC.StatisticsConfig(bootstrap_reps=100, null_reps=2000,
+                                 normalisation=SC.Normalisation(kind="reference-policies"))
     result = S.compute_statistics(frame, config)
     assert not set(result.comparisons["other"]) & set(C.REFERENCE_POLICIES)
     assert set(result.margins["basis"]) == {T.MARGIN_BASIS_REFERENCE}
@@ -443,7 +481,7 @@ def test_a_cell_whose_references_do_not_separate_tests_nothing_and_has_no_scale(
     frame = _frame(cells)
     assert not T.references_separate(frame, "hopper-params", "id")
     assert T.references_separate(frame, "halfcheetah-vel", "id")
-    config = SC.StatisticsConfig(bootstrap_reps=100)
+    config = SC.StatisticsConfig(bootstrap_reps=100, null_reps=2000)
     cells_ = T.cell_testability(frame, config).set_index("family")
     assert not cells_.loc["hopper-params", "testable"] and "0.10 of their pooled seed std" in \
         cells_.loc["hopper-params", "reason"]
@@ -460,7 +498,7 @@ def test_a_cell_whose_references_do_not_separate_tests_nothing_and_has_no_scale(
     assert comparisons.loc["hopper-params", "verdict"] == V.UNTESTABLE
     assert comparisons.loc["halfcheetah-vel", "verdict"] != V.UNTESTABLE
     # A family whose data carries no behaviour tests nothing, however far apart its references are.
-    no_data = SC.StatisticsConfig(bootstrap_reps=100, data_carries_behaviour={"halfcheetah-vel": False})
+    no_data = SC.StatisticsConfig(bootstrap_reps=100, null_reps=2000, data_carries_behaviour={"halfcheetah-vel": False})
     cell = T.cell_testability(frame, no_data).set_index("family").loc["halfcheetah-vel"]
     assert not cell["testable"] and cell["reason"] == T.REASON_NO_BEHAVIOUR
 
@@ -468,28 +506,56 @@ def test_a_cell_whose_references_do_not_separate_tests_nothing_and_has_no_scale(
 def test_no_scale_or_margin_is_built_from_a_random_policy() -> None:
     assert "random_policy" not in {f.name for f in dataclasses.fields(SC.StatisticsConfig)}
     assert "random_policy" not in {f.name for f in dataclasses.fields(SC.Normalisation)}
-    result = S.compute_statistics(_with_references(_synthetic(n_seeds=3)), SC.StatisticsConfig(bootstrap_reps=50))
+    config = SC.StatisticsConfig(bootstrap_reps=50, null_reps=2000)
+    result = S.compute_statistics(_with_references(_synthetic(n_seeds=3)), config)
     assert set(result.normalisation["kind"]) <= {"reference-policies", V.UNTESTABLE}
     assert set(result.margins["basis"]) <= {T.MARGIN_BASIS_REFERENCE, T.MARGIN_BASIS_NONE}
 
 
-def test_the_testable_bar_is_stable_at_three_seeds_where_references_truly_separate() -> None:
-    """Simulated references with normal seed noise, one cell per draw: where the oracle is truly 3 seed std
-    above task-blind, a cell is testable with probability above 95 % at 3 seeds (it flips less than 5 % of
-    the time); where they are equal, it passes about 10 % of the time (docs/statistics.md)."""
-    rng = np.random.default_rng(4)
-    draws = 1000
+def _documented_bar_table() -> dict[tuple[int, float], list[float]]:
+    """docs/statistics.md's table of pass probabilities: (seeds, bar) -> the figures at true gaps 0, 1, 2, 3."""
+    import re
+
+    from repo_paths import REPO
+
+    rows = {}
+    for line in (REPO / "docs" / "statistics.md").read_text(encoding="utf-8").splitlines():
+        found = re.match(r"\| testable at (\d) seeds, bar ([\d.]+) [^|]*\|(.*)\|$", line)
+        if found:
+            rows[(int(found[1]), float(found[2]))] = [float(v) for v in found[3].split("|")]
+    return rows
+
+
+def test_the_documented_pass_probabilities_are_the_noncentral_t_and_the_level_is_the_bars() -> None:
+    table = _documented_bar_table()
+    assert set(table) == {(3, 1.25), (5, 1.25), (3, 2.0)}
+    for (seeds, bar), figures in table.items():
+        for gap, figure in zip((0.0, 1.0, 2.0, 3.0), figures, strict=True):
+            assert round(T.pass_probability(gap, seeds, bar), 3) == figure, (seeds, bar, gap)
+    # At no true gap, the pass probability is the level of a one-sided two-sample t-test at t >= bar·√(n/2).
+    for seeds, alpha in ((3, 0.100), (5, 0.042)):
+        t = T.REFERENCE_SEPARATION * math.sqrt(seeds / 2)
+        assert round(float(scipy_stats.t.sf(t, 2 * seeds - 2)), 3) == alpha
+        assert T.pass_probability(0.0, seeds) == pytest.approx(scipy_stats.t.sf(t, 2 * seeds - 2))
+
+
+@pytest.mark.parametrize("seeds", [3, 5])
+def test_the_testable_bar_passes_as_often_as_its_formula_says(seeds: int) -> None:
+    """Simulated references with normal seed noise, one cell per draw, through `cell_testability`: the rate of
+    testable cells at true gaps 0, 1 and 3 seed std matches `pass_probability` within 4 binomial SEs."""
+    rng = np.random.default_rng(4 + seeds)
+    draws = 1500
 
     def testable_rate(true_gap: float) -> float:
-        rows = []
-        for i in range(draws):
-            blind, oracle = rng.normal(0.0, 1.0, 3), rng.normal(true_gap, 1.0, 3)
-            rows += [{"method": m, "family": "hopper-params", "setting": f"cell{i}", "seed": k, "score": v}
-                     for m, values in ((C.TASK_BLIND, blind), (C.ORACLE, oracle)) for k, v in enumerate(values)]
+        blind, oracle = rng.normal(0.0, 1.0, (draws, seeds)), rng.normal(true_gap, 1.0, (draws, seeds))
+        rows = [{"method": m, "family": "hopper-params", "setting": f"cell{i}", "seed": k, "score": v}
+                for m, values in ((C.TASK_BLIND, blind), (C.ORACLE, oracle))
+                for i in range(draws) for k, v in enumerate(values[i])]
         return float(T.cell_testability(pd.DataFrame(rows), SC.StatisticsConfig())["testable"].mean())
 
-    assert testable_rate(3.0) > 0.95
-    assert 0.07 < testable_rate(0.0) < 0.13
+    for gap in (0.0, 1.0, 3.0):
+        expected = T.pass_probability(gap, seeds)
+        assert abs(testable_rate(gap) - expected) <= 4 * math.sqrt(expected * (1 - expected) / draws) + 1e-3
 
 
 def _null_grid(rng: np.random.Generator, n_seeds: int = 3) -> pd.DataFrame:
@@ -505,64 +571,154 @@ def _null_grid(rng: np.random.Generator, n_seeds: int = 3) -> pd.DataFrame:
 
 
 def false_verdict_rates(n_simulations: int, alpha: float = 0.05, seed: int = 0) -> dict[str, float]:
-    """Identical methods through `compare_to_reference`: the fraction of families of paper claims (one claim
-    group on one family and setting) with at least one "held", and with at least one "contradicted", and the
-    mean number of held and contradicted paper claims per grid."""
+    """Identical methods through `compare_to_reference`: the fraction of families of paper claims (one cell: a
+    family and setting) with at least one "held", and with at least one "contradicted"; the mean number of held
+    and contradicted paper claims per grid, and the fraction of grids with at least one of each."""
     rng = np.random.default_rng(seed)
-    held = contradicted = families = held_claims = contradicted_claims = 0
+    held = contradicted = families = held_claims = contradicted_claims = any_held = any_contradicted = 0
     for _ in range(n_simulations):
-        comparisons = CMP.compare_to_reference(_null_grid(rng), SC.StatisticsConfig(bootstrap_reps=1, alpha=alpha))
+        config = SC.StatisticsConfig(bootstrap_reps=1, null_reps=2000, alpha=alpha)
+        comparisons = CMP.compare_to_reference(_null_grid(rng), config)
         paper = comparisons[comparisons["source"] == C.PAPER]
         held_claims += int((paper["verdict"] == V.HELD).sum())
         contradicted_claims += int((paper["verdict"] == V.CONTRADICTED).sum())
-        for _, group in paper.groupby(["group", "family", "setting"]):
+        any_held += int((paper["verdict"] == V.HELD).any())
+        any_contradicted += int((paper["verdict"] == V.CONTRADICTED).any())
+        for _, group in paper.groupby(["family", "setting"]):
             families += 1
             held += int((group["verdict"] == V.HELD).any())
             contradicted += int((group["verdict"] == V.CONTRADICTED).any())
     return {"held": held / families, "contradicted": contradicted / families, "families": families,
-            "held_per_grid": held_claims / n_simulations, "contradicted_per_grid": contradicted_claims / n_simulations}
+            "held_per_grid": held_claims / n_simulations, "contradicted_per_grid": contradicted_claims / n_simulations,
+            "any_held": any_held / n_simulations, "any_contradicted": any_contradicted / n_simulations}
 
 
-@pytest.fixture(scope="module")
-def null_rates() -> dict[str, float]:
-    """`false_verdict_rates` on 40 null grids, shared by the tests that read it (about 30 s)."""
-    return false_verdict_rates(40)
+def test_identical_methods_through_the_whole_statistics() -> None:
+    """40 null grids through `compare_to_reference` (about 20 s, so one test reads them twice): Holm keeps each
+    family's false rate at α, and `null_decisions` predicts the false decisions they give."""
+    rates = false_verdict_rates(40)
+    _false_rates_are_at_most_alpha_per_family(rates)
+    _expected_false_decisions_match_a_direct_simulation(rates)
 
 
-def test_identical_methods_are_falsely_held_or_contradicted_at_most_alpha_per_family(null_rates) -> None:
-    rates = null_rates
-    assert rates["families"] == 40 * 23
-    # Holm's bound is α per family; the simulated rate carries Monte-Carlo error (2 binomial SEs, about 0.014).
+def _false_rates_are_at_most_alpha_per_family(rates: dict[str, float]) -> None:
+    assert rates["families"] == 40 * 15  # one family per cell: the paper's 83 claims sit in 15 cells
+    # Holm's bound is α per family; the simulated rate carries Monte-Carlo error (2 binomial SEs, about 0.018).
     tolerance = 2 * math.sqrt(0.05 * 0.95 / rates["families"])
     assert rates["held"] <= 0.05 + tolerance and rates["contradicted"] <= 0.05 + tolerance
     # Not vacuous: a real advantage is found by the same code.
     scores = _null_grid(np.random.default_rng(5), n_seeds=5)
     scores.loc[scores["method"] == "catal", "score"] += 4.0
-    comparisons = CMP.compare_to_reference(scores, SC.StatisticsConfig(bootstrap_reps=1))
+    comparisons = CMP.compare_to_reference(scores, SC.StatisticsConfig(bootstrap_reps=1, null_reps=2000))
     assert (comparisons["verdict"] == V.HELD).mean() > 0.5
 
 
-def test_the_vectorised_null_decides_as_the_rule_does_on_every_draw() -> None:
+@pytest.mark.parametrize(("test", "correction"), [("paired", "holm"), ("welch", "holm"), ("paired", "bh")])
+def test_the_vectorised_null_decides_as_the_rule_does_on_every_draw(test: str, correction: str) -> None:
     rng = np.random.default_rng(8)
     reference, others = rng.standard_normal((300, 3)), rng.standard_normal((300, 4, 3))
     margins = [0.0, 0.2, 0.5, math.nan]
-    held, contradicted = V.false_decisions(reference, others, margins, 0.05)
+    held, contradicted = NS.false_decisions(reference, others, margins, 0.05, test, correction)
+    seeds = [0, 1, 2] if test == "paired" else None
     for r in range(300):
-        tests = [V.difference_test(reference[r], others[r, j], [0, 1, 2], [0, 1, 2]) for j in range(4)]
-        verdicts = [j.verdict for j in V.judge_claims(tests, margins, 0.05)]
+        tests = [V.difference_test(reference[r], others[r, j], seeds, seeds) for j in range(4)]
+        assert {t.kind for t in tests} == {test}
+        verdicts = [j.verdict for j in V.judge_claims(tests, margins, 0.05, correction)]
         assert (held[r], contradicted[r]) == (verdicts.count(V.HELD), verdicts.count(V.CONTRADICTED))
     assert held.sum() > 0 and contradicted.sum() > 0  # the draws reach both verdicts
 
 
-def test_the_expected_false_decisions_match_a_direct_simulation(null_rates) -> None:
-    """`null_decisions` on one null grid predicts the mean number of false verdicts that running the whole
-    statistics on fresh null grids gives."""
+SHARED_CELLS = (8, 4, 1)
+"""A claim set with the data's sharing: cells of 8, 4 and 1 claims, each cell's claims comparing one CATAL."""
+SHARED_MARGINS = (0.0, 0.1, 0.2, 0.3, 0.5, 0.5, 1.0, math.nan, 0.0, 0.2, 0.4, 0.8, 0.3)
+
+
+def _shared_null(reps: int, positive: int = 0, cells: Sequence[int] = SHARED_CELLS,
+                 margins: Sequence[float] = SHARED_MARGINS, seeds: int = 3) -> NS.NullSummary:
+    claim_cells = [c for c, size in enumerate(cells) for _ in range(size)]
+    rule = NS.NullRule("one family per cell", tuple(claim_cells))
+    return NS.null_summary([seeds] * len(cells), claim_cells, list(margins)[:len(claim_cells)], [rule], [(1, 1)],
+                           positive, 0.05, reps, np.random.default_rng(21))
+
+
+def _direct_null(reps: int, seeds: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """An independent simulation of `SHARED_CELLS` through the verdict code itself: per replication and cell one
+    CATAL draw shared by the cell's claims, each claim a `difference_test` decided by `judge_claims`. Returns the
+    held, contradicted and positive-sign counts per replication."""
+    rng = np.random.default_rng(99)
+    ids = list(range(seeds))
+    held, contradicted, positive = (np.zeros(reps, dtype=int) for _ in range(3))
+    for r in range(reps):
+        start = 0
+        for size in SHARED_CELLS:
+            catal = rng.normal(size=seeds)
+            tests = [V.difference_test(catal, rng.normal(size=seeds), ids, ids) for _ in range(size)]
+            verdicts = [j.verdict for j in V.judge_claims(tests, SHARED_MARGINS[start:start + size], 0.05)]
+            start += size
+            held[r] += verdicts.count(V.HELD)
+            contradicted[r] += verdicts.count(V.CONTRADICTED)
+            positive[r] += sum(t.difference > 0 for t in tests)
+    return held, contradicted, positive
+
+
+def _agree(simulated: float, direct_hits: np.ndarray) -> bool:
+    """A simulated probability and a direct sample's rate agree within 4 of the direct rate's binomial SEs."""
+    se = math.sqrt(max(simulated * (1 - simulated), 1e-4) / len(direct_hits))
+    return abs(float(direct_hits.mean()) - simulated) <= 4 * se
+
+
+def test_the_nulls_tails_match_an_independent_simulation_on_shared_runs() -> None:
+    """The printed numbers (P(at least 1), P(at least k), the 95th percentile, the sign's 95 % range) of the
+    vectorised null against a direct loop over the verdict code, on a claim set whose cells share CATAL's runs."""
+    null = _shared_null(100_000, positive=10)
+    held, contradicted, positive = _direct_null(800)
+    h, c, sign = null.primary.held, null.primary.contradicted, null.sign
+    assert 0.02 < h.p_any < 0.5 and 0.02 < c.p_any < 0.5  # neither tail is trivially 0 or 1
+    assert _agree(h.p_any, held >= 1) and _agree(c.p_any, contradicted >= 1)
+    assert _agree(h.p_at_most_q95, held <= h.q95)
+    assert _agree(c.p_at_most_q95, contradicted <= c.q95) and c.p_at_most_q95 >= 0.95
+    assert abs(held.mean() - h.mean) <= 4 * held.std(ddof=1) / math.sqrt(len(held))
+    assert _agree(sign.p_at_least, positive >= 10) and _agree(sign.p_in_range, (positive >= sign.q025)
+                                                              & (positive <= sign.q975))
+    # The percentiles are the smallest counts reaching their level.
+    assert h.p_at_most_q95 >= 0.95 and sign.p_in_range >= 0.95
+
+
+def test_the_sign_count_on_shared_runs_is_wider_than_coins_by_the_exact_amount() -> None:
+    """Two claims of one cell have mean differences correlated ½ (they share CATAL's mean), so their signs are
+    correlated 1/3 (P(both > 0) = 1/4 + arcsin(½)/2π = 1/3): a cell of m claims has sign variance m/4 + m(m−1)/12.
+    For cells of 8, 4 and 1 that is 8.92, against 3.25 for 13 independent coins."""
+    null = _shared_null(100_000)
+    counts = NS.simulate_counts([3] * 3, [c for c, size in enumerate(SHARED_CELLS) for _ in range(size)],
+                                SHARED_MARGINS, [NS.NullRule("cell", (0,) * 13)], 0.05, 100_000,
+                                np.random.default_rng(22))[1]
+    exact = sum(m / 4 + m * (m - 1) / 12 for m in SHARED_CELLS)
+    assert exact == pytest.approx(8.9167, abs=1e-4)
+    assert counts.mean() == pytest.approx(6.5, abs=0.03) and counts.var() == pytest.approx(exact, rel=0.03)
+    # Its 95 % range is wider than the binomial's.
+    low, high = scipy_stats.binom.interval(0.95, 13, 0.5)
+    assert null.sign.q025 < low and null.sign.q975 > high
+
+
+def test_independent_single_claim_cells_give_the_exact_family_wise_rate() -> None:
+    """Three cells of one claim each are three independent level-α tests: P(at least 1 held) = 1 − 0.95³."""
+    null = _shared_null(200_000, cells=(1, 1, 1), margins=(0.2, 0.2, 0.2))
+    held = null.primary.held
+    assert held.mean == pytest.approx(3 * 0.05, abs=4 * held.mean_se)
+    assert held.p_any == pytest.approx(1 - 0.95 ** 3, abs=4 * held.p_any_se)
+    assert null.sign.mean == pytest.approx(1.5, abs=0.01)
+
+
+def _expected_false_decisions_match_a_direct_simulation(direct: dict[str, float]) -> None:
+    """`null_decisions` on one null grid predicts what running the whole statistics on fresh null grids gives,
+    with the grid's own structure: 83 claims in 15 cells (23 claim groups) for the primary rule."""
     scores = _null_grid(np.random.default_rng(9))
-    config = SC.StatisticsConfig(bootstrap_reps=1, null_reps=4000)
+    config = SC.StatisticsConfig(bootstrap_reps=1, null_reps=20_000)
     null = S.null_decisions(scores, CMP.compare_to_reference(scores, config), config)
-    assert null.claims == 83
-    direct = null_rates
-    # 40 grids of 83 claims: the direct mean count has a Monte-Carlo SE of about 0.15.
-    assert null.expected_held == pytest.approx(direct["held_per_grid"], abs=0.45)
-    assert null.expected_contradicted == pytest.approx(direct["contradicted_per_grid"], abs=0.45)
-    assert 0 < null.p_any_held < 1 and 0 < null.expected_held < 0.05 * 2 * 83
+    assert null.claims == 83 and null.primary.families == 15
+    assert [r.families for r in null.rules] == [15, 23, 1, 15]
+    # 40 grids of 83 claims: the direct mean count has a Monte-Carlo SE of about 0.15, P(at least 1) of 0.08.
+    assert null.primary.held.mean == pytest.approx(direct["held_per_grid"], abs=0.45)
+    assert null.primary.contradicted.mean == pytest.approx(direct["contradicted_per_grid"], abs=0.45)
+    assert null.primary.held.p_any == pytest.approx(direct["any_held"], abs=0.3)
+    assert 0 < null.primary.held.p_any < 1 and 0 < null.primary.held.mean < 0.05 * 2 * 15

@@ -19,9 +19,10 @@ Figs. 2 and 6 are claims about task codes, measured in `benchmark.analysis.figur
 Everything else the grid compares — the dm_control family, methods the paper does not have (plug-ins), extra
 settings — is "beyond the paper". The reference policies (`REFERENCE_POLICIES`) are bounds, never claims.
 
-One family of hypotheses for Holm's correction (`ClaimSource.group`) is one claim group on one family and
-setting, e.g. "Table 1, hopper, OOD" (four claims): the set of claims one column of one table or one panel of one
-figure makes.
+One family of hypotheses for Holm's correction is every paper claim of one family and setting (a cell), e.g.
+"hopper, OOD": Table 1's four and Table 2's four, which all compare the same runs of CATAL
+(`benchmark.analysis.comparisons`). The claim group (`ClaimSource.group`) says where the paper makes a claim; the
+old rule, one family per group and cell, is reported beside the primary one.
 """
 
 from __future__ import annotations
@@ -63,8 +64,8 @@ class ClaimSource:
 
     Attributes:
         source: `PAPER` or `BEYOND`.
-        group: the claim group (``Table 1``, ``Table 2``, ``Fig. 5``, ``Fig. 3`` or ``beyond``): with the family
-            and setting, one family of hypotheses for Holm.
+        group: the claim group (``Table 1``, ``Table 2``, ``Fig. 5``, ``Fig. 3`` or ``beyond``): where the paper
+            makes the claim.
         where: the paper's words and place for a paper claim; why it is beyond the paper otherwise.
     """
 
@@ -149,3 +150,10 @@ def published_standardised_effect(family: str, setting: str, other: str,
         return math.nan
     pooled = math.sqrt((cell[REFERENCE][1] ** 2 + cell[other][1] ** 2) / 2)
     return (cell[REFERENCE][0] - cell[other][0]) / pooled if pooled > 0 else math.nan
+
+
+SE_READING_SEEDS = 5
+"""The paper prints "mean ± x" without saying whether x is a standard deviation or a standard error, nor over how
+many seeds. `published_standardised_effect` reads x as a standard deviation; read as a standard error over this
+many seeds (the paper profile's count: the paper states none), the standard deviation is x·√5 and every effect
+size √5 times smaller. The report gives the power at both readings."""

@@ -3,9 +3,17 @@
 
 Per cell: the difference of means, the test (paired by seed where both ran the same seeds, Welch's otherwise)
 and its Holm-corrected interval and p-values, the verdict on "reference > other" by the rule of
-`benchmark.analysis.verdicts` (within each claim group, and under ``config.familywise`` over every testable paper
-claim), the effect sizes (descriptive), the paper's published effect and the power columns at it. Claims in an
-untestable cell (`benchmark.analysis.testability`) are ``untestable`` and no hypothesis of any family.
+`benchmark.analysis.verdicts`, the effect sizes (descriptive), the paper's published effect and the power columns
+at it. Claims in an untestable cell (`benchmark.analysis.testability`) are ``untestable`` and no hypothesis of any
+family.
+
+One family of hypotheses per cell (the primary verdict): every paper claim of one (family, setting) compares the
+same runs of CATAL with another method, so they stand or fall together and are corrected together: Tables 1
+and 2 of a cell are one family, Fig. 5's claims are their recombination cell's, and each of Fig. 3's probe sets
+is a cell of its own (a family of one). Claims beyond the paper form their own family per cell, so that adding a
+method the paper does not have never moves a paper verdict. Beside it, the same claims under the other rules a
+reader might have chosen (`SENSITIVITY_RULES`): per table and cell, all testable paper claims at once
+(``config.familywise``), and Welch's t in place of the paired t.
 
 Here too the DataFrame glue of the rule (`_judge_testable`), which the aggregate claims
 (`benchmark.analysis.across_families`) judge by as well; the rule itself is `benchmark.analysis.verdicts`'.
@@ -15,11 +23,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
-from benchmark.analysis.claims import PAPER, classify, published_effect, published_standardised_effect
+from benchmark.analysis.claims import (
+    PAPER,
+    SE_READING_SEEDS,
+    classify,
+    published_effect,
+    published_standardised_effect,
+)
 from benchmark.analysis.intervals import _superiority, cohens_d, hedges_g
 from benchmark.analysis.statistics_config import StatisticsConfig
 from benchmark.analysis.tables import (
@@ -47,28 +62,78 @@ from benchmark.common.errors import ConfigError
 COMPARISON_COLUMNS = (
     "family", "setting", "method", "other", "source", "group", "where", "n_method", "n_other", "test",
     "mean_method", "mean_other", "difference", "ci_low", "ci_high", "p_holm_greater", "p_holm_less", "p_holm",
-    "margin", "margin_basis", "testable", "reason", "verdict", "verdict_all_claims", "cohens_d", "hedges_g",
-    "prob_superiority", "paper_difference", "paper_effect_size", "seeds_needed", "power_at_paper_effect",
-    "min_detectable",
+    "margin", "margin_basis", "testable", "reason", "verdict", "verdict_per_table", "verdict_all_claims",
+    "verdict_welch", "equivalence_half_width", "cohens_d", "hedges_g", "prob_superiority", "paper_difference",
+    "paper_effect_size", "seeds_needed", "power_at_paper_effect", "power_at_paper_effect_if_se", "min_detectable",
 )
 """Columns of `compare_to_reference`. ``p_holm`` is the Holm-corrected one-sided p-value in the direction of the
-observed difference; ``testable`` / ``reason`` come from `cell_testability` (an untestable cell's claims get the
-verdict ``untestable`` and no test); ``verdict_all_claims`` is the verdict under ``config.familywise`` over every
-testable paper claim at once (``n/a`` beyond the paper). ``paper_difference`` is the paper's published Δ in its
-return units and ``paper_effect_size`` the same Δ over its printed stds (NaN where it prints none);
-``seeds_needed`` the seeds per method that detect that standardised effect at our seed spread,
-``power_at_paper_effect`` the chance that our seeds detect it, and
-``min_detectable`` the smallest true difference our seeds detect (both at `benchmark.analysis.verdicts.POWER`,
-Bonferroni level α/m)."""
+observed difference, with one family per cell (module notes); ``testable`` / ``reason`` come from
+`cell_testability` (an untestable cell's claims get the verdict ``untestable`` and no test). The other rules'
+verdicts: ``verdict_per_table`` (one family per claim group and cell, this suite's rule before),
+``verdict_all_claims`` (``config.familywise`` over every testable paper claim at once; ``n/a`` beyond the paper)
+and ``verdict_welch`` (one family per cell, Welch's t for every claim). ``equivalence_half_width`` is half the
+width of the claim's interval: "equivalent" needs it below the margin (the interval must fit inside ± the margin),
+so it is the smallest margin at which the claim could be called equivalent at these seeds.
+``paper_difference`` is the paper's published Δ in its return units and ``paper_effect_size`` the same Δ over its
+printed ± read as standard deviations (NaN where it prints none). The power columns rest on the two methods'
+pooled seed std and assume no gain from pairing (`_power_columns` says why): ``seeds_needed`` the seeds per
+method that detect the paper's effect size with `benchmark.analysis.verdicts.POWER`, ``power_at_paper_effect``
+the chance that our seeds detect it, ``power_at_paper_effect_if_se`` the same where the paper's ± is read as
+standard errors over `benchmark.analysis.claims.SE_READING_SEEDS` seeds (an effect size that much smaller), and
+``min_detectable`` the smallest true difference our seeds detect; all at the Bonferroni level α/m of the claim's
+family."""
 NOT_A_PAPER_CLAIM = "n/a"
 
+@dataclass(frozen=True)
+class MultiplicityRule:
+    """One way of choosing the families of hypotheses (and the test), whose verdicts fill ``column``.
 
-def _power_columns(test: DifferenceTest, effect: float, level: float) -> dict[str, float]:
+    ``by``: ``cell`` (the paper's, or the beyond, claims of one combination of ``config.holm_by``), ``table``
+    (one claim group there) or ``all`` (every testable paper claim at once, under ``config.familywise``).
+    ``test``: ``paired`` (by seed where both methods ran the same seeds, Welch's otherwise) or ``welch``."""
+
+    column: str
+    name: str
+    by: str
+    test: str = "paired"
+
+    def keys(self, config: StatisticsConfig) -> list[str]:
+        return {"cell": ["source", *config.holm_by], "table": ["group", *config.holm_by], "all": []}[self.by]
+
+    def correction(self, config: StatisticsConfig) -> str:
+        return config.familywise if self.by == "all" else "holm"
+
+
+PRIMARY_RULE = MultiplicityRule("verdict", "one family per cell (primary)", "cell")
+SENSITIVITY_RULES = (
+    PRIMARY_RULE,
+    MultiplicityRule("verdict_per_table", "one family per table and cell", "table"),
+    MultiplicityRule("verdict_all_claims", "one family of all testable paper claims", "all"),
+    MultiplicityRule("verdict_welch", "one family per cell, Welch's t", "cell", "welch"),
+)
+"""The multiplicity rules whose verdicts `compare_to_reference` writes, primary first; the null simulation
+(`benchmark.analysis.statistics.null_decisions`) applies the same ones."""
+
+
+def _power_columns(test: DifferenceTest, effect_size: float, pooled: float, level: float) -> dict[str, float]:
+    """Power at the paper's standardised effect, in our units: ``effect_size x pooled`` where ``pooled`` is the two
+    methods' pooled seed std. The noise is that pooled std too, with no gain assumed from pairing (the paired
+    differences' sd taken as ``√2 x pooled``), not the paired differences' own sd: from 3 seeds that sd is too
+    noisy to plan on (at mini one claim's was 6 % of its pooled std and gave it power 1.0). So the power is
+    conservative where pairing removes shared seed noise, and it depends on the effect size, the seeds and the
+    level only."""
     independent = test.kind == "welch"
-    return {"seeds_needed": seeds_needed(effect, test.spread, level, independent),
-            "power_at_paper_effect": power(effect, test.spread, test.n, level, independent)
-            if math.isfinite(effect) and math.isfinite(test.spread) and test.spread > 0 else math.nan,
-            "min_detectable": minimum_detectable_effect(test.spread, test.n, level, independent)}
+    spread = pooled if independent else math.sqrt(2.0) * pooled
+    usable = math.isfinite(spread) and spread > 0
+
+    def power_at(size: float) -> float:
+        return power(size * pooled, spread, test.n, level, independent) if usable and math.isfinite(size) \
+            else math.nan
+
+    return {"seeds_needed": seeds_needed(effect_size * pooled, spread, level, independent),
+            "power_at_paper_effect": power_at(effect_size),
+            "power_at_paper_effect_if_se": power_at(effect_size / math.sqrt(SE_READING_SEEDS)),
+            "min_detectable": minimum_detectable_effect(spread, test.n, level, independent)}
 
 
 def _judge_groups(frame: pd.DataFrame, tests: Sequence[DifferenceTest], keys: Sequence[str],
@@ -125,9 +190,9 @@ def compare_to_reference(scores: pd.DataFrame, config: StatisticsConfig | None =
     (`cell_testability`); elsewhere it is ``untestable``, with the cell's reason, and is no hypothesis of its
     family. The test is paired by seed where both methods ran the same seeds
     (`benchmark.analysis.verdicts.paired_by_seed` says why), Welch's otherwise. One family of hypotheses for
-    Holm is one claim group on every combination of ``config.holm_by`` (by default one table's or figure's
-    column: four claims); ``verdict_all_claims`` decides every testable paper claim as one family under
-    ``config.familywise``. Cohen's d, Hedges' g and the probability of superiority are descriptive.
+    Holm is the paper's (or the beyond) claims on every combination of ``config.holm_by`` (by default one cell:
+    up to eight paper claims); the other rules' verdicts sit beside it (`SENSITIVITY_RULES`). Cohen's d, Hedges'
+    g and the probability of superiority are descriptive.
     """
     config = config or StatisticsConfig()
     frame = validate_run_scores(scores)
@@ -139,7 +204,7 @@ def compare_to_reference(scores: pd.DataFrame, config: StatisticsConfig | None =
     margins = practical_margins(frame, config, testability).set_index(["family", "setting"])
     testable = testability.set_index(["family", "setting"])
     published = published_tables()
-    rows, tests = [], []
+    rows, tests, welch_tests = [], [], []
     for family in sort_families(frame["family"]):
         for setting in sort_settings(frame["setting"]):
             a = cells.get((config.reference, family, setting))
@@ -152,6 +217,7 @@ def compare_to_reference(scores: pd.DataFrame, config: StatisticsConfig | None =
                 test = difference_test(x, y, a["seed"].tolist(), b["seed"].tolist())
                 margin, cell = margins.loc[(family, setting)], testable.loc[(family, setting)]
                 tests.append(test)
+                welch_tests.append(difference_test(x, y))
                 rows.append({
                     "family": family, "setting": setting, "method": config.reference, "other": other,
                     "source": source.source, "group": source.group, "where": source.where,
@@ -169,20 +235,27 @@ def compare_to_reference(scores: pd.DataFrame, config: StatisticsConfig | None =
     for column in (*COMPARISON_COLUMNS, "_method_spread"):
         if column not in result.columns:
             result[column] = math.nan if column != "testable" else False
-    result = _judge_testable(result, tests, ["group", *config.holm_by], config.alpha)
+    result = _judge_testable(result, tests, PRIMARY_RULE.keys(config), config.alpha)
+    result["equivalence_half_width"] = (result["ci_high"] - result["ci_low"]) / 2
     paper = (result["source"] == PAPER).to_numpy(dtype=bool) if len(result) else np.zeros(0, dtype=bool)
-    result["verdict_all_claims"] = NOT_A_PAPER_CLAIM
-    if paper.any():
-        familywise = _judge_testable(result[paper], [t for t, keep in zip(tests, paper, strict=True) if keep], [],
-                                     config.alpha, config.familywise)
-        result.loc[paper, "verdict_all_claims"] = familywise["verdict"].to_numpy()
-    # Power at the first (strictest) Holm step of the claim's own family, at the paper's standardised effect
-    # read in our units (its effect size times the two methods' pooled seed std).
+    for rule in SENSITIVITY_RULES[1:]:
+        rule_tests = welch_tests if rule.test == "welch" else tests
+        if rule.by != "all":
+            result[rule.column] = _judge_testable(result, rule_tests, rule.keys(config), config.alpha)["verdict"]
+            continue
+        # Over the paper's claims only: the beyond claims are no part of the paper's claim set.
+        result[rule.column] = NOT_A_PAPER_CLAIM
+        if paper.any():
+            chosen = [t for t, keep in zip(rule_tests, paper, strict=True) if keep]
+            familywise = _judge_testable(result[paper], chosen, [], config.alpha, rule.correction(config))
+            result.loc[paper, rule.column] = familywise["verdict"].to_numpy()
+    # Power at the first (strictest) Holm step of the claim's own family.
     tested = result["testable"].to_numpy(dtype=bool) if len(result) else np.zeros(0, dtype=bool)
-    sizes = result[tested].groupby(["group", *config.holm_by], sort=False)["verdict"].transform("size")
+    sizes = result[tested].groupby(PRIMARY_RULE.keys(config), sort=False)["verdict"].transform("size")
     group_sizes = sizes.reindex(result.index)
-    untested = {"seeds_needed": math.nan, "power_at_paper_effect": math.nan, "min_detectable": math.nan}
-    power_rows = [_power_columns(test, effect_size * spread, config.alpha / size) if keep else untested
+    untested = dict.fromkeys(("seeds_needed", "power_at_paper_effect", "power_at_paper_effect_if_se",
+                              "min_detectable"), math.nan)
+    power_rows = [_power_columns(test, effect_size, spread, config.alpha / size) if keep else untested
                   for test, effect_size, spread, size, keep in zip(tests, result["paper_effect_size"],
                                                                    result["_method_spread"], group_sizes, tested,
                                                                    strict=True)]

@@ -11,8 +11,9 @@ gain what needs the whole table (`relative_columns`):
 - ``gain``: the run's score over the mean task-blind score of the family, in the same units.
 
 `break_points` then says per family, in words generated from those numbers, which link fails, from the mean
-over the learning methods (never one method's rank): the family does not need the task (the oracle does not
-beat task-blind by `NOISE_MULTIPLE` x the noise), the codes do not carry the task (mean decodability under
+over the learning methods (never one method's rank): no cell of the family can test task inference (the suite's
+one testability rule, `benchmark.analysis.testability`, whose cells the sentence summarises), the codes do not
+carry the task (mean decodability under
 `CARRIES_TASK` of the oracle's), the policies do not use the code (the deranged code costs less than
 `NOISE_MULTIPLE` x the noise), or the code is carried and used but does not pay (no gain over task-blind by that
 much); else the chain holds. Names of the references are passed in: this layer never imports the registry.
@@ -27,6 +28,7 @@ import numpy as np
 import pandas as pd
 
 from benchmark.analysis.signal import NOISE_MULTIPLE
+from benchmark.analysis.testability import family_testability, testable_settings
 from benchmark.analysis.verdicts import pooled_seed_std
 
 ID_COLUMNS = ("family", "method", "seed")
@@ -69,10 +71,12 @@ def method_means(frame: pd.DataFrame) -> pd.DataFrame:
     return frame.groupby(["family", "method"], sort=False)[numeric].mean().reset_index()
 
 
-def break_points(frame: pd.DataFrame, learners: Sequence[str], short_names: Mapping[str, str] | None = None,
-                 task_blind: str = "task-blind", oracle: str = "oracle") -> list[str]:
+def break_points(frame: pd.DataFrame, learners: Sequence[str], testability: pd.DataFrame,
+                 short_names: Mapping[str, str] | None = None, task_blind: str = "task-blind",
+                 oracle: str = "oracle") -> list[str]:
     """One sentence per family of ``inference.csv``'s rows: which link of task inference fails there, from the
-    mean over ``learners``."""
+    mean over ``learners``. ``testability`` is ``stats_testability.csv``: a family none of whose test settings'
+    cells can test a claim is said to be so, and every other sentence names which cells can."""
     means = method_means(relative_columns(frame, task_blind, oracle))
     lines = []
     for family in frame["family"].unique():
@@ -90,8 +94,9 @@ def break_points(frame: pd.DataFrame, learners: Sequence[str], short_names: Mapp
         facts = (f"oracle gain {oracle_gain:.1f}, methods' mean decodability {decodable:.2f} (linear) / "
                  f"{nonlinear:.2f} (k-NN) of the oracle's, cost of a deranged code {used:.1f}, gain {gain:.1f}; "
                  "gains and costs in the references' seed std")
-        if not oracle_gain >= NOISE_MULTIPLE:
-            verdict = "knowing the task does not pay here, so no method can show task inference"
+        cells = family_testability(testability, family)
+        if not testable_settings(testability, family):
+            verdict = f"{cells}, so no method can show task inference here"
         elif not max(decodable, nonlinear) >= CARRIES_TASK:
             verdict = "the codes do not carry the task: the encoder link breaks"
         elif not used >= NOISE_MULTIPLE:
@@ -100,5 +105,7 @@ def break_points(frame: pd.DataFrame, learners: Sequence[str], short_names: Mapp
             verdict = "the codes carry the task and the policies use them, but it does not pay over task-blind"
         else:
             verdict = "the chain holds: the codes carry the task, the policies use them, and it pays"
+        if testable_settings(testability, family):
+            verdict = f"{verdict}; {cells}"
         lines.append(f"{name}: {verdict} ({facts}).")
     return lines

@@ -16,12 +16,22 @@ from dataclasses import dataclass
 from typing import Any
 
 import pandas as pd
-from scipy import stats
 
 from benchmark.analysis.claims import BEYOND, PAPER, REFERENCE_POLICIES
 from benchmark.analysis.inference import break_points, method_means, relative_columns
+from benchmark.analysis.null_report import (
+    POWER_LEAD,
+    equivalence_sentence,
+    mc_percent,
+    null_sentence,
+    power_sentence,
+    sensitivity_caption,
+    sensitivity_table,
+    sign_sentence,
+)
+from benchmark.analysis.null_simulation import NullSummary
 from benchmark.analysis.signal import NOISE_MULTIPLE, signal_flags
-from benchmark.analysis.statistics_report import RULE_TEXT, null_sentence
+from benchmark.analysis.statistics_report import RULE_TEXT
 from benchmark.analysis.tables import (
     TABLE1,
     TABLE2,
@@ -30,8 +40,8 @@ from benchmark.analysis.tables import (
     published_tables,
     render_markdown,
 )
-from benchmark.analysis.testability import REFERENCE_SEPARATION
-from benchmark.analysis.verdicts import MAX_SEEDS, UNTESTABLE, VERDICTS, NullDecisions
+from benchmark.analysis.testability import REFERENCE_SEPARATION, family_testability
+from benchmark.analysis.verdicts import CONTRADICTED, HELD, MAX_SEEDS, UNTESTABLE, VERDICTS
 from benchmark.tasks.families import FAMILIES
 
 CAVEAT_SIMULATOR = (
@@ -58,22 +68,6 @@ def _p(value: float) -> str:
     return f"{value:.3g}" if value >= 1e-3 else "<0.001"
 
 
-def _sign_sentence(claims: pd.DataFrame) -> str:
-    """How often our mean difference has the paper's sign (every paper claim is "CATAL > X", so: > 0) among the
-    testable paper claims, without any test, beside what a coin gives: under identical methods each sign is
-    a fair coin, so the count is Binomial(n, 1/2) if the claims were independent (they share CATAL's seeds, which
-    only widens the range)."""
-    stated = claims[(claims["source"] == PAPER) & _tested(claims) & claims["difference"].notna()]
-    n, k = len(stated), int((stated["difference"] > 0).sum())
-    if n == 0:
-        return "Direction alone: no paper claim is testable here."
-    low, high = (int(v) for v in stats.binom.interval(0.95, n, 0.5))
-    where = "inside" if low <= k <= high else "outside"
-    return (f"Direction alone, without any test: our mean difference has the paper's sign in {k} of the {n} "
-            f"testable paper claims; identical methods give {low} to {high} of {n} in 95 % of draws (fair coins, "
-            f"independent claims), so this count is {where} what chance gives.")
-
-
 def _tested(claims: pd.DataFrame) -> pd.Series:
     """The claims that were tested: in a testable cell (every verdict but ``untestable``)."""
     return claims["verdict"] != UNTESTABLE
@@ -92,38 +86,56 @@ def _verdict_counts(verdicts: pd.Series) -> str:
 
 def _claims_table(claims: pd.DataFrame, with_paper: bool) -> list[str]:
     header = ("| claim | source | " + ("paper Δ (effect size) | " if with_paper else "")
-              + "ours: Δ [Holm CI] | p (Holm) | margin | seeds | seeds needed | min. detectable | verdict |")
+              + "ours: Δ [Holm CI] | p (Holm) | margin | margin equivalence needs | seeds | seeds needed | "
+                "min. detectable | verdict |")
     lines = [header, "|" + "---|" * (header.count("|") - 1)]
     for r in claims.itertuples(index=False):
         paper = f"{_fmt(r.paper_difference)} ({_fmt(r.paper_effect_size, 2)}) | " if with_paper else ""
         verdict = r.verdict if r.verdict != UNTESTABLE else f"untestable: {r.reason}"
         lines.append(f"| {r.claim} | {r.group if r.source == PAPER else r.where} | {paper}{_fmt(r.difference)} "
-                     f"[{_fmt(r.ci_low)}, {_fmt(r.ci_high)}] | {_p(r.p_holm)} | {_fmt(r.margin)} | {r.seeds} | "
-                     f"{_count(r.seeds_needed)} | {_fmt(r.min_detectable)} | {verdict} |")
+                     f"[{_fmt(r.ci_low)}, {_fmt(r.ci_high)}] | {_p(r.p_holm)} | {_fmt(r.margin)} | "
+                     f"{_fmt(r.equivalence_half_width)} | {r.seeds} | {_count(r.seeds_needed)} | "
+                     f"{_fmt(r.min_detectable)} | {verdict} |")
     return lines
 
 
-def _aggregate_section(aggregate: pd.DataFrame, improvement: pd.DataFrame, iqm: pd.DataFrame,
-                       profile_name: str) -> list[str]:
-    """The headline: per setting and overall, CATAL against each method on the normalised scale."""
+def _family_parts(contributions: pd.DataFrame, setting: str, other: str) -> str:
+    """Each pooled family's term of one aggregate Δ and its share of the variance, in words (the terms sum to
+    the Δ; `benchmark.analysis.across_families.aggregate_contributions`)."""
+    rows = contributions[(contributions["setting"] == setting) & (contributions["other"] == other)]
+    return "; ".join(f"{family_short_name(r.family)} {_fmt(r.difference, 3)} ({_fmt(100 * r.variance_share, 0)} %)"
+                     for r in rows.itertuples(index=False)) or "n/a"
+
+
+def _aggregate_section(aggregate: pd.DataFrame, contributions: pd.DataFrame, improvement: pd.DataFrame,
+                       iqm: pd.DataFrame, profile_name: str) -> list[str]:
+    """The headline: per setting and overall, CATAL against each method on the normalised scale, with the
+    families each row pools and each family's part in its Δ."""
     probability = improvement.set_index(["setting", "other"])
     iqm_by = iqm.set_index(["setting", "method"])
     lines = ["## Aggregate verdicts (the paper's headline)", "",
              "\"CATAL consistently outperforms the baselines\" across settings, and its ablations: per setting "
-             "and over all three (overall), the mean over the paper's four families of the normalised score, "
-             "tested over seeds with the rule above (Holm over the methods of one setting). Beside it, rliable's "
-             "IQM and P(CATAL > X) with stratified-bootstrap 95 % intervals (descriptive).", "",
-             "| setting | X | source | Δ normalised [Holm CI] | p (Holm) | verdict | IQM CATAL | IQM X | "
-             "P(CATAL > X) [95 % CI] |", "|---|---|---|---|---|---|---|---|---|"]
+             "and over all three (overall), the mean over the paper's families **whose cell of that setting can "
+             "test a claim** of the normalised score (0 = task-blind, 1 = oracle), each pooled family with equal "
+             "weight, tested over seeds with the rule above (Holm over the methods of one setting). A row pools "
+             "as many families as the column says, not always four. A family whose oracle barely beats "
+             "task-blind has a small unit, so one of its returns weighs more after normalisation: the last column "
+             "gives each family's term of the Δ (the terms sum to it) and its share of the variance, which says "
+             "which family decides the row. Beside it, rliable's IQM and P(CATAL > X) with stratified-bootstrap "
+             "95 % intervals (descriptive).", "",
+             "| setting | X | source | families | Δ normalised [Holm CI] | p (Holm) | verdict | IQM CATAL | IQM X | "
+             "P(CATAL > X) [95 % CI] | each family's term (share of variance) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in aggregate.itertuples(index=False):
         p_row = probability.loc[(r.setting, r.other)] if (r.setting, r.other) in probability.index else None
         iqm_a = iqm_by.loc[(r.setting, r.method), "iqm"] if (r.setting, r.method) in iqm_by.index else math.nan
         iqm_b = iqm_by.loc[(r.setting, r.other), "iqm"] if (r.setting, r.other) in iqm_by.index else math.nan
         prob = ("n/a" if p_row is None else
                 f"{_fmt(p_row['probability'], 2)} [{_fmt(p_row['ci_low'], 2)}, {_fmt(p_row['ci_high'], 2)}]")
-        lines.append(f"| {r.setting} | {method_label(r.other)} | {r.source} | {_fmt(r.difference, 3)} "
-                     f"[{_fmt(r.ci_low, 3)}, {_fmt(r.ci_high, 3)}] | {_p(r.p_holm)} | {r.verdict} | "
-                     f"{_fmt(iqm_a, 3)} | {_fmt(iqm_b, 3)} | {prob} |")
+        lines.append(f"| {r.setting} | {method_label(r.other)} | {r.source} | {r.n_families} | "
+                     f"{_fmt(r.difference, 3)} [{_fmt(r.ci_low, 3)}, {_fmt(r.ci_high, 3)}] | {_p(r.p_holm)} | "
+                     f"{r.verdict} | {_fmt(iqm_a, 3)} | {_fmt(iqm_b, 3)} | {prob} | "
+                     f"{_family_parts(contributions, r.setting, r.other)} |")
     lines += ["", f"![Aggregate interval estimates and performance profiles](../../paper_figures/{profile_name}/"
               "aggregate.png)", "", "*Aggregate: IQM per method and setting with 95 % stratified-bootstrap "
               "intervals, and performance profiles (fraction of runs above each normalised score).*", ""]
@@ -161,8 +173,9 @@ COLLECTORS = {
 """What the report says of each collector (`benchmark.data.collect`)."""
 
 
-def _signal_section(signal: pd.DataFrame) -> list[str]:
-    """The signal table (``signal.csv``, `benchmark.analysis.signal`) and its flags in words."""
+def _signal_section(signal: pd.DataFrame, testability: pd.DataFrame) -> list[str]:
+    """The signal table (``signal.csv``, `benchmark.analysis.signal`) and its flags in words; whether knowing the
+    task pays is said per family only as a summary of its cells (``stats_testability.csv``)."""
     lines = ["## Do these sizes carry signal?", "",
              "A family can say something about the methods only if its offline data carries behaviour (beats "
              "both the random and the zero-action policy), if knowing the task pays (the oracle beats "
@@ -170,7 +183,9 @@ def _signal_section(signal: pd.DataFrame) -> list[str]:
              "data: mean returns on the training tasks; task-blind, oracle and the methods' mean: mean scores "
              "on the recombination, ID and OOD test tasks. Seed noise: the median over grid entries of the "
              "seeds' standard deviation; the methods' spread is in units of it. The references' gap is in units "
-             "of their own pooled seed std (signal.csv); the next section gives it per setting.", "",
+             "of their own pooled seed std (signal.csv), and so is the data's lead over the random and "
+             "zero-action policies; whether knowing the task pays is decided per cell, in the next section, and "
+             "the last line here only summarises those cells.", "",
              "| family | random | zero action | offline data | task-blind | oracle | methods' mean | seed std | "
              "spread / noise | (oracle − task-blind) / references' std |",
              "|---|---|---|---|---|---|---|---|---|---|"]
@@ -184,6 +199,8 @@ def _signal_section(signal: pd.DataFrame) -> list[str]:
     flags = signal_flags(signal, {f: family_short_name(f) for f in signal["family"]})
     lines += [f"- {line}" for line in flags] or [
         f"- Every family passes every check by at least {NOISE_MULTIPLE:g}x the seed noise."]
+    lines.append("- Where knowing the task pays (the next section's cells): " + "; ".join(
+        f"{family_short_name(f)}: {family_testability(testability, f)}" for f in signal["family"]) + ".")
     return lines + [""]
 
 
@@ -211,7 +228,8 @@ INFERENCE_COLUMNS = ("family", "method", "seed", "score_own", "score_deranged", 
 """The columns of ``inference.csv`` the report reads."""
 
 
-def _inference_section(inference: pd.DataFrame, learners: Sequence[str], profile_name: str) -> list[str]:
+def _inference_section(inference: pd.DataFrame, learners: Sequence[str], testability: pd.DataFrame,
+                       profile_name: str) -> list[str]:
     """Where task inference breaks (``inference.csv``, `benchmark.analysis.inference`): per family and grid entry
     the means over seeds of each link, then per family in words which link fails."""
     frame = relative_columns(inference)
@@ -232,7 +250,7 @@ def _inference_section(inference: pd.DataFrame, learners: Sequence[str], profile
                      f"{_fmt(r.r2_ridge_train_mean - r.r2_ridge_test_mean, 2)} | {_fmt(r.usage_deranged)} | "
                      f"{_fmt(r.usage_mean)} | {_fmt(r.gain)} |")
     lines += [""]
-    lines += [f"- {line}" for line in break_points(inference, learners,
+    lines += [f"- {line}" for line in break_points(inference, learners, testability,
                                                    {f: family_short_name(f) for f in FAMILIES})]
     lines += ["", f"![Decodability against usage](../../paper_figures/{profile_name}/inference.png)", "",
               "*Decodability against usage per family: each method's mean over seeds; the references (diamonds) "
@@ -322,57 +340,63 @@ def _listing(items: Sequence[str]) -> str:
     return ", ".join(items) if items else "none"
 
 
-def _decided_sentence(paper_claims: pd.DataFrame, null: NullDecisions, alpha: float) -> str:
-    """The decided claims beside what identical methods give on the same claim set."""
+def _decided_sentence(paper_claims: pd.DataFrame, null: NullSummary, alpha: float) -> str:
+    """The decided claims under the primary rule (one family per cell) beside what identical methods give on the
+    same claim set, cells and seeds (`benchmark.analysis.null_report`)."""
     tested = paper_claims[_tested(paper_claims)]
-    held = int((tested["verdict"] == "held").sum())
-    contradicted = int((tested["verdict"] == "contradicted").sum())
+    held = int((tested["verdict"] == HELD).sum())
+    contradicted = int((tested["verdict"] == CONTRADICTED).sum())
     if null.claims == 0:
         return null_sentence(null, alpha)
-    beyond_chance = [f"more {name} claims than identical methods give in 95 % of draws"
-                     for name, count, bound in (("held", held, null.held_95),
-                                                ("contradicted", contradicted, null.contradicted_95))
-                     if count > bound]
-    reading = "; ".join(beyond_chance) if beyond_chance else "no more than identical methods give by chance"
-    return (f"Of the {len(tested)} testable claims, {held} held and {contradicted} contradicted: {reading}. "
-            + null_sentence(null, alpha))
+    rule = null.primary
+    decided = [(name, count, part) for name, count, part in (("held", held, rule.held),
+                                                              ("contradicted", contradicted, rule.contradicted))
+               if count > 0]
+    odds = [f"at least {count} {name} in {mc_percent(part.p_at_least, part.p_at_least_se)} of their draws"
+            for name, count, part in decided]
+    if not decided:
+        reading = "nothing decided"
+    elif any(part.p_at_least < alpha for _, _, part in decided):
+        reading = "more than identical methods give by chance (" + "; ".join(odds) + ")"
+    else:
+        reading = "no more than identical methods give by chance (" + "; ".join(odds) + ")"
+    return (f"Of the {len(tested)} testable claims, {held} held and {contradicted} contradicted under one family "
+            f"of hypotheses per cell: {reading}. " + null_sentence(null, alpha))
 
 
 def _reading_section(paper_claims: pd.DataFrame, aggregate: pd.DataFrame, testability: pd.DataFrame,
-                     null: NullDecisions) -> list[str]:
+                     null: NullSummary) -> list[str]:
     """What the results say about the paper and what they cannot: sentences built from the verdicts, the
-    headline rows and the testable cells, so that they stay true when the numbers change."""
+    headline rows, the testable cells and the null, so that they stay true when the numbers change."""
     short = family_short_name
     testable = testability[testability["testable"].astype(bool)]
     cells = [f"{short(r.family)} {r.setting}" for r in testable.itertuples(index=False)]
-    tested = paper_claims[_tested(paper_claims)]
     lines = ["## What these results say, and what they cannot", "",
              f"- **The paper's claims.** Of {len(paper_claims)}: {_verdict_counts(paper_claims['verdict'])}. "
              + _decided_sentence(paper_claims, null, 0.05),
              f"- **Which cells can speak.** {len(testable)} of {len(testability)} family x setting cells can test "
              f"a claim: {_listing(cells)}. Only there can a method's advantage be read as better task inference; "
-             "every other claim is untestable at these sizes, which says nothing for or against the paper."]
+             "every other claim is untestable at these sizes, which says nothing for or against the paper. Every "
+             "section of this report speaks from this one rule."]
+    if null.claims:
+        lines += [f"- **How the count depends on the multiplicity rule.** {sensitivity_caption(null)}", "",
+                  *[f"  {line}" for line in sensitivity_table(null)], ""]
     overall = aggregate[(aggregate["setting"] == "overall")]
     if len(overall):
         verdicts = "; ".join(f"CATAL > {method_label(r.other)}: {r.verdict}" for r in overall.itertuples(index=False))
+        families = sorted({int(n) for n in overall["n_families"]})
         lines.append(f"- **The headline** (\"CATAL consistently outperforms the baselines\"), over all settings on "
-                     f"the normalised scale, testable cells only, each family with equal weight: {verdicts}.")
+                     f"the normalised scale, testable cells only, each pooled family with equal weight "
+                     f"({' or '.join(map(str, families))} of the paper's four families pool here; the aggregate "
+                     f"section gives each family's part): {verdicts}.")
     ablations = paper_claims[paper_claims["group"] == "Table 2"]
     if len(ablations):
         lines.append(f"- **The ablations** (Table 2, CATAL against CATAL-I, -C, -R, -ICR per family and setting): "
                      f"{_verdict_counts(ablations['verdict'])}.")
-    powered = tested[tested["power_at_paper_effect"].notna()]
-    if len(powered):
-        expected = float(powered["power_at_paper_effect"].sum())
-        observed = int((powered["verdict"] == "held").sum())
-        seeds = int(powered["seeds"].max())
-        lines.append(f"- **Power, in the paper's own effect sizes.** {len(powered)} testable claims have a paper Δ "
-                     "with printed stds; read as an effect size (Δ over the pooled std) and applied to our seed "
-                     f"spread, it would be detected at our {seeds} seeds with probability "
-                     f"{expected / len(powered):.2f} on average, so if the paper's effects held here about "
-                     f"{expected:.0f} of them would be *held*; here {observed} {'is' if observed == 1 else 'are'}. "
-                     "The seeds needed for 80 % power at "
-                     f"those effects have median {_count(float(powered['seeds_needed'].median()))}.")
+    equivalence = equivalence_sentence(paper_claims)
+    if equivalence:
+        lines.append(f"- **Equivalence.** {equivalence}")
+    lines.append(f"- **{POWER_LEAD}.** {power_sentence(paper_claims)}")
     lines += ["- **What they cannot say.** Verdicts are about this profile's sizes (tasks, data, steps) and our "
               "readings of what the paper leaves open (docs/protocol.md); absolute returns are not the paper's; "
               "a method that wins at these sizes may lose at the paper's, and the reverse.",
@@ -405,8 +429,10 @@ class StatisticsOutputs:
     """``stats_seeds.csv``."""
     testability: pd.DataFrame
     """``stats_testability.csv``."""
-    null: NullDecisions
-    """``stats_null.csv``'s row."""
+    contributions: pd.DataFrame
+    """``stats_contributions.csv``."""
+    null: NullSummary
+    """``stats_null.csv`` and ``stats_sign.csv`` (`benchmark.analysis.null_report.null_summary_from_frames`)."""
 
 
 def report_markdown(profile_name: str, profile: Any, families: Sequence[str], methods: Sequence[str],
@@ -436,7 +462,7 @@ def report_markdown(profile_name: str, profile: Any, families: Sequence[str], me
         RULE_TEXT + " α = 0.05. Practical margin: 5 % of (oracle − task-blind) in each testable cell "
         "(docs/statistics.md).",
         "",
-        _sign_sentence(claims),
+        sign_sentence(statistics.null),
         "",
         *_reading_section(paper, statistics.aggregate[statistics.aggregate["source"] == PAPER],
                           statistics.testability, statistics.null),
@@ -459,21 +485,25 @@ def report_markdown(profile_name: str, profile: Any, families: Sequence[str], me
         "- library versions: " + ", ".join(f"{k} {v}" for k, v in sorted(versions.items())),
         "",
     ]
-    lines += _signal_section(signal)
+    lines += _signal_section(signal, statistics.testability)
     lines += _testability_section(statistics.testability)
-    lines += _inference_section(inference, [m for m in methods if m not in REFERENCE_POLICIES], profile_name)
+    lines += _inference_section(inference, [m for m in methods if m not in REFERENCE_POLICIES],
+                                statistics.testability, profile_name)
     for spec in (TABLE1, TABLE2):
         lines += [f"## {spec.title}", "", "Ours:", "", tables_markdown[spec.name].rstrip(), "",
                   "The paper's:", "", _paper_table_markdown(spec).rstrip(), ""]
     aggregate = statistics.aggregate
-    lines += _aggregate_section(aggregate[aggregate["source"] == PAPER], statistics.improvement, statistics.iqm,
-                                profile_name)
+    lines += _aggregate_section(aggregate[aggregate["source"] == PAPER], statistics.contributions,
+                                statistics.improvement, statistics.iqm, profile_name)
     lines += ["## The paper's claims", "",
               "One row per claim the paper makes (statistics/claims.csv, source = paper). Paper Δ: CATAL's mean "
               "minus X's in the paper's table (its return units; n/a for figures), and in brackets the same Δ "
-              "over the two printed stds (an effect size, which carries over to our units). Seeds needed: seeds "
-              "per method for 80 % power to detect that effect size at our seed spread (one-sided, Bonferroni "
-              "level α/m); min. detectable: the smallest true Δ our seeds detect with 80 % power.", ""]
+              "over the two printed ± read as stds (an effect size, which carries over to our units). Margin "
+              "equivalence needs: the half-width of our interval, the smallest margin at which the claim could be "
+              "called equivalent at these seeds. Seeds needed: seeds per method for 80 % power to detect that "
+              "effect size at the two methods' pooled seed std, with no gain assumed from pairing (one-sided, "
+              "Bonferroni level α/m of the claim's cell); min. detectable: the smallest true Δ our seeds detect "
+              "with 80 % power on the same basis.", ""]
     lines += _claims_table(paper, with_paper=True)
     lines += ["", "Per-family statistics and effect sizes: [statistics/stats.md](statistics/stats.md).", ""]
     lines += _identifiability_section(identifiability)

@@ -14,7 +14,9 @@ still Ant scored as much as the paper's best method; docs/decisions/ has the rec
 ``seed_std`` is the seed noise: the median, over every grid entry with two seeds or more (methods and both
 references), of the standard deviation of its runs' scores. ``spread_over_noise`` is (best - worst method mean)
 / ``seed_std`` over the paper's methods. ``reference_noise`` is the two references' own pooled seed std: the
-unit in which their gap is judged ("knowing the task pays"), so that no method's spread enters it. `signal_flags` says in words what the numbers mean, for the report.
+unit in which the data is judged against the random and zero-action policies (`carries_behaviour`), so that no
+method's spread enters a testability condition. `signal_flags` says in words what the numbers mean, for the
+report; whether knowing the task pays is the statistics stage's per-cell rule (`benchmark.analysis.testability`).
 Names of the references are passed in: this layer never imports the method registry.
 """
 
@@ -105,26 +107,24 @@ def _beats(high: float, low: float, noise: float) -> bool:
 
 
 def carries_behaviour(row: Any) -> bool:
-    """A `signal_frame` row's offline data beats both the random and the zero-action policy beyond noise."""
-    return _beats(row.data, row.random, row.seed_std) and _beats(row.data, row.zero_action, row.seed_std)
-
-
-def tests_task_inference(row: Any) -> bool:
-    """On a `signal_frame` row's family, the oracle beats task-blind by `NOISE_MULTIPLE` x the references' own
-    seed noise: knowing the task pays."""
-    return _beats(row.oracle, row.task_blind, row.reference_noise)
+    """A `signal_frame` row's offline data beats both the random and the zero-action policy by `NOISE_MULTIPLE`
+    x the references' own seed noise (``reference_noise``): decided without the methods under test, like every
+    condition of `benchmark.analysis.testability.cell_testability`, which reads it."""
+    return (_beats(row.data, row.random, row.reference_noise)
+            and _beats(row.data, row.zero_action, row.reference_noise))
 
 
 def signal_flags(signal: pd.DataFrame, short_names: Mapping[str, str] | None = None) -> list[str]:
     """What the signal table says, in words: one line per problem and the families it concerns.
 
     Each line names the families where:
-    - the offline data does not beat both the random and the zero-action policy by `NOISE_MULTIPLE` x the seed
-      noise (the data carries no behaviour worth learning from);
-    - the oracle does not beat task-blind by that margin (the family does not test task inference);
-    - the methods' mean does not beat task-blind by that margin (the methods show no task inference);
+    - the offline data does not beat both the random and the zero-action policy by `NOISE_MULTIPLE` x the
+      references' seed noise (the data carries no behaviour worth learning from);
+    - the methods' mean does not beat task-blind by `NOISE_MULTIPLE` x the seed noise (the methods show no task
+      inference on average over the test settings);
     - the methods' spread is below that many seed standard deviations (their differences are noise).
-    An empty list: nothing to flag.
+    Whether knowing the task pays is decided per cell, by the statistics stage's one rule
+    (`benchmark.analysis.testability`), not here. An empty list: nothing to flag.
     """
     def name(family: str) -> str:
         return (short_names or {}).get(family, family)
@@ -132,10 +132,7 @@ def signal_flags(signal: pd.DataFrame, short_names: Mapping[str, str] | None = N
     checks = (
         (carries_behaviour,
          f"the offline data does not beat both the random and the zero-action policy by {NOISE_MULTIPLE:g}x the "
-         "seed noise: it carries little behaviour to learn from"),
-        (tests_task_inference,
-         f"the oracle does not beat task-blind by {NOISE_MULTIPLE:g}x the references' own seed noise: the family "
-         "does not test task inference at these sizes"),
+         "references' seed noise: it carries little behaviour to learn from"),
         (lambda r: _beats(r.methods_mean, r.task_blind, r.seed_std),
          f"the methods' mean does not beat task-blind by {NOISE_MULTIPLE:g}x the seed noise: no method shows "
          "task inference there on average"),

@@ -19,7 +19,8 @@ setting, seed, score``). Four tidy outputs, each a DataFrame in report order (fa
 Where the rest lives, one responsibility a module: the parameters in `benchmark.analysis.statistics_config`;
 the bootstrap intervals and effect sizes in `benchmark.analysis.intervals`; the aggregate claims beside the
 IQM in `benchmark.analysis.across_families`; ``stats.md`` and the stage's files in
-`benchmark.analysis.statistics_report`. Here also the inputs of the null-decision simulation (`null_decisions`).
+`benchmark.analysis.statistics_report`; the simulation of identical methods in
+`benchmark.analysis.null_simulation`, whose inputs (`null_decisions`) are built here.
 
 Small samples. With fewer than two seeds on either side (the ``smoke`` profile has one) no test is run: the
 p-values, the CIs and Cohen's d are NaN and the verdict is ``inconclusive (n<2)``. A bootstrap CI from one
@@ -49,12 +50,13 @@ from benchmark.analysis.across_families import (
     probabilities_of_improvement,
 )
 from benchmark.analysis.claims import PAPER, REFERENCE_POLICIES
-from benchmark.analysis.comparisons import compare_to_reference
+from benchmark.analysis.comparisons import SENSITIVITY_RULES, compare_to_reference
 from benchmark.analysis.intervals import _generator, _interval, _mean_statistic
+from benchmark.analysis.null_simulation import NullRule, NullSummary, null_summary
 from benchmark.analysis.statistics_config import StatisticsConfig
 from benchmark.analysis.tables import sort_frame, validate_run_scores
 from benchmark.analysis.testability import cell_testability, practical_margins
-from benchmark.analysis.verdicts import NullDecisions, simulate_identical_methods
+from benchmark.analysis.verdicts import CONTRADICTED, HELD
 
 
 def seed_summary(scores: pd.DataFrame, config: StatisticsConfig | None = None) -> pd.DataFrame:
@@ -74,22 +76,39 @@ def seed_summary(scores: pd.DataFrame, config: StatisticsConfig | None = None) -
     return sort_frame(pd.DataFrame(rows, columns=columns))
 
 
-def null_decisions(scores: pd.DataFrame, comparisons: pd.DataFrame, config: StatisticsConfig) -> NullDecisions:
-    """What identical methods give on this run's testable paper claims under the per-group rule
-    (`benchmark.analysis.verdicts.simulate_identical_methods`): each Holm family with its seeds, and each
-    claim's margin in units of the seed std of its cell's learning methods (pooled over them), since a false
-    "contradicted" needs the interval beyond the margin. Seeded by ``config.seed``."""
+def _ids(frame: pd.DataFrame, columns: list[str]) -> tuple[int, ...]:
+    """Per row, the index of its combination of ``columns`` (all 0 for no columns)."""
+    keys = list(zip(*(frame[c] for c in columns), strict=True)) if columns else [()] * len(frame)
+    index = {key: i for i, key in enumerate(dict.fromkeys(keys))}
+    return tuple(index[key] for key in keys)
+
+
+def null_decisions(scores: pd.DataFrame, comparisons: pd.DataFrame, config: StatisticsConfig) -> NullSummary:
+    """What identical methods give on this run's testable paper claims (`benchmark.analysis.null_simulation`),
+    under every rule of `benchmark.analysis.comparisons.SENSITIVITY_RULES`, beside the observed counts.
+
+    The claims with 2 seeds or more on each side (the others are never decided); per cell the fewest seeds of
+    its claims; each claim's margin in units of the seed std of its cell's learning methods (their variances
+    averaged), since a false "contradicted" needs the interval beyond the margin. Seeded by ``config.seed``."""
     frame = validate_run_scores(scores)
     learners = frame[~frame["method"].isin(REFERENCE_POLICIES)]
     spread = learners.groupby(["family", "setting", "method"])["score"].var(ddof=1) \
         .groupby(level=["family", "setting"]).mean().pow(0.5)
-    tested = comparisons[(comparisons["source"] == PAPER) & comparisons["testable"].astype(bool)]
-    families = []
-    for _key, group in tested.groupby(["group", *config.holm_by], sort=True):
-        sigma = [spread.get((f, s), math.nan) for f, s in zip(group["family"], group["setting"], strict=True)]
-        margins = [m / sd if sd > 0 else math.nan for m, sd in zip(group["margin"], sigma, strict=True)]
-        families.append((int(group[["n_method", "n_other"]].min(axis=1).min()), margins))
-    return simulate_identical_methods(families, config.alpha, config.null_reps, _generator(config.seed, "null"))
+    seeds = comparisons[["n_method", "n_other"]].min(axis=1)
+    tested = comparisons[(comparisons["source"] == PAPER) & comparisons["testable"].astype(bool) & (seeds >= 2)]
+    tested = tested.reset_index(drop=True)
+    cells = _ids(tested, ["family", "setting"])
+    cell_seeds = tested.assign(cell=cells, seeds=tested[["n_method", "n_other"]].min(axis=1)) \
+        .groupby("cell")["seeds"].min().astype(int).tolist()
+    sigma = [spread.get((f, s), math.nan) for f, s in zip(tested["family"], tested["setting"], strict=True)]
+    margins = [m / sd if sd > 0 else math.nan for m, sd in zip(tested["margin"], sigma, strict=True)]
+    rules = [NullRule(rule.name, _ids(tested, rule.keys(config)), rule.test, rule.correction(config))
+             for rule in SENSITIVITY_RULES]
+    observed = [(int((tested[rule.column] == HELD).sum()), int((tested[rule.column] == CONTRADICTED).sum()))
+                for rule in SENSITIVITY_RULES]
+    positive = int((tested["difference"] > 0).sum())
+    return null_summary(cell_seeds, cells, margins, rules, observed, positive, config.alpha, config.null_reps,
+                        _generator(config.seed, "null"))
 
 
 @dataclass(frozen=True)
@@ -115,7 +134,7 @@ class StatisticsResult:
     """`aggregate_contributions`."""
     margins: pd.DataFrame
     """`practical_margins`."""
-    null: NullDecisions
+    null: NullSummary
     """`null_decisions`."""
     normalised_runs: pd.DataFrame
     """The runs the aggregates pool (`aggregate_frame`): ``setting, method, family, seed, normalised``, for the

@@ -92,10 +92,10 @@ class StatisticsConfig:
         confidence: level of every confidence interval.
         alpha: family-wise error rate of the Holm correction, and the threshold of a held claim.
         seed: root seed of every bootstrap.
-        holm_by: the columns whose every combination is one family of hypotheses for Holm's correction. The
-            default, ``("family", "setting")``, corrects over "reference vs each other method" within a cell of
-            the tables (the claims one column of Table 1 and Table 2 makes); ``()`` corrects over every
-            comparison at once (stricter).
+        holm_by: the columns whose every combination is one family of hypotheses for Holm's correction (the
+            paper's claims and the beyond claims apart). The default, ``("family", "setting")``, corrects over
+            every paper claim of one cell together (Tables 1 and 2 of a column: they compare the same runs of
+            the reference); ``()`` corrects over every comparison of a source at once (stricter).
         normalisation: how scores are put on one scale across families (`Normalisation`; the reference policies
             by default, the statistics stage's one scale).
         margin_fraction: the practical margin as a fraction of oracle − task-blind
@@ -108,7 +108,9 @@ class StatisticsConfig:
         familywise: the second multiplicity rule, reported beside the per-group one: ``holm`` or ``bh``
             (Benjamini-Hochberg) over every testable paper claim at once (`FAMILYWISE_RULES`).
         null_reps: simulated replications of the claim set under identical methods
-            (`benchmark.analysis.statistics.null_decisions`).
+            (`benchmark.analysis.statistics.null_decisions`). 100 000 puts the Monte-Carlo standard error of a
+            printed probability under 0.0016 and of a mean count of false decisions under 0.003 at mini (both
+            printed beside them), in about 10 s; 4000 had left the second decimal of each to chance.
     """
 
     reference: str = "catal"
@@ -121,7 +123,7 @@ class StatisticsConfig:
     margin_fraction: float = 0.05
     data_carries_behaviour: Mapping[str, bool] | None = None
     familywise: str = "holm"
-    null_reps: int = 4000
+    null_reps: int = 100_000
 
     def __post_init__(self) -> None:
         if isinstance(self.bootstrap_reps, bool) or not isinstance(self.bootstrap_reps, int) \

@@ -3,14 +3,13 @@
 one CSV per output (`STATISTICS_FILES`) and ``aggregate_metrics.json`` (`iqm_metrics`).
 
 Apart from the computation so that readers of these files need not load it: the report stage
-(`benchmark.analysis.report`) reuses the rule's sentence (`RULE_TEXT`, `null_sentence`) and reads ``claims.csv``
-and ``stats_null.csv`` back by their columns here (`CLAIMS_COLUMNS`, `NULL_COLUMNS`, `null_decisions_from_row`).
+(`benchmark.analysis.report`) reuses the rule's sentence (`RULE_TEXT`) and reads ``claims.csv`` back by its columns
+here (`CLAIMS_COLUMNS`); the null's files and sentences are `benchmark.analysis.null_report`'s.
 CSVs are `benchmark.analysis.csv_format.frame_csv` text; Markdown numbers use fixed decimals.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -20,26 +19,40 @@ import pandas as pd
 
 from benchmark.analysis.claims import PAPER
 from benchmark.analysis.csv_format import frame_csv
+from benchmark.analysis.null_report import (
+    POWER_LEAD,
+    equivalence_sentence,
+    null_frames,
+    null_sentence,
+    power_sentence,
+    sensitivity_caption,
+    sensitivity_table,
+    sign_sentence,
+)
 from benchmark.analysis.statistics import StatisticsResult
 from benchmark.analysis.statistics_config import StatisticsConfig
 from benchmark.analysis.tables import SETTING_LABELS, family_short_name, method_label
 from benchmark.analysis.testability import MARGIN_BASIS_REFERENCE, REFERENCE_SEPARATION
-from benchmark.analysis.verdicts import MAX_SEEDS, NullDecisions
+from benchmark.analysis.verdicts import MAX_SEEDS
 from benchmark.common.io import atomic_write_text
 
 STATISTICS_FILES = ("stats.md", "claims.csv", "stats_seeds.csv", "stats_testability.csv", "stats_comparisons.csv",
                     "stats_margins.csv", "stats_normalisation.csv", "stats_aggregate.csv", "stats_contributions.csv",
-                    "stats_iqm.csv", "stats_improvement.csv", "stats_null.csv", "stats_normalised_runs.csv")
+                    "stats_iqm.csv", "stats_improvement.csv", "stats_null.csv", "stats_sign.csv",
+                    "stats_normalised_runs.csv")
 """What `write_statistics` writes, in this order."""
 
 
 CLAIMS_COLUMNS = ("claim", "source", "family", "setting", "method", "difference", "ci_low", "ci_high", "p_holm",
                   "verdict", "seeds", "seeds_needed", "group", "where", "margin", "min_detectable",
-                  "paper_difference", "reason", "verdict_all_claims", "paper_effect_size", "power_at_paper_effect")
+                  "paper_difference", "reason", "verdict_per_table", "verdict_all_claims", "verdict_welch",
+                  "equivalence_half_width", "paper_effect_size", "power_at_paper_effect",
+                  "power_at_paper_effect_if_se")
 """``claims.csv``: one row per claim; the first twelve columns are its contract (docs/statistics.md), the rest say where
 the claim comes from, what the margin and power were, why an ``untestable`` claim is so (``reason``, empty for a
-tested one) and its verdict under the family-wise rule over all paper claims. ``method`` is the method CATAL is
-compared with."""
+tested one), its verdict under the other multiplicity rules (`benchmark.analysis.comparisons.SENSITIVITY_RULES`),
+the margin it would need to be called equivalent, and the power at the paper's effect under both readings of its
+± (`benchmark.analysis.comparisons.COMPARISON_COLUMNS`). ``method`` is the method CATAL is compared with."""
 
 
 def claims_table(comparisons: pd.DataFrame, labels: Mapping[str, str] | None = None) -> pd.DataFrame:
@@ -52,20 +65,6 @@ def claims_table(comparisons: pd.DataFrame, labels: Mapping[str, str] | None = N
     ).drop(columns=["method"]).rename(columns={"other": "method"})
     ordered = pd.concat([frame[frame["source"] == PAPER], frame[frame["source"] != PAPER]], ignore_index=True)
     return ordered.loc[:, list(CLAIMS_COLUMNS)]
-
-
-NULL_COLUMNS = ("rule", "claims", "reps", "expected_held", "expected_contradicted", "p_any_held",
-                "p_any_contradicted", "held_95", "contradicted_95")
-"""`benchmark.analysis.statistics.null_decisions` as one row of ``stats_null.csv``."""
-
-
-def null_decisions_from_row(row: Mapping[str, object]) -> NullDecisions:
-    """A ``stats_null.csv`` row read back."""
-    return NullDecisions(claims=int(row["claims"]), reps=int(row["reps"]),
-                         expected_held=float(row["expected_held"]),
-                         expected_contradicted=float(row["expected_contradicted"]),
-                         p_any_held=float(row["p_any_held"]), p_any_contradicted=float(row["p_any_contradicted"]),
-                         held_95=int(row["held_95"]), contradicted_95=int(row["contradicted_95"]))
 
 
 def _num(value: float, digits: int = 2) -> str:
@@ -102,10 +101,11 @@ RULE_TEXT = (
     "std; elsewhere it is *untestable*, with the reason, and outside the counts of decided claims. The test: a "
     "t-test over seeds, paired by seed when both methods ran the same seeds (seed k's network initialisation, "
     "batches and evaluation resets are drawn from method-independent streams, on the same datasets and task "
-    "sets), Welch's otherwise. Within one family of claims (one claim group on one family and setting) the "
-    "one-sided p-values for Δ > 0 are Holm-corrected together, and so are those for Δ < 0; the interval's lower "
-    "and upper bounds are the one-sided t-bounds at the Holm level of each direction, so they agree with the "
-    "tests. *held*: the lower bound > 0; *contradicted*: the upper bound < −margin (the interval, not the point "
+    "sets), Welch's otherwise. Within one family of claims (every paper claim of one family and setting, "
+    "Tables 1 and 2 together, because they compare the same runs of CATAL; the claims beyond the paper form "
+    "their own family there) the one-sided p-values for Δ > 0 are Holm-corrected together, and so are those for "
+    "Δ < 0; the interval's lower and upper bounds are the one-sided t-bounds at the Holm level of each "
+    "direction, so they agree with the tests. *held*: the lower bound > 0; *contradicted*: the upper bound < −margin (the interval, not the point "
     "estimate, lies beyond the practical margin); *equivalent*: the interval lies inside ± the margin; "
     "*inconclusive*: anything else, always with fewer than 2 seeds.")
 
@@ -116,22 +116,12 @@ def _margin_sentence(config: StatisticsConfig) -> str:
             "aggregates. No margin or scale is built from the random policy.")
 
 
-def null_sentence(null: NullDecisions, alpha: float) -> str:
-    """What identical methods give on this claim set, in words (`benchmark.analysis.statistics.null_decisions`)."""
-    if null.claims == 0:
-        return "No paper claim is testable here, so none can be decided, falsely or not."
-    return (f"Under identical methods, the rule gives this set of {null.claims} testable claims on average "
-            f"{null.expected_held:.2f} false *held* and {null.expected_contradicted:.2f} false *contradicted* "
-            f"(at least one: {100 * null.p_any_held:.0f} % and {100 * null.p_any_contradicted:.0f} %; at most "
-            f"{null.held_95} and {null.contradicted_95} in 95 % of {null.reps} simulated replications at this "
-            f"run's seeds, groups and margins, α = {alpha:g} per group and direction).")
-
-
 def statistics_markdown(result: StatisticsResult, labels: Mapping[str, str] | None = None) -> str:
     """``stats.md``: the rule, then every output as a Markdown table."""
     config = result.config
     level = f"{100 * config.confidence:g} %"
     reference = method_label(config.reference, labels)
+    claims = claims_table(result.comparisons, labels)
     lines = [
         "# Statistics", "",
         RULE_TEXT + f" α = {config.alpha:g}.", "", _margin_sentence(config), "",
@@ -140,6 +130,10 @@ def statistics_markdown(result: StatisticsResult, labels: Mapping[str, str] | No
          "The per-seed bootstrap intervals of the first table are descriptive too (with 3 seeds they cover far "
          "less than their nominal level); no verdict uses them."), "",
         null_sentence(result.null, config.alpha), "",
+        sensitivity_caption(result.null), "", *sensitivity_table(result.null), "",
+        sign_sentence(result.null), "",
+        equivalence_sentence(claims), "",
+        f"{POWER_LEAD}: {power_sentence(claims)}", "",
         "## Mean over seeds", "",
     ]
     lines += _markdown_table(
@@ -154,11 +148,12 @@ def statistics_markdown(result: StatisticsResult, labels: Mapping[str, str] | No
     lines += ["", f"## {reference} against each other method", ""]
     lines += _markdown_table(
         ["Source", "Family", "Setting", "Other", "n", "Test", "Δ mean", "Holm CI", "p (Holm)", "Margin",
-         "Hedges' g", "Seeds needed", "Min. detectable", "Verdict", f"Verdict ({config.familywise}, all claims)"],
+         "Hedges' g", "Seeds needed", "Min. detectable", "Verdict (one family per cell)", "Per table",
+         f"All claims ({config.familywise})", "Welch"],
         [[r.group, family_short_name(r.family), _setting(r.setting), method_label(r.other, labels),
           f"{r.n_method} vs {r.n_other}", r.test, _num(r.difference), _ci(r.ci_low, r.ci_high), _p(r.p_holm),
           _num(r.margin), _num(r.hedges_g), _count(r.seeds_needed), _num(r.min_detectable), r.verdict,
-          r.verdict_all_claims]
+          r.verdict_per_table, r.verdict_all_claims, r.verdict_welch]
          for r in result.comparisons.itertuples(index=False)])
     lines += ["", "## Across families", "",
               f"Normalisation: {config.normalisation.describe()}; normalised = (score − offset) / scale.", ""]
@@ -203,6 +198,7 @@ def _count(value: float) -> str:
 
 def statistics_files(result: StatisticsResult, labels: Mapping[str, str] | None = None) -> dict[str, str]:
     """File name -> text for every file of `STATISTICS_FILES`."""
+    null_frame, sign_frame = null_frames(result.null)
     texts = {
         "stats.md": statistics_markdown(result, labels),
         "claims.csv": frame_csv(claims_table(result.comparisons, labels)),
@@ -215,8 +211,8 @@ def statistics_files(result: StatisticsResult, labels: Mapping[str, str] | None 
         "stats_contributions.csv": frame_csv(result.contributions),
         "stats_iqm.csv": frame_csv(result.iqm),
         "stats_improvement.csv": frame_csv(result.improvement),
-        "stats_null.csv": frame_csv(pd.DataFrame([{"rule": "per group (Holm within each claim group)",
-                                                   **dataclasses.asdict(result.null)}], columns=list(NULL_COLUMNS))),
+        "stats_null.csv": frame_csv(null_frame),
+        "stats_sign.csv": frame_csv(sign_frame),
         "stats_normalised_runs.csv": frame_csv(result.normalised_runs),
     }
     return {name: texts[name] for name in STATISTICS_FILES}

@@ -6,6 +6,10 @@ seed std (`cell_testability`); its practical margin is ``margin_fraction`` of or
 (`practical_margins`). Both are decided from the references' runs alone, never from the methods under test, so
 adding or changing a method never moves a cell in or out.
 
+This is the suite's one testability rule: every section of the report that says whether a family or setting can
+test task inference speaks from `cell_testability`, and a sentence about a family only summarises its cells
+(`family_testability`).
+
 A module of its own because the per-cell claims (`benchmark.analysis.comparisons`), the normalisation and the
 aggregates (`benchmark.analysis.across_families`) and the report (`benchmark.analysis.report`) all read the same
 decision.
@@ -16,6 +20,7 @@ from __future__ import annotations
 import math
 
 import pandas as pd
+from scipy import stats
 
 from benchmark.analysis.claims import ORACLE, REFERENCE_POLICIES, TASK_BLIND
 from benchmark.analysis.statistics_config import StatisticsConfig
@@ -24,12 +29,20 @@ from benchmark.analysis.verdicts import pooled_seed_std
 
 REFERENCE_SEPARATION = 1.25
 """A (family, setting) can test a claim only where the oracle's mean beats task-blind's by at least this many of
-the two references' pooled seed standard deviations (`cell_testability`). Why 1.25: simulated references with
-normal seed noise (200 000 draws per point, tests/test_statistics.py checks the first two figures) pass this
-bar at 3 seeds with probability 0.10 where they do not separate, 0.43 / 0.82 at a true gap of 1 / 2 seed std,
-and 0.976 at 3 seed std, so a cell whose references truly separate by 3x their noise flips between testable
-and not with probability 0.024; the former bar of 2 std flipped with probability 0.15 there. At 5 seeds:
-0.04 at no gap, 0.994 at 3 std."""
+the two references' pooled seed standard deviations (`cell_testability`). With n seeds each this is a one-sided
+two-sample t-test of "the oracle beats task-blind" at t >= 1.25·√(n/2) on 2n − 2 degrees of freedom: α = 0.100 at
+3 seeds, 0.042 at 5. Its pass probability at a true gap of δ seed std is the noncentral t's tail (`pass_probability`):
+at 3 seeds 0.427 / 0.815 / 0.975 at δ = 1 / 2 / 3, so a cell whose references truly separate by 3x their noise
+flips between testable and not with probability 0.025, where the former bar of 2 std flipped with 0.147
+(docs/statistics.md, "Which cells can test a claim"; tests/test_statistics.py checks every figure)."""
+
+
+def pass_probability(true_gap: float, seeds: int, bar: float = REFERENCE_SEPARATION) -> float:
+    """The probability that references with ``seeds`` seeds each, normal seed noise and a true gap of
+    ``true_gap`` seed std pass "gap >= bar x pooled std": the noncentral t's tail above bar·√(n/2)."""
+    scale = math.sqrt(seeds / 2)
+    return float(stats.nct.sf(bar * scale, 2 * seeds - 2, true_gap * scale))
+
 
 MARGIN_BASIS_REFERENCE = "oracle − task-blind"
 MARGIN_BASIS_NONE = "none (the cell is untestable)"
@@ -113,3 +126,28 @@ def practical_margins(scores: pd.DataFrame, config: StatisticsConfig,
         basis = MARGIN_BASIS_REFERENCE if r.testable else MARGIN_BASIS_NONE
         rows.append({"family": r.family, "setting": r.setting, "margin": float(margin), "basis": basis})
     return sort_frame(pd.DataFrame(rows, columns=["family", "setting", "margin", "basis"]))
+
+
+TEST_SETTINGS = ("recombination", "id", "ood")
+"""The settings a family's claims are made in (the probe sets are Fig. 3's cells of halfcheetah)."""
+
+
+def testable_settings(testability: pd.DataFrame, family: str) -> list[str]:
+    """The test settings of ``family`` (`TEST_SETTINGS`, in that order) whose cell can test a claim."""
+    rows = testability[(testability["family"] == family) & testability["testable"].astype(bool)]
+    return [s for s in TEST_SETTINGS if s in set(rows["setting"])]
+
+
+def family_testability(testability: pd.DataFrame, family: str) -> str:
+    """What the cells of ``family`` say about whether it can test task inference, in words: a summary of its
+    test settings' cells, never a rule of its own."""
+    settings = testable_settings(testability, family)
+    rows = testability[(testability["family"] == family) & testability["setting"].isin(TEST_SETTINGS)]
+    if rows.empty:
+        return "no test setting was scored"
+    if not settings:
+        return "no test setting's cell can test a claim"
+    if len(settings) == len(rows):
+        return "every test setting's cell can test a claim"
+    names = [{"id": "ID", "ood": "OOD"}.get(s, s) for s in settings]
+    return f"only the {' and '.join(names)} cell{'s' if len(names) > 1 else ''} can test a claim"

@@ -205,6 +205,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     import pandas as pd
 
     from benchmark.analysis.disentanglement import RUN_SCORE_COLUMNS
+    from benchmark.analysis.null_report import NULL_COLUMNS, SIGN_COLUMNS, null_summary_from_frames
     from benchmark.analysis.report import (
         IDENTIFIABILITY_COLUMNS,
         INFERENCE_COLUMNS,
@@ -212,7 +213,7 @@ def cmd_report(args: argparse.Namespace) -> int:
         report_markdown,
     )
     from benchmark.analysis.signal import SIGNAL_COLUMNS
-    from benchmark.analysis.statistics_report import CLAIMS_COLUMNS, NULL_COLUMNS, null_decisions_from_row
+    from benchmark.analysis.statistics_report import CLAIMS_COLUMNS
     from benchmark.analysis.tables import SCORE_RULE
     from benchmark.analysis.testability import TESTABILITY_COLUMNS
     from benchmark.common.provenance import library_versions
@@ -234,13 +235,14 @@ def cmd_report(args: argparse.Namespace) -> int:
         return frame
 
     claims = read_current("statistics/claims.csv", CLAIMS_COLUMNS, "statistics", na_values=("nan", ""))
-    null = read_current("statistics/stats_null.csv", NULL_COLUMNS, "statistics").iloc[0]
+    null = null_summary_from_frames(read_current("statistics/stats_null.csv", NULL_COLUMNS, "statistics"),
+                                    read_current("statistics/stats_sign.csv", SIGN_COLUMNS, "statistics"))
     statistics = StatisticsOutputs(claims=claims, aggregate=read("statistics/stats_aggregate.csv"),
                                    improvement=read("statistics/stats_improvement.csv"),
                                    iqm=read("statistics/stats_iqm.csv"), seeds=read("statistics/stats_seeds.csv"),
                                    testability=read_current("statistics/stats_testability.csv",
                                                             TESTABILITY_COLUMNS, "statistics"),
-                                   null=null_decisions_from_row(null))
+                                   contributions=read("statistics/stats_contributions.csv"), null=null)
     versions = pd.read_csv(root / "scores.csv", nrows=1).filter(like="_version").iloc[0]
     versions = {k.removesuffix("_version"): str(v) for k, v in versions.items()} or library_versions()
     text = report_markdown(name, profile, params.families, params.methods, tables, statistics, versions,
