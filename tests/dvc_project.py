@@ -29,7 +29,14 @@ def dvc(project: Path, *args: str, pythonpath: Path | None = None) -> subprocess
     return result
 
 
-def make_project(root: Path, mutate_params=None) -> Path:
+def make_project(root: Path, mutate_params=None, workers: int = 1) -> Path:
+    """A copy of the project under ``root``, its params changed by ``mutate_params``, its selected profile run by
+    ``workers`` processes per stage (cells, collection, every pooled stage).
+
+    One worker by default: the suite runs in two pytest-xdist workers, one per core, and a stage with one worker
+    runs its units in its own process (`benchmark.common.executors.LocalExecutor`), so it neither starts a pool
+    whose every process imports torch again nor puts two busy processes on one core. The pool's own behaviour is
+    tested in tests/test_executors.py and beside the stages that use it; a test that needs it here asks for it."""
     project = root / "project"
     project.mkdir()
     for name in COPIED:
@@ -39,10 +46,13 @@ def make_project(root: Path, mutate_params=None) -> Path:
             continue
         (project / name).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(source, project / name)
+    params = yaml.safe_load((project / "params.yaml").read_text())
     if mutate_params is not None:
-        params = yaml.safe_load((project / "params.yaml").read_text())
         mutate_params(params)
-        (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    selected = params["profiles"][params["profile"]]
+    selected["workers"] = workers
+    selected["collect"]["workers"] = workers
+    (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     subprocess.run(["git", "init", "-q"], cwd=project, check=True)
     dvc(project, "init", "-q")
     dvc(project, "config", "core.analytics", "false")

@@ -89,7 +89,7 @@ collect(hopper_tasks(3), dataclasses.replace(TINY, batch_tasks=1), seed=5, store
 """
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=7)
 def test_resume_after_sigkill_gives_the_files_of_an_uninterrupted_run(tmp_path):
     import dataclasses
 

@@ -335,7 +335,7 @@ def test_the_speed_reading_is_positive_and_a_trace_appends_to_itself(tmp_path):
     assert len(read_trace(trace)) == 2 and trace.read_text().count("time,cpu_s") == 1
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=90)
 def test_measuring_the_units_on_one_family(tmp_path):
     """The real measurement at smoke's shapes, on one family with two methods (a pretrained encoder and a
     reference): every unit is positive and the prediction runs on it."""
@@ -343,7 +343,8 @@ def test_measuring_the_units_on_one_family(tmp_path):
 
     params = load_params(REPO / "params.yaml")
     params = dataclasses.replace(params, families=("hopper-params",), methods=("focal", "task-blind"))
-    units = measure_units(params, "smoke", ["hopper-params"], ["focal", "task-blind"], {}, progress=lambda _: None)
+    units = measure_units(params, "smoke", ["hopper-params"], ["focal", "task-blind"], {}, progress=lambda _: None,
+                          startup_repeats=1)
     assert units["collect"]["hopper-params"]["batch_tasks"] == 4
     assert set(units["methods"]["focal"]["step_s"]) == {"encoder", "behaviour", "meta"}
     assert all(v > 0 for v in units["methods"]["focal"]["step_s"].values())

@@ -193,7 +193,7 @@ def undisturbed_grid(tiny_family, tmp_path_factory):
         os.chdir(here)
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=9)
 def test_a_killed_run_is_retried_and_resumes_to_the_files_of_an_undisturbed_run(tiny_family, undisturbed_grid,
                                                                                    tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
@@ -294,7 +294,7 @@ def two_node_ray_cluster():
 
 
 @needs_ray
-@pytest.mark.slow
+@pytest.mark.slow(seconds=33)
 def test_a_two_node_ray_cluster_on_loopback_retries_killed_workers_and_writes_the_local_pools_files(
         tiny_family, undisturbed_grid, tmp_path, monkeypatch):
     tasks, config, root = tiny_family
@@ -356,6 +356,7 @@ def test_a_slurm_array_returns_every_result_and_a_real_error_unchanged(tmp_path)
     assert calls_of(calls, 7) == 1, "a real failure is never resubmitted"
 
 
+@pytest.mark.slow(seconds=49)
 def test_a_slurm_job_that_dies_is_resubmitted_and_one_that_always_dies_fails_the_map(tmp_path):
     calls = tmp_path / "calls"
     calls.mkdir()
@@ -365,7 +366,7 @@ def test_a_slurm_job_that_dies_is_resubmitted_and_one_that_always_dies_fails_the
         _slurm(tmp_path, max_retries=1).map(square, [(str(calls), 5, "kill-always")])
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=24)
 def test_the_tiny_grid_as_a_slurm_array_writes_the_files_of_an_undisturbed_run(tiny_family, undisturbed_grid,
                                                                                 tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)

@@ -24,7 +24,7 @@ from dvc_project import dvc, make_project
 from benchmark.data.store import load_task_dataset, read_store_manifest
 from benchmark.tasks.manifest import read_manifest
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.slow(seconds=380)
 
 PROFILE = "paper-shapes"
 FAMILY = "walker-params"

@@ -34,6 +34,7 @@ def without_single_ablations(params: dict) -> None:
     params["methods"] = [m for m in params["methods"] if m not in ("catal-i", "catal-c", "catal-r")]
 
 
+@pytest.mark.slow(seconds=300)
 def test_smoke_pipeline_end_to_end(tmp_path):
     project = make_project(tmp_path, without_single_ablations)
     dvc(project, "repro")
@@ -69,6 +70,7 @@ def test_smoke_pipeline_end_to_end(tmp_path):
     assert re.findall(r"Running stage '([^']+)'", again) == ["method-sources"], again
 
 
+@pytest.mark.slow(seconds=250)
 def test_two_runs_from_clean_are_byte_identical_and_reruns_are_granular(tmp_path):
     project = make_project(tmp_path, small_grid)
     dvc(project, "repro")

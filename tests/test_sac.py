@@ -219,7 +219,7 @@ def episode_returns(data: dict[str, np.ndarray]) -> np.ndarray:
     return np.array([data["rewards"][data["episode"] == e].sum() for e in complete])
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=17)
 def test_batched_agents_learn_as_well_as_separate_agents():
     """The issue's check, small: on halfcheetah-vel, K=4 batched agents and 4 separate K=1 agents (other seeds)
     both beat the random policy, and their mean final returns lie within each other's seed spread.

@@ -344,17 +344,18 @@ def _dvc_repro_seconds(stages: int) -> float:
     return after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
 
 
-def _dvc_stage_seconds() -> float:
+def _dvc_stage_seconds(repeats: int = 3) -> float:
     """DVC's CPU seconds per stage of a ``dvc repro`` beyond its one start: the difference of two chains'
-    (`DVC_STAGES`), each the median of three."""
-    few, many = (statistics.median(_dvc_repro_seconds(n) for _ in range(3)) for n in DVC_STAGES)
+    (`DVC_STAGES`), each the median of ``repeats``."""
+    few, many = (statistics.median(_dvc_repro_seconds(n) for _ in range(repeats)) for n in DVC_STAGES)
     return max(0.0, (many - few) / (DVC_STAGES[1] - DVC_STAGES[0]))
 
 
-def _startup_seconds(command: Sequence[str]) -> float:
-    """The median CPU seconds (user and system) of ``command``, a process start with its imports, over three runs."""
+def _startup_seconds(command: Sequence[str], repeats: int = 3) -> float:
+    """The median CPU seconds (user and system) of ``command``, a process start with its imports, over ``repeats``
+    runs."""
     runs = []
-    for _ in range(3):
+    for _ in range(repeats):
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         subprocess.run(command, check=True, capture_output=True)
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -379,8 +380,10 @@ def _in_fresh_process(threads: int, function: Callable[..., Any], *args: Any) ->
 
 def measure_units(params: Params, profile_name: str, families: Sequence[str], methods: Sequence[str],
                   selection_settings: dict[str, dict[str, object]],
-                  progress: Callable[[str], None] = print) -> dict[str, Any]:
-    """Every unit of the cost model at ``profile_name``'s shapes (module docstring), as the units file's content."""
+                  progress: Callable[[str], None] = print, startup_repeats: int = 3) -> dict[str, Any]:
+    """Every unit of the cost model at ``profile_name``'s shapes (module docstring), as the units file's content.
+    Each start-up unit is the median of ``startup_repeats`` process starts (3: one start can catch a cold disk
+    cache; the test suite takes 1, for it checks what is measured, not how precisely)."""
     from benchmark.common.provenance import cpu_capability
     from benchmark.testbed.instances import HELD_OUT_INSTANCES
     from benchmark.testbed.table import SYNTHETIC_SEEDS
@@ -393,11 +396,12 @@ def measure_units(params: Params, profile_name: str, families: Sequence[str], me
         "format": UNITS_FORMAT, "profile": profile_name,
         "machine": {"cpu": platform.processor() or platform.machine(), "cpu_capability": cpu_capability(),
                     "python": platform.python_version()},
-        "startup_s": {"light": _startup_seconds([sys.executable, "-m", "benchmark", "--help"]),
-                      "heavy": _startup_seconds([sys.executable, "-c", "import benchmark.pipeline.runs"]),
-                      "dvc": _startup_seconds([str(bin_dir / "dvc"), "--version"]),
-                      "analysis": _startup_seconds([sys.executable, "-c", ANALYSIS_IMPORTS]),
-                      "dvc_stage": _dvc_stage_seconds()},
+        "startup_s": {"light": _startup_seconds([sys.executable, "-m", "benchmark", "--help"], startup_repeats),
+                      "heavy": _startup_seconds([sys.executable, "-c", "import benchmark.pipeline.runs"],
+                                                startup_repeats),
+                      "dvc": _startup_seconds([str(bin_dir / "dvc"), "--version"], startup_repeats),
+                      "analysis": _startup_seconds([sys.executable, "-c", ANALYSIS_IMPORTS], startup_repeats),
+                      "dvc_stage": _dvc_stage_seconds(startup_repeats)},
         "collect": {}, "methods": {}, "eval_step_s": {}, "eval_call_s": {}, "testbed_step_s": {},
         "store_mb_per_transition": {}, "env_build_s": {}, "inference_probe_s": {}, "load_s_per_mb": {},
         "rollout_episode_s": {}, "rollout_cold_s": {},
