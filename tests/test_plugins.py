@@ -71,6 +71,17 @@ def test_the_identifiability_stage_scores_a_plugin_method(project):
     assert "\nhopper-params,probe,mean-decoder,0," in out.read_text()
 
 
+def test_the_synthetic_testbed_scores_a_plugin_method_in_pool_workers(project):
+    """The README's recipe on a machine with more than one core: the testbed's units run in two pool workers,
+    fresh processes that must import the plug-in themselves (they once failed with 'unknown method')."""
+    out = project / "identifiability-pool.csv"
+    result = run(project, "identifiability", "--method", "mean-decoder", "--no-families", "--workers", "2",
+                 "--selection-dir", str(REPO / "results" / "testbed-selection"), "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    rows = [line for line in out.read_text().splitlines() if ",mean-decoder," in line]
+    assert rows and any(line.startswith("synthetic/") for line in rows), rows
+
+
 def test_method_sources_record_a_plugin_by_its_import_path_not_this_machines(project, monkeypatch):
     monkeypatch.syspath_prepend(str(project / "userpkg"))
     from benchmark.learning.registry import METHODS, load_plugins

@@ -55,7 +55,8 @@ def family_rows(family: str, methods: Sequence[str], tasks: Sequence[Task], stor
 
 FamilyUnit = tuple[str, str, str, str, str, str, int]
 """(params path, profile, family, manifest path, store, method, seed): one real-family row of the stage."""
-SyntheticUnit = tuple[str, TestbedInstance, int, TestbedTraining, dict[str, object], int]
+SyntheticUnit = tuple[str, TestbedInstance, int, TestbedTraining, dict[str, object], int, tuple[str, ...],
+                      str | None]
 """(method, held-out instance, seed, training sizes, the method's chosen setting, torch threads): one synthetic
 row."""
 
@@ -76,10 +77,15 @@ def family_unit_row(unit: FamilyUnit) -> dict[str, object]:
 
 def synthetic_unit_row(unit: SyntheticUnit) -> dict[str, object]:
     """One method x held-out instance x seed of the synthetic testbed (an executor's unit), trained and scored at
-    the profile's torch threads, as the stage's own process would."""
+    the profile's torch threads, as the stage's own process would. The unit carries params.yaml's ``plugins``
+    (and the file's name, for an error): a pool worker is a fresh process whose registry knows only the built-in
+    methods until it imports them, as `family_unit_row` does by reading the params file."""
     import torch
 
-    name, instance, seed, training, overrides, threads = unit
+    from benchmark.learning.registry import load_plugins
+
+    name, instance, seed, training, overrides, threads, plugins, source = unit
+    load_plugins(plugins, source)
     torch.set_num_threads(threads)
     return testbed_row(name, instance, seed, training, overrides)
 

@@ -83,8 +83,9 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
             tuning = selection.tuning_rows
             frames.append(tuning[tuning["method"].isin(methods)])
             training = profile_training(profile)
-            units = [(m, instance, seed, training, dict(selection.settings.get(m, {})), threads)
-                     for m in methods for instance in HELD_OUT_INSTANCES for seed in range(SYNTHETIC_SEEDS)]
+            units = [(m, instance, seed, training, dict(selection.settings.get(m, {})), threads, params.plugins,
+                      params.source) for m in methods for instance in HELD_OUT_INSTANCES
+                     for seed in range(SYNTHETIC_SEEDS)]
             frames.append(pd.DataFrame(_rows_in_order(executor, synthetic_unit_row, units, "testbed rows"),
                                        columns=list(TABLE_COLUMNS)))
         families = [] if args.no_families else given(args.family, list(params.families))
