@@ -76,6 +76,8 @@ PARAMS_CASES = [
      ["run-cell", "--family", "ant-dir"], "method_configs.catal.lambda_magic: unknown key"),
     ("negative-width", _edited(_set("method_configs.focal", {"hidden_sizes": [-4, 16]})),
      ["run-cell", "--family", "ant-dir"], "method_configs.focal.hidden_sizes: every entry must be >= 1"),
+    ("empty-widths", _edited(_set("method_configs.catal", {"hidden_sizes": []})),
+     ["run-cell", "--family", "ant-dir"], "method_configs.catal.hidden_sizes: must list at least one entry"),
     ("negative-learning-rate", _edited(_set("method_configs.pearl", {"learning_rate": -1.0})),
      ["run-cell", "--family", "ant-dir"], "method_configs.pearl.learning_rate: must be > 0"),
     ("zero-latent", _edited(_set("method_configs.csro", {"latent_dim": 0})),

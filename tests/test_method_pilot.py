@@ -143,6 +143,11 @@ def test_the_budget_study_measures_each_point_and_shares_the_profiles_own_point(
     # The study measures against the references: without them the command refuses in one line.
     assert main(["budget-study", "hopper-params", "--method", "focal", "--out-dir", str(tmp_path)]) == 2
     assert "include task-blind" in capsys.readouterr().err
+    # An unknown method is refused before any collection starts (it once began a mini-size collection).
+    assert main(["budget-study", "hopper-params", "--method", "nope", "--method", "task-blind", "--method",
+                 "oracle", "--out-dir", str(tmp_path / "unknown")]) == 2
+    assert "--method: unknown method (got 'nope')" in capsys.readouterr().err
+    assert not (tmp_path / "unknown").exists()
 
 
 def test_budget_points_accumulate_in_one_file_point_by_point(tmp_path):

@@ -153,8 +153,15 @@ def check_ranges(config: Any, where: str, source: str | None) -> None:
         if any(isinstance(v, float) and not math.isfinite(v) for v in numbers):
             raise ConfigError(f"{where}.{field.name}", "must be a finite number", got=value, source=source)
         bound = _bound_of(field)
-        if bound is None or not numbers:
+        if bound is None:
             continue
-        if not all(bound.admits(v) for v in numbers) or (isinstance(value, tuple) and not value):
+        if isinstance(value, tuple) and not value:
+            # An empty list of widths is no network of that width but none at all (a linear map): refused, as
+            # SAC's and BRAC's own lists refuse it.
+            raise ConfigError(f"{where}.{field.name}", f"must list at least one entry, every entry {bound}",
+                              got=list(value), source=source)
+        if not numbers:
+            continue
+        if not all(bound.admits(v) for v in numbers):
             what = "every entry must be" if isinstance(value, tuple) else "must be"
             raise ConfigError(f"{where}.{field.name}", f"{what} {bound}", got=value, source=source)

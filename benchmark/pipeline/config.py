@@ -31,6 +31,8 @@ PROFILES = ("smoke", "mini", "paper")
 PROFILE_SECTIONS = ("seed", "seeds", "splits", "rollout", "collect", "metatrain")
 """What every profile must state: a missing or empty one would silently run at the dataclasses' defaults,
 which are the paper's sizes."""
+SPLIT_SIZES = ("n_train", "n_recombination", "n_id", "n_ood")
+"""What every profile's ``splits`` must state: a missing size would silently be the paper's 20 tasks."""
 
 
 @dataclass(frozen=True)
@@ -157,6 +159,11 @@ def _check_sections(body: object, where: str, source: str) -> None:
         if section not in ("seed", "seeds") and not body[section]:
             raise ConfigError(f"{where}.{section}", "must not be empty (an empty section would run at the "
                               "paper's default sizes)", got=body[section], source=source)
+    splits = body["splits"]
+    for size in SPLIT_SIZES:
+        if isinstance(splits, dict) and size not in splits:
+            raise ConfigError(f"{where}.splits.{size}", "is required (a missing size would silently be the "
+                              "paper's 20 tasks)", source=source)
 
 
 def _validate_profile(profile: ProfileConfig, where: str, source: str,
@@ -218,6 +225,8 @@ def _validate_profile(profile: ProfileConfig, where: str, source: str,
         _require(getattr(metatrain, name) >= 0, f"{where}.metatrain.{name}", "must be a non-negative integer",
                  getattr(metatrain, name), source)
     _require(profile.seeds >= 1, f"{where}.seeds", "must be at least 1", profile.seeds, source)
+    _require(profile.identifiability_steps >= 1, f"{where}.identifiability_steps", "must be at least 1 (0 would "
+             "score untrained encoders as results)", profile.identifiability_steps, source)
     _require(bool(profile.curve_sets), f"{where}.curve_sets", "must list at least one test set", [], source)
     for i, set_name in enumerate(profile.curve_sets):
         if set_name not in TEST_SETS:

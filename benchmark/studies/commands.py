@@ -172,6 +172,11 @@ def cmd_budget_study(args: argparse.Namespace) -> int:
     params = load_params(args.params)
     profile = params.selected(args.profile)
     methods = given(args.method, list(params.methods))
+    from benchmark.learning.registry import METHODS
+
+    for name in methods:  # before any collection starts: an unknown name would fail only at its first run
+        if name not in METHODS:
+            raise ConfigError("--method", "unknown method", got=name, allowed=list(METHODS))
     for name in ("task-blind", "oracle"):
         if name not in methods:
             raise ConfigError("--method", f"the study measures against the references: include {name}",
