@@ -17,6 +17,7 @@ from benchmark.cost.model import (
     UNITS_FORMAT,
     _family_tasks,
     at_speed,
+    check_units,
     evaluation_seconds,
     makespan,
     measurement_note,
@@ -279,6 +280,36 @@ def test_units_measured_beside_other_work_say_so_when_a_prediction_is_printed(tm
     notes = [line for line in out.splitlines() if line.startswith("note: ")]
     assert notes[0].startswith("note: the units were measured beside other work")
     assert notes[1].startswith("note: the units predate the disentanglement scoring's measurement")
+
+
+@pytest.mark.parametrize(("edit", "message"), [
+    (lambda u: u["eval_step_s"].update({"hopper-params": float("nan")}),
+     "eval_step_s.hopper-params: must be a finite, non-negative number (measure again) (got nan)"),
+    (lambda u: u["startup_s"].update(heavy=-1.0), "startup_s.heavy: must be a finite, non-negative number"),
+    (lambda u: u["methods"].pop("focal"), "methods.focal: is missing or not a mapping"),
+    (lambda u: u.update(collect=[1, 2]), "collect: must be a mapping (family -> units)"),
+    (lambda u: u["eval_step_s"].pop("ant-dir"), "eval_step_s.ant-dir: is missing"),
+    (lambda u: u.update(env_build_s=3.0), "env_build_s: must be a mapping (family -> units)"),
+])
+def test_a_units_file_that_would_predict_nonsense_is_refused_in_one_line(edit, message):
+    params = load_params(REPO / "params.yaml")
+    units = flat_units()
+    check_units(units, params.families, params.methods, "units.json")  # the intact file passes
+    edit(units)
+    with pytest.raises(ConfigError) as info:
+        check_units(units, params.families, params.methods, "units.json")
+    assert message in str(info.value) and "units.json" in str(info.value)
+
+
+def test_the_cost_command_refuses_a_negative_unit_instead_of_printing_negative_hours(tmp_path):
+    units = flat_units()
+    units["methods"]["focal"]["step_s"]["meta"] = -0.5
+    path = tmp_path / "units-smoke.json"
+    path.write_text(json.dumps(units))
+    out = subprocess.run([sys.executable, "-m", "benchmark", "cost", "--profile", "smoke", "--units", str(path)],
+                         capture_output=True, text=True, cwd=REPO)
+    assert out.returncode == 2 and out.stdout == "", out.stdout
+    assert len(out.stderr.strip().splitlines()) == 1 and "methods.focal.step_s.meta: must be a finite" in out.stderr
 
 
 def test_a_prediction_scales_to_the_speed_a_trace_recorded(tmp_path):

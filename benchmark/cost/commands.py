@@ -19,6 +19,7 @@ def cmd_cost(args: argparse.Namespace) -> int:
     from benchmark.common.console import format_table
     from benchmark.cost.model import (
         at_speed,
+        check_units,
         measurement_note,
         predict,
         read_units,
@@ -40,6 +41,7 @@ def cmd_cost(args: argparse.Namespace) -> int:
         atomic_write_text(path, json.dumps(units, indent=1, sort_keys=True) + "\n")
         print(path)
     units = read_units(path, name)
+    check_units(units, params.families, params.methods, str(path))
     stages = predict(params, name, units, args.executor, args.workers)
     if args.speed:
         from benchmark.cost.speed import read_trace, speed_ratio

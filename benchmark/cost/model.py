@@ -93,6 +93,48 @@ def read_units(path: str | os.PathLike[str], profile_name: str) -> dict[str, Any
     return units
 
 
+FAMILY_UNITS = ("collect", "eval_step_s", "store_mb_per_transition")
+"""The units measured per family that every prediction reads; the others (``env_build_s``, ``eval_call_s``,
+``inference_probe_s``, ``load_s_per_mb``, ``rollout_episode_s``, ``rollout_cold_s``) came later and read as 0 or
+an estimate where an older file lacks them, but must be mappings where present."""
+LATER_FAMILY_UNITS = ("env_build_s", "eval_call_s", "inference_probe_s", "load_s_per_mb", "rollout_episode_s",
+                      "rollout_cold_s")
+
+
+def _check_numbers(node: Any, where: str, source: str) -> None:
+    """Every number of a units file is a duration, a size, a count or a load: finite and not negative."""
+    if isinstance(node, dict):
+        for key, value in node.items():
+            _check_numbers(value, f"{where}.{key}" if where else str(key), source)
+    elif isinstance(node, list):
+        for i, value in enumerate(node):
+            _check_numbers(value, f"{where}[{i}]", source)
+    elif isinstance(node, (int, float)) and not isinstance(node, bool):
+        if not math.isfinite(node) or node < 0:
+            raise ConfigError(where, "must be a finite, non-negative number (measure again)", got=node,
+                              source=source)
+
+
+def check_units(units: dict[str, Any], families: Sequence[str], methods: Sequence[str], source: str) -> None:
+    """Refuse, in one line naming the entry, a units file that would predict nonsense: a number that is NaN or
+    negative, a per-family table that is not a mapping or lacks one of ``families``, a method of ``methods``
+    without its units (each was a traceback or a NaN or negative core-hour figure with exit 0)."""
+    _check_numbers(units, "", source)
+    measure = "measure again with `python -m benchmark cost --measure`"
+    for key in (*FAMILY_UNITS, *LATER_FAMILY_UNITS, "methods"):
+        if (key in units or key in FAMILY_UNITS or key == "methods") and not isinstance(units.get(key), dict):
+            raise ConfigError(key, "must be a mapping (" + ("family" if key != "methods" else "method")
+                              + " -> units)", got=units.get(key), source=source)
+    for key in FAMILY_UNITS:
+        for family in families:
+            if family not in units[key]:
+                raise ConfigError(f"{key}.{family}", f"is missing: {measure}", source=source)
+    for name in methods:
+        if not isinstance(units["methods"].get(name), dict):
+            raise ConfigError(f"methods.{name}", f"is missing or not a mapping: {measure}",
+                              got=units["methods"].get(name), source=source)
+
+
 BUSY_LOAD = 0.5
 """Load beyond the measuring process itself (1-minute load average) above which a units file is marked as
 measured on a busy machine."""
