@@ -392,6 +392,7 @@ stages:
       - benchmark/analysis/csv_format.py
       - benchmark/analysis/decodability.py
       - benchmark/analysis/disentanglement.py
+      - benchmark/analysis/figure_claims.py
       - benchmark/analysis/intervals.py
       - benchmark/analysis/null_report.py
       - benchmark/analysis/null_simulation.py

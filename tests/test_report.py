@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from benchmark.analysis.null_report import mc_percent, sign_sentence
 from benchmark.analysis.null_simulation import NullRule, null_summary
@@ -174,8 +176,11 @@ def test_the_sign_count_is_set_beside_a_null_that_keeps_the_shared_runs():
     assert null.sign.q025 <= 10 and null.sign.q975 >= 28 and 0.06 < null.sign.p_at_least < 0.11
 
 
-def test_a_stage_output_from_an_earlier_version_is_refused_in_one_line(tmp_path, monkeypatch, capsys):
-    """The committed mini results, with a column this version added taken out of claims.csv."""
+@pytest.mark.parametrize(("file", "column", "stage"), [("statistics/claims.csv", "reason", "statistics"),
+                                                      ("figure_claims.csv", "verdict", "disentanglement")])
+def test_a_stage_output_from_an_earlier_version_is_refused_in_one_line(tmp_path, monkeypatch, capsys, file, column,
+                                                                        stage):
+    """The committed mini results, with a column this version reads taken out of one stage's file."""
     import shutil
 
     from repo_paths import REPO
@@ -184,13 +189,13 @@ def test_a_stage_output_from_an_earlier_version_is_refused_in_one_line(tmp_path,
 
     shutil.copytree(REPO / "results" / "mini", tmp_path / "results" / "mini")
     shutil.copy(REPO / "params.yaml", tmp_path / "params.yaml")
-    path = tmp_path / "results" / "mini" / "statistics" / "claims.csv"
-    old = pd.read_csv(path).drop(columns=["reason"], errors="ignore")
+    path = tmp_path / "results" / "mini" / file
+    old = pd.read_csv(path).drop(columns=[column])
     old.to_csv(path, index=False)
     report = (tmp_path / "results" / "mini" / "REPORT.md").read_bytes()
     monkeypatch.chdir(tmp_path)
     assert main(["report", "--profile", "mini"]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "claims.csv: no column reason" in err
-    assert "rerun its stage (dvc repro statistics)" in err
+    assert len(err.splitlines()) == 1 and f"{Path(file).name}: no column {column}" in err, err
+    assert f"rerun its stage (dvc repro {stage})" in err
     assert (tmp_path / "results" / "mini" / "REPORT.md").read_bytes() == report, "nothing is overwritten"

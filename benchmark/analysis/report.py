@@ -538,24 +538,17 @@ def _figures_section(profile_name: str, disentanglement: pd.DataFrame, figure_cl
     lines = ["## Figures", ""]
     for name, caption in FIGURES:
         lines += [f"![{caption}](../../paper_figures/{profile_name}/{name}.png)", "", f"*{caption}.*", ""]
-    lines += ["## The figures' claims on task codes, measured", ""]
-    if "p_holm" not in figure_claims.columns:
-        # A figure_claims.csv from before the symmetric rule has no per-seed values to re-judge; say so rather
-        # than print its verdicts beside the new ones.
-        lines += ["figure_claims.csv predates the current verdict rule (the disentanglement stage has not rerun "
-                  "on this profile's runs since), so its verdicts are not shown. Rerun `python -m benchmark "
-                  "disentanglement` where the runs' codes are at hand.", ""]
-    else:
-        lines += ["Each claim of Figs. 2 and 6 as a number per seed (`benchmark/analysis/figure_claims.py` states the "
-                  "measures and the minimum probe sizes); the rule above, Holm within each figure, margin "
-                  f"{_fmt(float(figure_claims['margin'].max()) if len(figure_claims) else math.nan, 2)} on the "
-                  "measure's own scale.", "",
-                  "| figure | claim | measure | ours: difference [Holm CI] | p (Holm) | seeds | verdict | note |",
-                  "|---|---|---|---|---|---|---|---|"]
-        for r in figure_claims.itertuples(index=False):
-            lines.append(f"| {r.figure} | {r.claim} | {r.measure} | {_fmt(r.difference, 3)} "
-                         f"[{_fmt(r.ci_low, 3)}, {_fmt(r.ci_high, 3)}] | {_p(r.p_holm)} | {r.seeds} | {r.verdict} | "
-                         f"{r.note if isinstance(r.note, str) else ''} |")
+    lines += ["## The figures' claims on task codes, measured", "",
+              "Each claim of Figs. 2 and 6 as a number per seed (`benchmark/analysis/figure_claims.py` states the "
+              "measures and the minimum probe sizes); the rule above, Holm within each figure, margin "
+              f"{_fmt(float(figure_claims['margin'].max()) if len(figure_claims) else math.nan, 2)} on the "
+              "measure's own scale.", "",
+              "| figure | claim | measure | ours: difference [Holm CI] | p (Holm) | seeds | verdict | note |",
+              "|---|---|---|---|---|---|---|---|"]
+    for r in figure_claims.itertuples(index=False):
+        lines.append(f"| {r.figure} | {r.claim} | {r.measure} | {_fmt(r.difference, 3)} "
+                     f"[{_fmt(r.ci_low, 3)}, {_fmt(r.ci_high, 3)}] | {_p(r.p_holm)} | {r.seeds} | {r.verdict} | "
+                     f"{r.note if isinstance(r.note, str) else ''} |")
     lines += ["", "## Disentanglement of the task codes", "",
               "MIG, DCI (disentanglement, completeness, informativeness as test R²) and SAP of every method's "
               "task codes against the true factors, on the recombination, ID and OOD test tasks pooled "

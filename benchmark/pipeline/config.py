@@ -59,8 +59,9 @@ class ProfileConfig:
     own size, the same in every profile but smoke, so a profile's table is the testbed's (docs/protocol.md,
     "CATAL's readings")."""
     familywise: str = "holm"
-    """The multiplicity rule over every testable paper claim at once, reported beside the per-group rule
-    (``holm`` or ``bh``, Benjamini-Hochberg; docs/statistics.md, "Two multiplicity rules")."""
+    """The multiplicity rule over every testable paper claim at once, reported beside the primary rule (one
+    family per cell): ``holm`` or ``bh``, Benjamini-Hochberg (docs/statistics.md, "The other multiplicity rules,
+    beside the primary one")."""
 
 
 @dataclass(frozen=True)

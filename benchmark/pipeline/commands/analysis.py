@@ -205,6 +205,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     import pandas as pd
 
     from benchmark.analysis.disentanglement import RUN_SCORE_COLUMNS
+    from benchmark.analysis.figure_claims import FIGURE_CLAIM_COLUMNS
     from benchmark.analysis.null_report import NULL_COLUMNS, SIGN_COLUMNS, null_summary_from_frames
     from benchmark.analysis.report import (
         IDENTIFIABILITY_COLUMNS,
@@ -247,7 +248,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     versions = {k.removesuffix("_version"): str(v) for k, v in versions.items()} or library_versions()
     text = report_markdown(name, profile, params.families, params.methods, tables, statistics, versions,
                            SCORE_RULE, read_current("disentanglement.csv", RUN_SCORE_COLUMNS, "disentanglement"),
-                           read("figure_claims.csv"), read_current("signal.csv", SIGNAL_COLUMNS, "signal"),
+                           read_current("figure_claims.csv", FIGURE_CLAIM_COLUMNS, "disentanglement"),
+                           read_current("signal.csv", SIGNAL_COLUMNS, "signal"),
                            read_current("identifiability.csv", IDENTIFIABILITY_COLUMNS, "identifiability",
                                         na_values=("nan", "")),
                            read_current("inference.csv", INFERENCE_COLUMNS, "inference"))
