@@ -84,6 +84,7 @@ standard errors over `benchmark.analysis.claims.SE_READING_SEEDS` seeds (an effe
 family."""
 NOT_A_PAPER_CLAIM = "n/a"
 
+
 @dataclass(frozen=True)
 class MultiplicityRule:
     """One way of choosing the families of hypotheses (and the test), whose verdicts fill ``column``.
