@@ -272,6 +272,7 @@ stages:
       - benchmark/analysis/figures/across_seeds.py
       - benchmark/analysis/figures/fig3.py
       - benchmark/analysis/figures/style.py
+      - benchmark/analysis/tables.py
       - results/${profile}/scores.csv
     outs:
       - paper_figures/${profile}/fig3.png:

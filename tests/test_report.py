@@ -199,3 +199,45 @@ def test_a_stage_output_from_an_earlier_version_is_refused_in_one_line(tmp_path,
     assert len(err.splitlines()) == 1 and f"{Path(file).name}: no column {column}" in err, err
     assert f"rerun its stage (dvc repro {stage})" in err
     assert (tmp_path / "results" / "mini" / "REPORT.md").read_bytes() == report, "nothing is overwritten"
+
+
+def _cut_mid_row(text: str) -> str:
+    return text[: len(text) - 40]
+
+
+def _drop_last_rows(text: str) -> str:
+    return "".join(text.splitlines(keepends=True)[:-50])
+
+
+def _drop_a_whole_run(text: str) -> str:
+    lines = text.splitlines(keepends=True)
+    return "".join(line for line in lines if line.split(",")[:4:3] != ["oracle", "2"]
+                   or line.split(",")[1] != "dmc-cheetah-vel")
+
+
+@pytest.mark.parametrize(("damage", "message"), [
+    (_cut_mid_row, "scores.csv: line 6271: has empty fields (the file was cut short?)"),
+    (_drop_last_rows, "dmc-cheetah-vel: run oracle seed 1 has 10 episodes where the family's other runs have 30"),
+    (_drop_a_whole_run, "1 of params.yaml's runs have no episodes, the first oracle seed 2 on dmc-cheetah-vel"),
+])
+def test_a_damaged_scores_file_is_refused_by_every_analysis_command(tmp_path, monkeypatch, capsys, damage, message):
+    """The committed mini scores.csv cut mid-row, short of its last rows, or without one whole run: statistics,
+    tables and Fig. 3 refuse it in one line naming the file, and write nothing (they once gave wrong claims and
+    tables with exit 0)."""
+    import shutil
+
+    from repo_paths import REPO
+
+    from benchmark.cli import main
+
+    shutil.copytree(REPO / "results" / "mini", tmp_path / "results" / "mini")
+    shutil.copy(REPO / "params.yaml", tmp_path / "params.yaml")
+    path = tmp_path / "results" / "mini" / "scores.csv"
+    path.write_text(damage(path.read_text(encoding="utf-8")), encoding="utf-8")
+    claims = (tmp_path / "results" / "mini" / "statistics" / "claims.csv").read_bytes()
+    monkeypatch.chdir(tmp_path)
+    for command in (["statistics"], ["tables"], ["figure", "fig3"]):
+        assert main([*command, "--profile", "mini"]) == 2, command
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and message in err and "dvc repro aggregate" in err, err
+    assert (tmp_path / "results" / "mini" / "statistics" / "claims.csv").read_bytes() == claims

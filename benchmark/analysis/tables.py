@@ -227,6 +227,42 @@ def run_scores(episodes: pd.DataFrame, source: str | None = None) -> pd.DataFram
     return validate_run_scores(per_run, source)
 
 
+AGGREGATE_AGAIN = "rerun the aggregate stage (dvc repro aggregate)"
+
+
+def check_episode_grid(episodes: pd.DataFrame, source: str | None = None,
+                       expected_runs: Sequence[tuple[str, str, int]] | None = None) -> None:
+    """``scores.csv`` whole, before any verdict rests on it: every row has every column (a file cut mid-row has
+    a short last row), every run of a family has as many episodes as the family's other runs (a file that lost
+    rows has a short run), and, given ``expected_runs`` (method, family, seed), every one of them is there (a
+    file that lost whole runs). The aggregate stage writes it whole; the direct commands would otherwise score a
+    partial grid without a word.
+
+    Raises:
+        ConfigError: the first such defect, in one line naming the file and what to rerun.
+    """
+    incomplete = episodes.isna().any(axis=1).to_numpy()
+    if incomplete.any():
+        line = int(np.flatnonzero(incomplete)[0]) + 2  # line 1 is the header
+        raise ConfigError(f"line {line}", f"has empty fields (the file was cut short?); {AGGREGATE_AGAIN}",
+                          source=source)
+    for family, rows in episodes.groupby("family", sort=True):
+        counts = rows.groupby(["method", "seed"], sort=True).size()
+        if counts.nunique() > 1:
+            method, seed = counts.idxmin()
+            raise ConfigError(str(family), f"run {method} seed {seed} has {counts.min()} episodes where the "
+                              f"family's other runs have {counts.max()} (the file lost rows?); {AGGREGATE_AGAIN}",
+                              source=source)
+    if expected_runs is not None:
+        present = set(zip(episodes["method"].astype(str), episodes["family"].astype(str),
+                          pd.to_numeric(episodes["seed"]).astype(int), strict=True))
+        missing = [run for run in expected_runs if run not in present]
+        if missing:
+            method, family, seed = missing[0]
+            raise ConfigError("runs", f"{len(missing)} of params.yaml's runs have no episodes, the first "
+                              f"{method} seed {seed} on {family}; {AGGREGATE_AGAIN}", source=source)
+
+
 def validate_run_scores(scores: pd.DataFrame, source: str | None = None) -> pd.DataFrame:
     """Check a run-scores frame and return a clean copy (`RUN_COLUMNS` only, report order, int seeds).
 

@@ -17,21 +17,27 @@ from benchmark.pipeline.commands.common import results_dir, selected_profile, wi
 from benchmark.tasks.manifest import TEST_SETS
 
 
-def _episode_scores(name: str):
-    """``scores.csv`` of profile ``name``: every evaluation episode of every run."""
+def _episode_scores(name: str, params, profile):
+    """``scores.csv`` of profile ``name``: every evaluation episode of every run of params.yaml's grid, checked
+    whole (`benchmark.analysis.tables.check_episode_grid`)."""
     import pandas as pd
+
+    from benchmark.analysis.tables import check_episode_grid
 
     path = results_dir(name) / "scores.csv"
     if not path.exists():
         raise ConfigError("scores", "not found; run the aggregate stage first", source=str(path))
-    return pd.read_csv(path)
+    episodes = pd.read_csv(path)
+    check_episode_grid(episodes, str(path), [(m, f, seed) for m in params.methods for f in params.families
+                                             for seed in range(profile.seeds)])
+    return episodes
 
 
-def _test_run_scores(name: str):
+def _test_run_scores(name: str, params, profile):
     """One score per run and test setting (`benchmark.analysis.tables.run_scores`)."""
     from benchmark.analysis.tables import run_scores
 
-    episodes = _episode_scores(name)
+    episodes = _episode_scores(name, params, profile)
     return run_scores(episodes[episodes["setting"].isin(TEST_SETS)], source=str(results_dir(name) / "scores.csv"))
 
 
@@ -80,8 +86,8 @@ def cmd_tables(args: argparse.Namespace) -> int:
     from benchmark.analysis.tables import SCORE_RULE, TABLES, build_table, write_table
     from benchmark.learning.registry import method, reference_names
 
-    params, name, _ = selected_profile(args)
-    scores = _test_run_scores(name)
+    params, name, profile = selected_profile(args)
+    scores = _test_run_scores(name, params, profile)
     labels = {m: method(m).label for m in params.methods}
     for spec in TABLES.values():
         table = build_table(scores, spec.extended(params.methods, reference_names()), SCORE_RULE, labels=labels)
@@ -100,9 +106,9 @@ def cmd_statistics(args: argparse.Namespace) -> int:
     from benchmark.analysis.statistics_report import iqm_metrics, write_statistics
     from benchmark.analysis.tables import run_scores
 
-    _params, name, profile = selected_profile(args)
+    params, name, profile = selected_profile(args)
     root = results_dir(name)
-    episodes = _episode_scores(name)
+    episodes = _episode_scores(name, params, profile)
     # The test settings, plus Fig. 3's probe sets: its claims are return comparisons like the tables'.
     scores = run_scores(episodes[episodes["setting"].isin((*TEST_SETS, *FIG3_SETS))],
                         source=str(root / "scores.csv"))
@@ -168,7 +174,7 @@ def cmd_figure(args: argparse.Namespace) -> int:
     elif args.name == "fig3":
         from benchmark.analysis.figures import fig3
 
-        paths = fig3.figure3(_episode_scores(name), out)
+        paths = fig3.figure3(_episode_scores(name, params, profile), out)
     elif args.name == "fig4":
         from benchmark.analysis.figures import fig4
         from benchmark.learning.framework import (
