@@ -4,6 +4,7 @@
 - ``method-pilot``: the methods' encoders under the protocol (the collector's channel, PEARL's TD-to-KL balance,
   encoder convergence);
 - ``budget-study``: which resource buys task inference per core-minute;
+- ``variance-study``: where a claim's noise comes from (training seed, evaluation draw, test tasks, data draw);
 - ``paper-pilot``: the data at the paper's SAC budget;
 - ``testbed-select``: every method's testbed setting, chosen on the tuning instances with the same budget (the
   ``identifiability`` stage reads its files);
@@ -220,6 +221,46 @@ def _merged(path: Path, fresh: pd.DataFrame) -> pd.DataFrame:
         columns="_order").reset_index(drop=True)
 
 
+VARIANCE_DIR = Path("results/variance")
+"""Where ``variance-study`` writes ``episodes-<family>.csv`` (every evaluated episode of the study) and
+``cpu-<family>.csv`` (what each store, run and added evaluation cost), with its stores and runs below ``work/``
+(kept, so a killed study resumes)."""
+TUNING_DRAW = 0
+"""The root seed the studies measure on; the published mini reports on another (docs/decisions/0023)."""
+
+
+def cmd_variance_study(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from benchmark.analysis.csv_format import frame_csv
+    from benchmark.learning.registry import METHODS
+    from benchmark.pipeline.config import load_params
+    from benchmark.studies.variance import METHODS as STUDY_METHODS
+    from benchmark.studies.variance import variance_study
+
+    profile = load_params(args.params).selected(args.profile)
+    if args.draw == profile.seed:
+        raise ConfigError("--draw", f"the tuning draw must differ from the profile's published root seed "
+                          f"{profile.seed}, so that the sizes it chooses are reported on a draw it never saw",
+                          got=args.draw)
+    methods = given(args.method, list(STUDY_METHODS))
+    for name in methods:
+        if name not in METHODS:
+            raise ConfigError("--method", "unknown method", got=name, allowed=list(METHODS))
+    profile = dataclasses.replace(profile, seed=args.draw)
+    out_dir = Path(given(args.out_dir, VARIANCE_DIR))
+    episodes_path, cpu_path = out_dir / f"episodes-{args.family}.csv", out_dir / f"cpu-{args.family}.csv"
+
+    def publish(episodes: pd.DataFrame, cpu: pd.DataFrame) -> None:
+        atomic_write_text(episodes_path, frame_csv(episodes))
+        atomic_write_text(cpu_path, frame_csv(cpu))
+
+    variance_study(args.family, profile, methods, out_dir / "work", progress=_progress, on_unit=publish)
+    print(episodes_path)
+    print(cpu_path)
+    return 0
+
+
 PAPER_PILOT_DIR = Path("results/paper-pilot")
 """Where ``paper-pilot`` writes ``data.csv`` and ``data.png`` / ``.pdf``, with each finished unit below ``work/``."""
 
@@ -400,6 +441,24 @@ def register(commands: argparse._SubParsersAction) -> None:
     _with_pilot_profile(sub, "the profile the study varies around")
     sub.add_argument("--out-dir", type=text_value, help=f"output directory (default: {BUDGET_DIR})")
     sub.set_defaults(run=cmd_budget_study)
+
+    sub = commands.add_parser(
+        "variance-study", help="where a claim's noise comes from: seeds, evaluation draw, test tasks, data draw",
+        description="On the tuning draw (root seed --draw, never the profile's own), train Table 1's methods and "
+                    "the two references on FAMILY at the profile's sizes on three data versions (the collection, "
+                    "a bootstrap of its trajectories, a re-collection), and evaluate each run on its test tasks, "
+                    "again with new evaluation seeds, and on freshly drawn test tasks of every set. Writes every "
+                    f"episode to {VARIANCE_DIR}/episodes-<family>.csv and the CPU each part cost to "
+                    "cpu-<family>.csv, after every run; a killed study resumes from work/. `variance-report` "
+                    "splits the variance and sizes the profile (docs/studies/variance-study.md).")
+    sub.add_argument("family", choices=list(FAMILIES), metavar="FAMILY", help=f"one of: {', '.join(FAMILIES)}")
+    sub.add_argument("--method", action="append",
+                     help="only this method (repeatable; default: Table 1's five and the two references)")
+    sub.add_argument("--draw", type=int, default=TUNING_DRAW,
+                     help="the tuning draw's root seed (default: %(default)s)")
+    _with_pilot_profile(sub, "the profile whose sizes the study measures")
+    sub.add_argument("--out-dir", type=text_value, help=f"output directory (default: {VARIANCE_DIR})")
+    sub.set_defaults(run=cmd_variance_study)
 
     sub = commands.add_parser(
         "paper-pilot", help="does the paper profile's data carry behaviour? per-task SAC at its budget on 5 tasks",

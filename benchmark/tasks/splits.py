@@ -37,14 +37,18 @@ _MAX_REJECTIONS = 10_000
 def build_family_tasks(family: FamilySpec, splits: SplitConfig, seed: int) -> list[Task]:
     """Every task of ``family``: train, recombination, ID, OOD, then the probe sets that apply to it."""
     train = _training_set(family, splits, seed)
-    tasks = list(train)
-    tasks += _recombination_set(family, splits, seed, train)
-    tasks += _id_set(family, splits, seed, train)
-    tasks += _ood_set(family, splits, seed)
+    tasks = [*train, *draw_test_sets(family, splits, seed, train)]
     for name, probe in sorted(splits.probes.items()):
         if probe_applies(probe, family):
             tasks += _probe_set(family, name, probe, splits, seed)
     return tasks
+
+
+def draw_test_sets(family: FamilySpec, splits: SplitConfig, seed: int, train: Sequence[Task]) -> list[Task]:
+    """The recombination, ID and OOD sets beside ``train``, each from its own stream of ``seed``: another seed
+    draws other tasks of the same sets for the same training tasks (the variance study's fresh test tasks)."""
+    return [*_recombination_set(family, splits, seed, train), *_id_set(family, splits, seed, train),
+            *_ood_set(family, splits, seed)]
 
 
 def probe_applies(probe: ProbeConfig, family: FamilySpec) -> bool:
