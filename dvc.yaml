@@ -335,7 +335,8 @@ stages:
     deps:
       - baselines
       - catal
-      - benchmark/analysis/decodability.py
+      - benchmark/analysis/factor_readout.py
+      - benchmark/analysis/readout.py
       - benchmark/learning
       - benchmark/pipeline/inference.py
       - benchmark/pipeline/runs.py
@@ -348,6 +349,8 @@ stages:
       - profiles.${profile}.seeds
     outs:
       - results/${profile}/inference.csv:
+          cache: false
+      - results/${profile}/inference_predictions.csv:
           cache: false
   inference-figure:
     cmd: python -m benchmark figure inference --profile ${profile}

@@ -85,3 +85,43 @@ def test_directions_near_two_pi_are_next_to_zero_as_unit_vectors() -> None:
     assert R.vector_r2(targets, targets) == 1.0
     # Predicting the mean direction vector everywhere scores 0, as any R².
     assert R.vector_r2(targets, np.broadcast_to(targets.mean(axis=0), targets.shape)) == pytest.approx(0.0)
+
+
+def _ant_tasks(set_name: str, directions: list[float]) -> list:
+    from benchmark.tasks.manifest import make_task
+
+    return [make_task("ant-dir", set_name, i, {"direction": d, "mass": 1.0 + 0.1 * (i % 3), "friction": 1.0})
+            for i, d in enumerate(directions)]
+
+
+def test_a_direction_is_read_as_the_unit_vector_so_directions_near_two_pi_sit_next_to_zero() -> None:
+    from benchmark.analysis.factor_readout import measure_readout
+
+    train = _ant_tasks("train", list(np.linspace(0.0, 4.7, 12)))
+    test = _ant_tasks("ood", [4.9, 5.4, 5.9, 6.2])
+    rows_train, rows_test = np.repeat(np.arange(12), 3), np.repeat(np.arange(4), 3)
+    rng = np.random.default_rng(11)
+
+    def heading(tasks: list, rows: np.ndarray) -> np.ndarray:
+        theta = np.array([tasks[r].factors["direction"] for r in rows])
+        return np.stack([np.cos(theta), np.sin(theta)], axis=1) + 0.01 * rng.normal(size=(len(rows), 2))
+
+    figures, predictions = measure_readout(heading(train, rows_train), rows_train, train, heading(test, rows_test),
+                                           rows_test, test, np.random.default_rng(12))
+    # A code that is the heading reads the OOD directions (4.9 to 6.2 rad, next to 0) linearly, as one factor.
+    assert figures["r2_ridge_test_direction"] > 0.95 and figures["r2_ridge_ood_direction"] > 0.95
+    assert {"direction_cos", "direction_sin"} <= {p[4] for p in predictions}
+    # A factor that does not vary over the tasks has no R², and no null.
+    assert np.isnan(figures["r2_kernel_test_friction"]) and np.isnan(figures["null_kernel_test_friction"])
+
+
+def test_the_hat_matrices_are_the_probes_themselves() -> None:
+    """Every probe is linear in its targets: its hat matrix times the targets is its prediction, for each
+    candidate, so the permutation null and every factor reuse one fit."""
+    tasks, factors = _tasks(8, 3, 2, seed=13)
+    codes = np.concatenate([factors, np.random.default_rng(14).normal(size=(len(factors), 2))], axis=1)
+    query = codes[:5] + 0.1
+    for probe, candidates in R.PROBES.items():
+        hats = R.PROBE_HATS[probe](codes, query)
+        for hat, candidate in zip(hats, candidates(), strict=True):
+            assert hat @ factors == pytest.approx(candidate(codes, factors, query))

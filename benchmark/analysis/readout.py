@@ -53,32 +53,49 @@ def _standardise(fit: np.ndarray, *others: np.ndarray) -> list[np.ndarray]:
     return [(x - mean) / scale for x in (fit, *others)]
 
 
+def _squared_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.maximum((a * a).sum(axis=1)[:, None] + (b * b).sum(axis=1)[None, :] - 2.0 * a @ b.T, 0.0)
+
+
+def ridge_hats(x: np.ndarray, query: np.ndarray, alphas: Sequence[float]) -> np.ndarray:
+    """``[C, Q, N]``: per penalty, ridge regression on codes standardised on the fitting rows, with an intercept
+    (the fitting targets' mean), as the matrix that maps the fitting targets to the query rows' predictions."""
+    x, query = _standardise(x, query)
+    n = len(x)
+    centred = x.T @ (np.eye(n) - 1.0 / n)
+    return np.stack([query @ np.linalg.solve(x.T @ x + alpha * n * np.eye(x.shape[1]), centred) + 1.0 / n
+                     for alpha in alphas])
+
+
+def kernel_hats(x: np.ndarray, query: np.ndarray, alphas: Sequence[float], bandwidths: Sequence[float]
+                ) -> np.ndarray:
+    """``[C, Q, N]``, C = penalties x bandwidths (in that order): kernel ridge with a Gaussian kernel of width
+    ``bandwidth`` x the median distance between the fitting rows' standardised codes (1 where every code is
+    equal), with an intercept. The distances are computed once for every candidate."""
+    x, query = _standardise(x, query)
+    n = len(x)
+    fit_distances, query_distances = _squared_distances(x, x), _squared_distances(query, x)
+    positive = fit_distances[fit_distances > 1e-12]
+    scale = math.sqrt(float(np.median(positive))) if positive.size else 1.0
+    hats = []
+    for alpha in alphas:
+        for bandwidth in bandwidths:
+            spread = 2.0 * (bandwidth * scale) ** 2
+            fit_kernel = np.exp(-fit_distances / spread) + alpha * n * np.eye(n)
+            # query_kernel · fit_kernel⁻¹ · (I − 11ᵀ/n) + 1/n, solved for the query's few rows, not for n.
+            weights = np.linalg.solve(fit_kernel, np.exp(-query_distances / spread).T).T
+            hats.append(weights - weights.sum(axis=1, keepdims=True) / n + 1.0 / n)
+    return np.stack(hats)
+
+
 def ridge(alpha: float) -> Predictor:
-    """Ridge regression on codes standardised on the fitting rows, with an intercept (the fitting factors' mean)."""
-    def predict(x: np.ndarray, v: np.ndarray, query: np.ndarray) -> np.ndarray:
-        x, query = _standardise(x, query)
-        gram = x.T @ x + alpha * len(x) * np.eye(x.shape[1])
-        centre = v.mean(axis=0)
-        return query @ np.linalg.solve(gram, x.T @ (v - centre)) + centre
-    return predict
+    """One ridge candidate (`ridge_hats`) as a predictor."""
+    return lambda x, v, query: ridge_hats(x, query, [alpha])[0] @ v
 
 
 def kernel_ridge(alpha: float, bandwidth: float) -> Predictor:
-    """Kernel ridge with a Gaussian kernel of width ``bandwidth`` x the median distance between the fitting rows'
-    standardised codes (1 where every code is equal), with an intercept."""
-    def predict(x: np.ndarray, v: np.ndarray, query: np.ndarray) -> np.ndarray:
-        x, query = _standardise(x, query)
-        distances = ((x[:, None, :] - x[None, :, :]) ** 2).sum(axis=-1)
-        positive = distances[distances > 0]
-        width = bandwidth * (math.sqrt(float(np.median(positive))) if positive.size else 1.0)
-
-        def kernel(a: np.ndarray) -> np.ndarray:
-            return np.exp(-((a[:, None, :] - x[None, :, :]) ** 2).sum(axis=-1) / (2 * width ** 2))
-
-        centre = v.mean(axis=0)
-        weights = np.linalg.solve(kernel(x) + alpha * len(x) * np.eye(len(x)), v - centre)
-        return kernel(query) @ weights + centre
-    return predict
+    """One kernel ridge candidate (`kernel_hats`) as a predictor."""
+    return lambda x, v, query: kernel_hats(x, query, [alpha], [bandwidth])[0] @ v
 
 
 def r2_per_factor(factors: np.ndarray, predicted: np.ndarray) -> np.ndarray:
@@ -113,6 +130,11 @@ PROBES: dict[str, Callable[[], list[Predictor]]] = {
     "kernel": lambda: [kernel_ridge(a, b) for a in PENALTIES for b in BANDWIDTHS],
 }
 """Each probe's candidates for `choose_by_task_cv`."""
+PROBE_HATS: dict[str, Callable[[np.ndarray, np.ndarray], np.ndarray]] = {
+    "ridge": lambda x, query: ridge_hats(x, query, PENALTIES),
+    "kernel": lambda x, query: kernel_hats(x, query, PENALTIES, BANDWIDTHS),
+}
+"""The same candidates, in the same order, as ``[C, Q, N]`` maps computed together (`ProbeFit`)."""
 
 
 @dataclass(frozen=True)
@@ -142,6 +164,63 @@ def within_set_r2(codes: np.ndarray, factors: np.ndarray, tasks: np.ndarray, pro
         chosen = choose_by_task_cv(codes[~held], factors[~held], tasks[~held], candidates)
         predicted[held] = chosen(codes[~held], factors[~held], codes[held])
     return Readout(r2_per_factor(factors, predicted), predicted)
+
+
+def leave_task_out_hats(probe: str, codes: np.ndarray, tasks: np.ndarray) -> np.ndarray:
+    """``[C, N, N]``: per candidate of ``probe``, each task's rows predicted from the other tasks' rows (zero
+    weight on their own). Every probe here is linear in the fitting targets, so its predictions are such a matrix
+    times the targets: computed once, it serves every factor and every permutation of the targets."""
+    hats = None
+    for task in np.unique(tasks):
+        held = tasks == task
+        fold = PROBE_HATS[probe](codes[~held], codes[held])
+        if hats is None:
+            hats = np.zeros((len(fold), len(codes), len(codes)))
+        hats[:, np.flatnonzero(held)[:, None], np.flatnonzero(~held)[None, :]] = fold
+    assert hats is not None
+    return hats
+
+
+@dataclass(frozen=True)
+class ProbeFit:
+    """A probe's candidates as linear maps of the training targets: ``cv_hats [C, N, N]`` (leave-one-task-out
+    within the training tasks) and ``query_hats [C, Q, N]`` (fitted on every training task, onto the query rows).
+    Each target group (a factor: one column, or two for a direction) takes the candidate with the smallest
+    leave-task-out error on its own columns (`choices`), so the scored rows never touch a choice."""
+
+    cv_hats: np.ndarray
+    query_hats: np.ndarray
+
+    def predict(self, targets: np.ndarray, groups: Sequence[Sequence[int]]) -> tuple[np.ndarray, np.ndarray]:
+        """(the query rows' predictions ``[Q, T]``, the read-out the policy needs; the training rows'
+        leave-one-task-out predictions ``[N, T]`` by the same choice, not nested again: the one choice among a
+        handful of candidates is that figure's only optimism)."""
+        out_of_fold = self.cv_hats @ targets  # [C, N, T]
+        errors = ((out_of_fold - targets[None]) ** 2).sum(axis=1)
+        transfer = np.empty((self.query_hats.shape[1], targets.shape[1]))
+        within = np.empty_like(targets, dtype=np.float64)
+        for columns in groups:
+            choice = int(np.argmin(errors[:, list(columns)].sum(axis=1)))
+            transfer[:, list(columns)] = self.query_hats[choice] @ targets[:, list(columns)]
+            within[:, list(columns)] = out_of_fold[choice][:, list(columns)]
+        return transfer, within
+
+
+def probe_fit(fit_codes: np.ndarray, fit_tasks: np.ndarray, query_codes: np.ndarray, probe: str) -> ProbeFit:
+    """`ProbeFit` of ``probe``'s candidates (`PROBE_HATS`) on the fitting rows, onto ``query_codes``."""
+    return ProbeFit(leave_task_out_hats(probe, fit_codes, fit_tasks), PROBE_HATS[probe](fit_codes, query_codes))
+
+
+def grouped_r2(targets: np.ndarray, predicted: np.ndarray, groups: Sequence[Sequence[int]]) -> np.ndarray:
+    """Per group of target columns, 1 − Σ‖v − v̂‖² / Σ‖v − v̄‖² over the rows (`r2_per_factor` for one column,
+    `vector_r2` for a direction's two); NaN for a group without spread."""
+    out = np.full(len(groups), math.nan)
+    for k, columns in enumerate(groups):
+        v, p = targets[:, list(columns)], predicted[:, list(columns)]
+        total = float(((v - v.mean(axis=0)) ** 2).sum())
+        if total > 1e-12:
+            out[k] = 1.0 - float(((v - p) ** 2).sum()) / total
+    return out
 
 
 def permute_tasks(factors: np.ndarray, tasks: np.ndarray, rng: np.random.Generator) -> np.ndarray:

@@ -18,7 +18,7 @@ from typing import Any
 import pandas as pd
 
 from benchmark.analysis.claims import BEYOND, PAPER, REFERENCE_POLICIES
-from benchmark.analysis.inference import break_points, method_means, relative_columns
+from benchmark.analysis.inference import break_points, factor_names, method_means, relative_columns
 from benchmark.analysis.null_report import (
     POWER_LEAD,
     equivalence_sentence,
@@ -223,38 +223,44 @@ def _testability_section(testability: pd.DataFrame) -> list[str]:
     return lines + [""]
 
 
-INFERENCE_COLUMNS = ("family", "method", "seed", "score_own", "score_deranged", "score_mean",
-                     "r2_ridge_test_mean", "r2_knn_test_mean", "r2_ridge_train_mean", "r2_knn_train_mean")
-"""The columns of ``inference.csv`` the report reads."""
+INFERENCE_COLUMNS = ("family", "method", "seed", "score_own", "score_deranged", "score_mean", "floor_train")
+"""Columns of ``inference.csv`` the report reads beside each factor's (``floor_train`` came with the per-factor
+read-out: a file without it is of the earlier version)."""
 
 
 def _inference_section(inference: pd.DataFrame, learners: Sequence[str], testability: pd.DataFrame,
                        profile_name: str) -> list[str]:
-    """Where task inference breaks (``inference.csv``, `benchmark.analysis.inference`): per family and grid entry
-    the means over seeds of each link, then per family in words which link fails."""
+    """How task inference stands (``inference.csv``, `benchmark.analysis.inference`): per family and grid entry
+    the means over seeds of each link, then per family in words how each link stands, with its interval."""
     frame = relative_columns(inference)
     means = method_means(frame)
     lines = ["## Where task inference breaks", "",
              "Task inference is a chain: the code must carry the task's factors, and the policy must act on it; "
-             "only then can it pay over task-blind. Decodability: the leave-one-task-out R² of the true factors "
-             "from the code the policy sees, by a linear (ridge) and a k-nearest-neighbour probe, on the test "
-             "tasks' offline contexts, over the oracle's (whose code is the factors); the training tasks' R² "
-             "minus the test tasks' is the generalisation gap. Usage: the score lost when each test task's policy "
-             "is given the code of the next task of its set (a fixed derangement) or the mean code. Losses and "
-             "gains are in the family's references' pooled seed std (inference.csv; means over seeds).", "",
-             "| family | method | R² linear / oracle's | R² k-NN / oracle's | R² gap (train − test) | loss, deranged "
-             "code | loss, mean code | gain over task-blind |", "|---|---|---|---|---|---|---|---|"]
+             "only then can it pay over task-blind. Decodability: per factor, the R² of a read-out fitted on the "
+             "training tasks' codes (the code the policy sees, on their offline contexts) and scored on the test "
+             "tasks, by a ridge and a kernel ridge probe (penalties chosen by leave-task-out CV within the "
+             "training tasks); each factor weighted by what knowing it is worth to the oracle (its loss when that "
+             "entry of its code is centred), over the oracle's own weighted R². Usage: the score lost when each "
+             "test task's policy is given the code of the next task of its set (a fixed derangement), over what "
+             "that costs the oracle. Gain: over task-blind, in the family's references' pooled seed std. Per "
+             "run, every factor's R² with its interval over test tasks, its task-permutation null and p, and the "
+             "floor of a code that carries nothing are in inference.csv; the per-task predictions in "
+             "inference_predictions.csv.", "",
+             "| family | method | decodability / oracle's (ridge) | (kernel) | test R² per factor (kernel) | "
+             "loss, deranged code | loss, mean code | gain over task-blind |", "|---|---|---|---|---|---|---|---|"]
     for r in means.itertuples(index=False):
+        rows = means[(means["family"] == r.family) & (means["method"] == r.method)]
+        per_factor = ", ".join(f"{name} {float(rows[f'r2_kernel_test_{name}'].iloc[0]):.2f}"
+                               for name in factor_names(inference, r.family))
         lines.append(f"| {family_short_name(r.family)} | {method_label(r.method)} | "
-                     f"{_fmt(r.r2_ridge_test_mean_vs_oracle, 2)} | {_fmt(r.r2_knn_test_mean_vs_oracle, 2)} | "
-                     f"{_fmt(r.r2_ridge_train_mean - r.r2_ridge_test_mean, 2)} | {_fmt(r.usage_deranged)} | "
-                     f"{_fmt(r.usage_mean)} | {_fmt(r.gain)} |")
+                     f"{_fmt(r.decodability_ridge, 2)} | {_fmt(r.decodability_kernel, 2)} | {per_factor} | "
+                     f"{_fmt(r.usage_deranged)} | {_fmt(r.usage_mean)} | {_fmt(r.gain)} |")
     lines += [""]
     lines += [f"- {line}" for line in break_points(inference, learners, testability,
                                                    {f: family_short_name(f) for f in FAMILIES})]
     lines += ["", f"![Decodability against usage](../../paper_figures/{profile_name}/inference.png)", "",
-              "*Decodability against usage per family: each method's mean over seeds; the references (diamonds) "
-              "anchor the axes.*", ""]
+              "*Weighted decodability against usage per family, both over the oracle's: each method's mean over "
+              "seeds with its seed range; the references (diamonds) anchor the axes.*", ""]
     return lines
 
 

@@ -306,22 +306,23 @@ def _rollout_seconds(family: str, profile: ProfileConfig) -> tuple[dict[str, flo
 
 
 def _probe_seconds(family: str, profile: ProfileConfig) -> float:
-    """The CPU seconds of the inference stage's probes (`benchmark.pipeline.inference.PROBES`) of one seed: on the
-    test tasks' codes and on the training tasks', one context per offline trajectory (an upper bound where
-    episodes end early), in `PROBE_DIMS` dimensions. The codes are random: the probes' cost is in their rows."""
+    """The CPU seconds of the inference stage's read-out (`benchmark.analysis.factor_readout.measure_readout`:
+    both probes, their nulls and bootstraps) of one seed: fitted on the training tasks' codes and scored on the
+    test tasks', one context per offline trajectory (an upper bound where episodes end early), in `PROBE_DIMS`
+    dimensions. The codes are random: the read-out's cost is in its rows."""
     import numpy as np
 
-    from benchmark.pipeline.inference import PROBES
+    from benchmark.analysis.factor_readout import measure_readout
 
     rng = np.random.default_rng(0)
     tasks = _family_tasks(family, profile)
+    test = [t for t in tasks if t.set in TEST_SETS]
+    train = [t for t in tasks if t.set == TRAIN_SET]
+    test_rows = np.repeat(np.arange(len(test)), profile.collect.n_trajectories)
+    train_rows = np.repeat(np.arange(len(train)), profile.collect.n_trajectories)
     start = time.process_time()
-    for chosen in ([t for t in tasks if t.set in TEST_SETS], [t for t in tasks if t.set == TRAIN_SET]):
-        groups = np.repeat(np.arange(len(chosen)), profile.collect.n_trajectories)
-        codes = rng.standard_normal((len(groups), PROBE_DIMS))
-        factors = rng.uniform(-1.0, 1.0, (len(chosen), len(chosen[0].spec.factor_names)))[groups]
-        for read_out in PROBES.values():
-            read_out(codes, factors, groups)
+    measure_readout(rng.standard_normal((len(train_rows), PROBE_DIMS)), train_rows, train,
+                    rng.standard_normal((len(test_rows), PROBE_DIMS)), test_rows, test, rng)
     return time.process_time() - start
 
 

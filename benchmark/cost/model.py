@@ -337,7 +337,10 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
         seed_fixed = (swapped + test_slots * env_build_seconds(units, family)
                       + units.get("inference_probe_s", {}).get(family, 0.0)
                       + load_seconds(units, profile, family, loaded))
-        inference += [profile.seeds * (seed_fixed + contexts * units["methods"][m].get("context_code_s", 0.0))
+        # The oracle also runs one evaluation per factor with that entry of its code centred.
+        centred = len(tasks[0].spec.factor_names) * evaluation_seconds(units, family, test_slots)
+        inference += [profile.seeds * (seed_fixed + contexts * units["methods"][m].get("context_code_s", 0.0)
+                                       + (centred if m == "oracle" else 0.0))
                       for m in params.methods]
         scoring += disentanglement_jobs(units, params, profile_name, family, tasks)
     add("inference", inference, slots(0, len(inference)), heavy, on_executor=True)  # every family's units, one pool

@@ -2,22 +2,25 @@
 
 Task inference is a chain: the context must give a code that carries the task's factors (*decodability*), and
 the policy must act on that code (*usage*); only then can knowing the task pay. For a finished run
-(`benchmark.pipeline.runs`), `measure_run` gives both links (`RUN_COLUMNS`):
+(`benchmark.pipeline.runs`), `measure_run` gives both links (`run_columns`):
 
-- **decodability**: the leave-one-task-out R² of the true factors (on the family's normalised axis, as the
-  oracle's code has them) from the code the policy sees
-  (`TaskEncoder.policy_input`), by a linear probe (ridge, `leave_task_out_r2`) and a non-linear one (k nearest
-  neighbours, `leave_task_out_knn_r2`), on the test tasks' offline data cut into disjoint contexts and on the
-  training tasks', per factor and as the mean over factors. The training tasks' figure minus the test tasks'
-  is the generalisation gap.
+- **decodability**, factor by factor (`benchmark.analysis.factor_readout`): a read-out fitted on the training
+  tasks' codes (the code the policy sees, `TaskEncoder.policy_input`, on each task's offline data cut into
+  disjoint contexts), scored on the test tasks, and leave-one-task-out within the training tasks; a ridge and a
+  kernel ridge probe, each against its task-permutation null, with an interval over test tasks;
 - **usage**: the run's test score with its own codes (its final evaluation, ``score.json``), beside the same
   evaluation (the same episodes, resets and contexts) where every test task's policy is given another test
   task's code — a fixed derangement, each task of a set getting the code of the next task of that set, the same
   for every method — and where every task is given the mean code of all test episodes. The drops are how much
-  the policy relies on its code; a policy that ignores it loses nothing.
+  the policy relies on its code; a policy that ignores it loses nothing;
+- **what each factor is worth** (the oracle only, whose code entries are the factors): the same evaluation with
+  one entry of its code set to the training tasks' mean of that entry, all else unchanged
+  (``score_centred_<factor>``). What the oracle loses is what knowing that factor pays; it weighs the factors'
+  decodability (`benchmark.analysis.inference`).
 
-`benchmark.analysis.inference` puts the runs side by side (relative to the oracle, gains in seed noise) and says
-per family which link breaks. Nothing here draws at random: the evaluations reuse the run's own evaluation seed.
+`benchmark.analysis.inference` puts the runs side by side and says per family how each link stands. Nothing here
+draws at random except the read-out's null and bootstrap, from a stream of the run's own evaluation seed: the
+evaluations reuse the run's evaluation seed.
 """
 
 from __future__ import annotations
@@ -31,7 +34,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from benchmark.analysis.decodability import leave_task_out_knn_r2, leave_task_out_r2
+from benchmark.analysis.factor_readout import measure_readout, readout_columns
+from benchmark.common import seeding
 from benchmark.common.run_files import SCORE_NAME
 from benchmark.learning.evaluation import Evaluator, mean_return, offline_context_codes
 from benchmark.learning.task_encoder import TaskEncoder
@@ -39,24 +43,17 @@ from benchmark.learning.training import MetaTrainer
 from benchmark.pipeline.runs import load_data
 from benchmark.tasks.manifest import TEST_SETS, TRAIN_SET, Task
 
-PROBES = {"ridge": leave_task_out_r2, "knn": leave_task_out_knn_r2}
-CONTEXTS = ("test", "train")
 CODE_SWAPS = ("own", "deranged", "mean")
 """What the policy is given in the usage evaluations: its own code, another test task's, or the mean code."""
+PRIVILEGED_CODE_METHOD = "oracle"
+"""The one grid entry whose code entries are the task's factors, in the family's order: the only one whose entries
+can be centred one factor at a time."""
 
 
-def decodability_columns(factor_names: Sequence[str]) -> list[str]:
-    """``r2_<probe>_<contexts>_mean`` and ``r2_<probe>_<contexts>_<factor>`` for the given factors."""
-    return [f"r2_{probe}_{contexts}_{name}" for probe in PROBES for contexts in CONTEXTS
-            for name in ("mean", *factor_names)]
-
-
-def normalised_factors(tasks: Sequence[Task], rows: Sequence[int]) -> np.ndarray:
-    """Each row's task factors on the family's normalised axis, the oracle's code (`FactorSpec.normalised`: the
-    training range on [-1, 1], a multiplicative factor on a log scale): the targets of the probes, so that the
-    oracle's own code decodes to 1 and a method's figure reads as a share of it."""
-    return np.array([[f.normalised(tasks[r].factors[f.name]) for f in tasks[r].spec.factors] for r in rows],
-                    dtype=np.float64)
+def run_columns(factor_names: Sequence[str]) -> list[str]:
+    """The columns of `measure_run`'s rows, after ``family, method, seed``."""
+    return ["score_own", "score_deranged", "score_mean", *(f"score_centred_{n}" for n in factor_names),
+            *readout_columns(factor_names)]
 
 
 def policy_codes(encoder: TaskEncoder, data: Any, context_size: int) -> tuple[np.ndarray, np.ndarray]:
@@ -64,21 +61,6 @@ def policy_codes(encoder: TaskEncoder, data: Any, context_size: int) -> tuple[np
     contexts, ``[M, L]``, and each code's task row in ``data``, ``[M]``."""
     rows, z = offline_context_codes(encoder, data, context_size)
     return encoder.policy_input(z).detach().cpu().numpy(), np.asarray(rows)
-
-
-def code_decodability(encoder: TaskEncoder, data: Any, tasks: Sequence[Task], context_size: int,
-                      contexts: str) -> dict[str, float]:
-    """`decodability_columns` of one set of tasks (``contexts``: ``test`` or ``train``), from the policy's code
-    on each task's offline data cut into disjoint contexts."""
-    codes, groups = policy_codes(encoder, data, context_size)
-    factors = normalised_factors(tasks, groups)
-    out = {}
-    for probe, read_out in PROBES.items():
-        r2 = read_out(codes, factors, groups)
-        out[f"r2_{probe}_{contexts}_mean"] = float(np.nanmean(r2)) if np.isfinite(r2).any() else math.nan
-        out |= {f"r2_{probe}_{contexts}_{name}": float(value)
-                for name, value in zip(tasks[0].spec.factor_names, r2, strict=True)}
-    return out
 
 
 class SwappedCodes:
@@ -105,6 +87,15 @@ def derangement(tasks: Sequence[Task]) -> list[int]:
     return donors
 
 
+def centred_entry(entry: int, centre: float) -> Callable[[torch.Tensor], torch.Tensor]:
+    """The codes with entry ``entry`` set to ``centre`` on every slot, the other entries unchanged."""
+    def swap(codes: torch.Tensor) -> torch.Tensor:
+        out = codes.clone()
+        out[:, entry] = centre
+        return out
+    return swap
+
+
 def _swap_for(kind: str, evaluator: Evaluator, tasks: Sequence[Task]) -> Callable[[torch.Tensor], torch.Tensor]:
     slots = evaluator.slots
     if kind == "mean":
@@ -121,28 +112,40 @@ def _set_score(episodes: Sequence[Any]) -> float:
     return float(np.mean([mean_return(e) for e in by_set.values() if e]))
 
 
-def measure_run(trainer: MetaTrainer, tasks: Sequence[Task], store: str | Path) -> dict[str, float]:
-    """Decodability and usage of a finished, evaluated run (module docstring): ``score_own``,
-    ``score_deranged``, ``score_mean`` and `decodability_columns`."""
+def measure_run(trainer: MetaTrainer, tasks: Sequence[Task], store: str | Path
+                ) -> tuple[dict[str, float], list[tuple[object, ...]]]:
+    """Usage, what each factor is worth (the oracle only) and decodability of a finished, evaluated run (module
+    docstring): its `run_columns` and its read-out's prediction rows (`factor_readout.PREDICTION_COLUMNS`)."""
     config = trainer.config
     test = [t for t in tasks if t.set in TEST_SETS]
     train = [t for t in tasks if t.set == TRAIN_SET]
+    method = trainer.identity["method"]
     recorded = json.loads((trainer.run_dir / SCORE_NAME).read_text(encoding="utf-8"))["scores"]
     row: dict[str, float] = {"score_own": float(np.mean([recorded[s]["last"] for s in TEST_SETS if s in recorded]))}
-    evaluator = Evaluator(load_data(store, test, config.device, trainer.identity["method"]), config.eval_episodes,
+    evaluator = Evaluator(load_data(store, test, config.device, method), config.eval_episodes,
                           trainer.eval_seed, config.context_size, trainer.env_cache)
     for kind in CODE_SWAPS[1:]:
         swapped = SwappedCodes(trainer.encoder, _swap_for(kind, evaluator, test))
         row[f"score_{kind}"] = _set_score(evaluator.run(swapped, trainer.brac).episodes)
-    row |= code_decodability(trainer.encoder, evaluator.data, test, config.context_size, "test")
-    row |= code_decodability(trainer.encoder, trainer.train_data, train, config.context_size, "train")
-    return row
+    train_codes, train_rows = policy_codes(trainer.encoder, trainer.train_data, config.context_size)
+    factor_names = test[0].spec.factor_names
+    for entry, name in enumerate(factor_names):
+        row[f"score_centred_{name}"] = math.nan
+        if method == PRIVILEGED_CODE_METHOD:
+            centre = float(train_codes[:, entry].mean())
+            swapped = SwappedCodes(trainer.encoder, centred_entry(entry, centre))
+            row[f"score_centred_{name}"] = _set_score(evaluator.run(swapped, trainer.brac).episodes)
+    test_codes, test_rows = policy_codes(trainer.encoder, evaluator.data, config.context_size)
+    readout, predictions = measure_readout(train_codes, train_rows, train, test_codes, test_rows, test,
+                                           seeding.rng(trainer.eval_seed, "readout"))
+    return row | readout, predictions
 
 
-def measure_unit(unit: tuple[str, str, str, str, str]) -> list[dict[str, object]]:
+def measure_unit(unit: tuple[str, str, str, str, str]
+                 ) -> tuple[list[dict[str, object]], list[tuple[object, ...]]]:
     """Every seed of one (family, method) of a profile's grid (an executor's unit: a module-level function of
-    plain arguments): ``(params path, profile, results root, family, method)`` -> the rows of `measure_run`
-    with ``family, method, seed`` in front."""
+    plain arguments): ``(params path, profile, results root, family, method)`` -> (the rows of `measure_run`
+    with ``family, method, seed`` in front, its prediction rows with the same three in front)."""
     from benchmark.common.run_files import run_directory
     from benchmark.learning.registry import parse_method_config
     from benchmark.pipeline.config import load_params
@@ -158,10 +161,12 @@ def measure_unit(unit: tuple[str, str, str, str, str]) -> list[dict[str, object]
     config = parse_method_config(method, profile.method_configs.get(method),
                                  where=f"profiles.{profile_name}.method_configs.{method}", source=params.source,
                                  family=family)
-    rows = []
+    rows, predictions = [], []
     for seed in range(profile.seeds):
         trainer = build_trainer(method, config, tasks, store, profile.metatrain, profile.seed, seed,
                                 run_directory(Path(root) / "runs", family, method, seed), profile.curve_sets)
         load_trained(trainer, log=lambda _: None)
-        rows.append({"family": family, "method": method, "seed": seed, **measure_run(trainer, tasks, store)})
-    return rows
+        measured, predicted = measure_run(trainer, tasks, store)
+        rows.append({"family": family, "method": method, "seed": seed, **measured})
+        predictions += [(family, method, seed, *p) for p in predicted]
+    return rows, predictions

@@ -5,8 +5,8 @@ grid: the study says which). At each point every method of the grid is trained f
 point's own data (the shared collector at the point's split and sizes), evaluated, and measured link by link
 (`benchmark.pipeline.inference.measure_run`). A point's row (`POINT_COLUMNS`) gives what the references say,
 oracle − task-blind and the oracle's own seed spread, and what the mean over **all** grid methods says:
-decodability over the oracle's, the cost of a deranged code and the gain over task-blind, in the references'
-pooled seed std. Never one method's rank. ``core_minutes`` is the CPU time of the point's collection and runs
+weighted decodability over the oracle's (kernel probe), the cost of a deranged code and the gain over
+task-blind, in the references' pooled seed std. Never one method's rank. ``core_minutes`` is the CPU time of the point's collection and runs
 (each recorded beside its store or run, so a resumed study still counts work done earlier).
 
 Stores are shared between points with the same data (split, collection and root seed), and runs between points
@@ -55,8 +55,8 @@ POINT_COLUMNS = ("family", "resource", "value", "methods", "seeds", "core_minute
                  "usage_deranged", "gain")
 """One row per point: ``reference_gap`` = mean(oracle) − mean(task-blind) of the run score, ``noise`` the two
 references' pooled seed std; the last three are means over every learning method's runs (relative columns of
-`benchmark.analysis.inference`: linear test decodability over the oracle's, the cost of a deranged code and the
-gain over task-blind, both in ``noise``)."""
+`benchmark.analysis.inference`: test decodability weighted by what each factor is worth to the oracle, over the
+oracle's (kernel probe), the cost of a deranged code and the gain over task-blind, both in ``noise``)."""
 CPU_RECORD = "budget_cpu.json"
 """Beside each store and run: the CPU seconds its collection or training and evaluation took."""
 
@@ -131,7 +131,8 @@ def run_point(family: str, profile: ProfileConfig, resource: str, value: int, me
                 load_trained(trainer, log=lambda _: None)
                 spent = _recorded(run_dir / CPU_RECORD)
             seconds += spent
-            rows.append({"family": family, "method": method, "seed": seed, **measure_run(trainer, tasks, store)})
+            measured, _ = measure_run(trainer, tasks, store)
+            rows.append({"family": family, "method": method, "seed": seed, **measured})
             progress(f"budget {family} {resource}={value} {method} seed {seed}: score {rows[-1]['score_own']:.1f}")
     runs = relative_columns(pd.DataFrame(rows))
     learners = runs[~runs["method"].isin(["task-blind", "oracle"])]
@@ -141,7 +142,7 @@ def run_point(family: str, profile: ProfileConfig, resource: str, value: int, me
            "reference_gap": float(scores["oracle"].mean() - scores["task-blind"].mean()),
            "oracle_std": float(scores["oracle"].std(ddof=1)), "blind_std": float(scores["task-blind"].std(ddof=1)),
            "noise": float(runs["noise"].iloc[0]),
-           "decodability_vs_oracle": float(learners["r2_ridge_test_mean_vs_oracle"].mean()),
+           "decodability_vs_oracle": float(learners["decodability_kernel"].mean()),
            "usage_deranged": float(learners["usage_deranged"].mean()), "gain": float(learners["gain"].mean())}
     return row, runs.assign(resource=resource, value=value)
 

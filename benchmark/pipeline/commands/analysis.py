@@ -189,9 +189,9 @@ def cmd_figure(args: argparse.Namespace) -> int:
         paths = fig5.figure5(curves, out)
     elif args.name == "inference":
         from benchmark.analysis.figures import inference
-        from benchmark.analysis.inference import method_means, relative_columns
+        from benchmark.analysis.inference import relative_columns
 
-        paths = inference.figure_inference(method_means(relative_columns(pd.read_csv(root / "inference.csv"))), out)
+        paths = inference.figure_inference(relative_columns(pd.read_csv(root / "inference.csv")), out)
     elif args.name == "aggregate":
         from benchmark.analysis.figures import aggregate
 

@@ -117,31 +117,37 @@ def cmd_inference(args: argparse.Namespace) -> int:
     import pandas as pd
 
     from benchmark.analysis.csv_format import frame_csv
+    from benchmark.analysis.factor_readout import PREDICTION_COLUMNS
     from benchmark.common.executors import executor_from_args
     from benchmark.common.io import atomic_write_text
     from benchmark.common.progress import progress
-    from benchmark.pipeline.inference import decodability_columns, measure_unit
+    from benchmark.pipeline.inference import measure_unit, run_columns
     from benchmark.tasks.families import get_family
 
     params, name, profile = selected_profile(args)
     families = given(args.family, list(params.families))
     units = [(str(args.params), name, str(results_dir(name)), family, method)
              for family in families for method in params.methods]
-    rows = []
+    rows, predictions = [], []
     with executor_from_args(args, profile.workers, gpus_per_task=gpu_share(profile.metatrain.device)) as executor:
-        for _index, unit_rows in progress(executor.imap_unordered(measure_unit, units), total=len(units),
-                                          desc="runs measured (family x method)"):
+        for _index, (unit_rows, unit_predictions) in progress(executor.imap_unordered(measure_unit, units),
+                                                              total=len(units), desc="runs measured (family x method)"):
             rows += unit_rows
+            predictions += unit_predictions
     factors = list(dict.fromkeys(n for f in families for n in get_family(f, where="family").factor_names))
-    columns = ["family", "method", "seed", "score_own", "score_deranged", "score_mean",
-               *decodability_columns(factors)]
-    # Units finish in any order; the file lists them in the grid's order, so its bytes do not depend on it.
+    # Units finish in any order; the files list them in the grid's order, so their bytes do not depend on it.
     order = {unit[3:]: i for i, unit in enumerate(units)}
-    frame = pd.DataFrame(rows, columns=columns)
-    frame = frame.assign(_unit=[order[key] for key in zip(frame["family"], frame["method"], strict=True)]) \
-        .sort_values(["_unit", "seed"], kind="mergesort").drop(columns="_unit")
+
+    def in_grid_order(frame: pd.DataFrame, within: list[str]) -> pd.DataFrame:
+        frame = frame.assign(_unit=[order[key] for key in zip(frame["family"], frame["method"], strict=True)])
+        return frame.sort_values(["_unit", *within], kind="mergesort").drop(columns="_unit").reset_index(drop=True)
+
+    frame = in_grid_order(pd.DataFrame(rows, columns=["family", "method", "seed", *run_columns(factors)]), ["seed"])
+    predicted = in_grid_order(pd.DataFrame(predictions, columns=["family", "method", "seed", *PREDICTION_COLUMNS]),
+                              ["seed"])
     out = results_dir(name) / "inference.csv"
-    atomic_write_text(out, frame_csv(frame.reset_index(drop=True)))
+    atomic_write_text(out, frame_csv(frame))
+    atomic_write_text(results_dir(name) / "inference_predictions.csv", frame_csv(predicted))
     print(out)
     return 0
 
