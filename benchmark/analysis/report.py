@@ -15,10 +15,17 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from benchmark.analysis.claims import BEYOND, PAPER, REFERENCE_POLICIES
-from benchmark.analysis.inference import break_points, factor_names, method_means, relative_columns
+from benchmark.analysis.inference import (
+    break_points,
+    factor_names,
+    method_means,
+    relative_columns,
+    seed_interval,
+)
 from benchmark.analysis.null_report import (
     POWER_LEAD,
     equivalence_sentence,
@@ -246,15 +253,22 @@ def _inference_section(inference: pd.DataFrame, learners: Sequence[str], testabi
              "run, every factor's R² with its interval over test tasks, its task-permutation null and p, and the "
              "floor of a code that carries nothing are in inference.csv; the per-task predictions in "
              "inference_predictions.csv.", "",
+             "Decodability and gain: the mean over seeds with its 90 % seed interval.", "",
              "| family | method | decodability / oracle's (ridge) | (kernel) | test R² per factor (kernel) | "
              "loss, deranged code | loss, mean code | gain over task-blind |", "|---|---|---|---|---|---|---|---|"]
+    def spread(runs: pd.DataFrame, column: str, digits: int) -> str:
+        mean, low, high = seed_interval(runs[column].tolist())
+        if not np.isfinite(mean):
+            return "–"
+        return f"{mean:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]" if np.isfinite(low) else f"{mean:.{digits}f}"
+
     for r in means.itertuples(index=False):
-        rows = means[(means["family"] == r.family) & (means["method"] == r.method)]
-        per_factor = ", ".join(f"{name} {float(rows[f'r2_kernel_test_{name}'].iloc[0]):.2f}"
+        runs = frame[(frame["family"] == r.family) & (frame["method"] == r.method)]
+        per_factor = ", ".join(f"{name} {runs[f'r2_kernel_test_{name}'].mean():.2f}"
                                for name in factor_names(inference, r.family))
         lines.append(f"| {family_short_name(r.family)} | {method_label(r.method)} | "
-                     f"{_fmt(r.decodability_ridge, 2)} | {_fmt(r.decodability_kernel, 2)} | {per_factor} | "
-                     f"{_fmt(r.usage_deranged)} | {_fmt(r.usage_mean)} | {_fmt(r.gain)} |")
+                     f"{spread(runs, 'decodability_ridge', 2)} | {spread(runs, 'decodability_kernel', 2)} | "
+                     f"{per_factor} | {_fmt(r.usage_deranged)} | {_fmt(r.usage_mean)} | {spread(runs, 'gain', 1)} |")
     lines += [""]
     lines += [f"- {line}" for line in break_points(inference, learners, testability,
                                                    {f: family_short_name(f) for f in FAMILIES})]

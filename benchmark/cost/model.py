@@ -392,3 +392,20 @@ def resources(units: dict[str, Any], params: Params, profile_name: str) -> dict[
             "run_peak_mb": max(m["peak_mb"] for m in units["methods"].values()),
             "checkpoint_mb": max(m["checkpoint_mb"] for m in units["methods"].values()),
             "store_mb_at_most": store_mb}
+
+
+def lever_prices(units: dict[str, Any], params: Params, profile_name: str, family: str) -> Any:
+    """What each lever of the variance study costs on ``family`` at the profile's sizes, in core-seconds
+    (`benchmark.analysis.variance.Prices`): a seed of every grid method, one more episode of one test task in every
+    run of a seed (its final and learning-curve evaluations), one more test task's environment steps in the shared
+    collection, and the collection itself."""
+    from benchmark.analysis.variance import Prices
+
+    profile = params.selected(profile_name)
+    tasks = _family_tasks(params, profile_name, family)
+    seed = sum(run_seconds(units, params, profile_name, m, family, tasks) for m in params.methods)
+    evaluations = 1 + math.ceil(profile.metatrain.meta_steps / profile.metatrain.eval_every)
+    episode = len(params.methods) * evaluations * HORIZON * units["eval_step_s"][family]
+    task_collection = profile.collect.sac_steps * units["eval_step_s"][family]
+    collection = sum(collection_jobs(units, params, profile_name, family, len(tasks)))
+    return Prices(seed, episode, task_collection, collection)

@@ -261,6 +261,62 @@ def cmd_variance_study(args: argparse.Namespace) -> int:
     return 0
 
 
+RERUN_WALL_HOURS = 2.5
+"""The mini rerun's wall-clock cap on this machine class's 2 cores (issue 51): the allocation's budget is the
+current sizes' cost scaled by the cap over the cost model's prediction of mini."""
+
+
+def cmd_variance_report(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from benchmark.analysis.csv_format import frame_csv
+    from benchmark.analysis.figures.variance import figure_variance
+    from benchmark.analysis.variance import Sizes, allocate, claim_cost, claim_variance, components
+    from benchmark.common.console import format_table
+    from benchmark.cost.model import lever_prices, predict, read_units, units_path
+    from benchmark.pipeline.config import load_params
+
+    out_dir = Path(given(args.out_dir, VARIANCE_DIR))
+    files = sorted(out_dir.glob("episodes-*.csv"))
+    if not files:
+        raise ConfigError("variance-report", f"no episodes-<family>.csv in {out_dir}: run variance-study first")
+    episodes = pd.concat([pd.read_csv(f) for f in files], ignore_index=True)
+    table, cells = components(episodes)
+    atomic_write_text(out_dir / "components.csv", frame_csv(table))
+    atomic_write_text(out_dir / "cells.csv", frame_csv(cells))
+    figure_variance(table, out_dir)
+    params = load_params(args.params)
+    profile = params.selected(args.profile)
+    units = read_units(units_path(args.profile), args.profile)
+    stages = predict(params, args.profile, units)
+    wall = sum(stage.wall_hours for stage in stages)
+    scale = RERUN_WALL_HOURS / wall
+    study = Sizes(profile.seeds, profile.splits.n_id, profile.metatrain.eval_episodes, False)
+    rows = []
+    for family, mine in table.groupby("family", sort=False):
+        parts = dict(zip(mine["component"], mine["variance"], strict=True))
+        prices = lever_prices(units, params, args.profile, family)
+        current_cost = claim_cost(prices, study, study)
+        now = claim_variance(parts, study, study)
+        for label, factor in (("2 cores, 2 h 30 min", scale), ("4x that (one GPU or a small Ray cluster)",
+                                                                4 * scale)):
+            sizes, variance, cost = allocate(parts, prices, current_cost * factor, study)
+            rows.append({"family": family, "budget": label, "budget_core_min": current_cost * factor / 60,
+                         "seeds": sizes.seeds, "tasks_per_set": sizes.tasks, "episodes": sizes.episodes,
+                         "own_bootstrap": sizes.own_draw, "variance": variance, "cost_core_min": cost / 60,
+                         "variance_now": now, "cost_now_core_min": current_cost / 60,
+                         "sd_ratio": math.sqrt(variance / now) if now > 0 else math.nan})
+    allocation = pd.DataFrame(rows)
+    atomic_write_text(out_dir / "allocation.csv", frame_csv(allocation))
+    for name in ("components.csv", "cells.csv", "allocation.csv", "variance.png", "variance.pdf"):
+        print(out_dir / name)
+    print(format_table(list(table.columns), [[_cell(v) for v in row] for row in table.itertuples(index=False)]),
+          end="")
+    print(format_table(list(allocation.columns),
+                       [[_cell(v) for v in row] for row in allocation.itertuples(index=False)]), end="")
+    return 0
+
+
 PAPER_PILOT_DIR = Path("results/paper-pilot")
 """Where ``paper-pilot`` writes ``data.csv`` and ``data.png`` / ``.pdf``, with each finished unit below ``work/``."""
 
@@ -459,6 +515,18 @@ def register(commands: argparse._SubParsersAction) -> None:
     _with_pilot_profile(sub, "the profile whose sizes the study measures")
     sub.add_argument("--out-dir", type=text_value, help=f"output directory (default: {VARIANCE_DIR})")
     sub.set_defaults(run=cmd_variance_study)
+
+    sub = commands.add_parser(
+        "variance-report", help="split a claim's variance into its sources and size the profile by it",
+        description=f"Read {VARIANCE_DIR}/episodes-*.csv (variance-study) and write components.csv (per family, "
+                    "each source's variance of a claim's paired difference with an approximate 95 % interval), "
+                    "cells.csv (every cell's own estimates), variance.png / .pdf, and allocation.csv: the seeds, "
+                    "test tasks per set, episodes per task and whether each seed carries its own data bootstrap "
+                    "that minimise a claim's variance within the rerun's budget, priced by the cost model's units "
+                    "(docs/studies/variance-study.md).")
+    _with_pilot_profile(sub, "the profile whose sizes and units price the levers")
+    sub.add_argument("--out-dir", type=text_value, help=f"the study's directory (default: {VARIANCE_DIR})")
+    sub.set_defaults(run=cmd_variance_report)
 
     sub = commands.add_parser(
         "paper-pilot", help="does the paper profile's data carry behaviour? per-task SAC at its budget on 5 tasks",
