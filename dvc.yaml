@@ -32,7 +32,8 @@ stages:
         - profiles.${profile}.seed
         - profiles.${profile}.rollout
       outs:
-        - results/${profile}/random_rollouts/${item}.csv
+        - results/${profile}/random_rollouts/${item}.csv:
+            cache: false
 
   # Standing still: the second trivial reference of the signal check (benchmark/analysis/signal.py).
   zero-rollouts:
@@ -50,7 +51,8 @@ stages:
         - profiles.${profile}.seed
         - profiles.${profile}.rollout
       outs:
-        - results/${profile}/zero_rollouts/${item}.csv
+        - results/${profile}/zero_rollouts/${item}.csv:
+            cache: false
 
   collect:
     foreach: ${families}
@@ -183,6 +185,8 @@ stages:
       - benchmark/analysis/verdicts.py
       - results/${profile}/scores.csv
       - results/${profile}/signal.csv
+      - results/${profile}/random_rollouts
+      - results/${profile}/zero_rollouts
     params:
       - profiles.${profile}.seed
       - profiles.${profile}.familywise

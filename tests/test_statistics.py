@@ -501,6 +501,15 @@ def test_a_cell_whose_references_do_not_separate_tests_nothing_and_has_no_scale(
     no_data = SC.StatisticsConfig(bootstrap_reps=100, null_reps=2000, data_carries_behaviour={"halfcheetah-vel": False})
     cell = T.cell_testability(frame, no_data).set_index("family").loc["halfcheetah-vel"]
     assert not cell["testable"] and cell["reason"] == T.REASON_NO_BEHAVIOUR
+    # An oracle that does not beat standing still or acting at random on the cell's own test tasks shows no gait
+    # to infer (ant-dir at mini), however far above task-blind it is; one just above does.
+    for floor, testable in ((-87.9, False), (-88.1, True)):
+        fixed = SC.StatisticsConfig(bootstrap_reps=100, null_reps=2000,
+                                    fixed_policy_scores={("halfcheetah-vel", "id"): floor})
+        cell = T.cell_testability(frame, fixed).set_index("family").loc["halfcheetah-vel"]
+        assert bool(cell["testable"]) is testable
+        if not testable:
+            assert cell["reason"].startswith(T.REASON_ORACLE_BELOW_FIXED) and "oracle -88.00" in cell["reason"]
 
 
 def test_no_scale_or_margin_is_built_from_a_random_policy() -> None:

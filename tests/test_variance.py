@@ -77,9 +77,10 @@ def test_the_allocation_buys_the_lever_where_the_variance_is():
 def test_the_study_runs_every_evaluation_and_resumes_without_training_again(tmp_path, monkeypatch):
     import dataclasses
 
+    from repo_paths import REPO
+
     from benchmark.pipeline.config import load_params
     from benchmark.studies import variance as study
-    from repo_paths import REPO
 
     monkeypatch.setattr(study, "VERSIONS", {"original": 2, "bootstrap": 1, "recollected": 1})
     profile = load_params(REPO / "params.yaml").selected("smoke")

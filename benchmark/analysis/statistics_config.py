@@ -105,6 +105,9 @@ class StatisticsConfig:
         data_carries_behaviour: family -> whether its offline data beats both the random and the zero-action
             policy (``signal.csv``, `benchmark.analysis.signal.carries_behaviour`); a family whose data does not
             tests nothing. None: not checked (a caller without the signal table).
+        fixed_policy_scores: (family, setting) -> the better of the random and the zero-action policy's mean return
+            on that cell's test tasks (the rollout stages); a cell whose oracle does not beat it tests nothing
+            (`benchmark.analysis.testability.cell_testability`). None: not checked.
         familywise: the second multiplicity rule, reported beside the per-group one: ``holm`` or ``bh``
             (Benjamini-Hochberg) over every testable paper claim at once (`FAMILYWISE_RULES`).
         null_reps: simulated replications of the claim set under identical methods
@@ -122,6 +125,7 @@ class StatisticsConfig:
     normalisation: Normalisation = field(default_factory=lambda: Normalisation(kind="reference-policies"))
     margin_fraction: float = 0.05
     data_carries_behaviour: Mapping[str, bool] | None = None
+    fixed_policy_scores: Mapping[tuple[str, str], float] | None = None
     familywise: str = "holm"
     null_reps: int = 100_000
 

@@ -1,8 +1,10 @@
 """Which (family, setting) cells can test a claim at all, and the practical margin of each one.
 
 A cell is testable when both reference policies ran 2 seeds or more, the family's offline data carries
-behaviour (the signal stage's finding) and the oracle beats task-blind by `REFERENCE_SEPARATION` of their pooled
-seed std (`cell_testability`); its practical margin is ``margin_fraction`` of oracle − task-blind
+behaviour (the signal stage's finding), the oracle beats both the random and the zero-action policy on the cell's
+own test tasks (a family where nothing walks, such as ant-dir at mini, can otherwise pass on two references that
+both stand still) and the oracle beats task-blind by `REFERENCE_SEPARATION` of their pooled seed std
+(`cell_testability`); its practical margin is ``margin_fraction`` of oracle − task-blind
 (`practical_margins`). Both are decided from the references' runs alone, never from the methods under test, so
 adding or changing a method never moves a cell in or out.
 
@@ -54,6 +56,7 @@ references' pooled seed standard deviation (their own noise, never the methods')
 REASON_TESTABLE = ""
 REASON_NO_REFERENCES = "the reference policies lack 2 seeds each here"
 REASON_NO_BEHAVIOUR = "the offline data does not beat both the random and the zero-action policy"
+REASON_ORACLE_BELOW_FIXED = "the oracle does not beat both the random and the zero-action policy on these test tasks"
 
 
 def _cell_means(frame: pd.DataFrame) -> pd.Series:
@@ -91,18 +94,26 @@ def cell_testability(scores: pd.DataFrame, config: StatisticsConfig) -> pd.DataF
     """Per (family, setting) of the scores: can a claim be tested there (`TESTABILITY_COLUMNS`)?
 
     Testable means: both reference policies ran 2 seeds or more; the family's offline data carries behaviour
-    (``config.data_carries_behaviour``, when given); and the references separate (`references_separate`).
+    (``config.data_carries_behaviour``, when given); the oracle's mean beats the better of the random and the
+    zero-action policy on the cell's test tasks (``config.fixed_policy_scores``, when given); and the references
+    separate (`references_separate`).
     Each part is decided without the methods under test, so adding or changing a method never moves a cell
     in or out. ``reason`` says what failed first (empty where testable)."""
     frame = validate_run_scores(scores)
     behaviour = config.data_carries_behaviour
+    fixed = config.fixed_policy_scores
+    oracle = frame[frame["method"] == ORACLE].groupby(["family", "setting"])["score"].mean()
     rows = []
     for (family, setting), (gap, noise) in _reference_gaps(frame).items():
         ratio = gap / noise if math.isfinite(gap) and noise > 0 else (math.inf if gap > 0 else math.nan)
+        floor = fixed.get((family, setting), math.nan) if fixed is not None else math.nan
         if not math.isfinite(gap):
             reason = REASON_NO_REFERENCES
         elif behaviour is not None and not behaviour.get(family, False):
             reason = REASON_NO_BEHAVIOUR
+        elif math.isfinite(floor) and not float(oracle.get((family, setting), math.nan)) > floor:
+            reason = (f"{REASON_ORACLE_BELOW_FIXED} (oracle {float(oracle[(family, setting)]):.2f}, the better "
+                      f"fixed policy {floor:.2f})")
         elif not _separate(gap, noise):
             reason = (f"the oracle beats task-blind by {ratio:.2f} of their pooled seed std, below "
                       f"{REFERENCE_SEPARATION:g}: knowing the task does not measurably pay")

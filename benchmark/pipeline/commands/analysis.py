@@ -100,7 +100,7 @@ def cmd_statistics(args: argparse.Namespace) -> int:
     import pandas as pd
 
     from benchmark.analysis.claims import FIG3_SETS, REFERENCE_POLICIES
-    from benchmark.analysis.signal import carries_behaviour
+    from benchmark.analysis.signal import ROLLOUT_DIRS, carries_behaviour, rollout_mean
     from benchmark.analysis.statistics import compute_statistics
     from benchmark.analysis.statistics_config import Normalisation, StatisticsConfig
     from benchmark.analysis.statistics_report import iqm_metrics, write_statistics
@@ -118,10 +118,21 @@ def cmd_statistics(args: argparse.Namespace) -> int:
         raise ConfigError("signal", "not found; run the signal stage first", source=str(signal_path))
     signal = pd.read_csv(signal_path)
     behaviour = {r.family: carries_behaviour(r) for r in signal.itertuples(index=False)}
+    # The better fixed policy on each cell's own test tasks: an oracle below it shows no gait to infer.
+    fixed: dict[tuple[str, str], float] = {}
+    for family in params.families:
+        paths = [root / directory / f"{family}.csv" for directory in ROLLOUT_DIRS.values()]
+        missing = [p for p in paths if not p.exists()]
+        if missing:
+            raise ConfigError("rollouts", "not found; run the random-rollouts and zero-rollouts stages first",
+                              source=str(missing[0]))
+        for setting in TEST_SETS:
+            fixed[(family, setting)] = max(rollout_mean(p, [setting]) for p in paths)
     # Without both reference policies no cell is testable, whatever the scale: every claim is untestable.
     kind = "reference-policies" if set(REFERENCE_POLICIES) <= set(scores["method"]) else "none"
     config = StatisticsConfig(seed=profile.seed, normalisation=Normalisation(kind=kind),
-                              data_carries_behaviour=behaviour, familywise=profile.familywise)
+                              data_carries_behaviour=behaviour, fixed_policy_scores=fixed,
+                              familywise=profile.familywise)
     result = compute_statistics(scores, config)
     for path in write_statistics(result, root / "statistics"):
         print(path)
