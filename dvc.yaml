@@ -147,6 +147,8 @@ stages:
     outs:
       - results/${profile}/scores.csv:
           cache: false
+      - results/${profile}/scores.csv.sha256:
+          cache: false
       - results/${profile}/curves.csv:
           cache: false
       # the DVC plot's input: per family and set, a step column and one column per method

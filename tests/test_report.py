@@ -220,10 +220,38 @@ def _drop_a_whole_run(text: str) -> str:
     (_drop_last_rows, "dmc-cheetah-vel: run oracle seed 1 has 10 episodes where the family's other runs have 30"),
     (_drop_a_whole_run, "1 of params.yaml's runs have no episodes, the first oracle seed 2 on dmc-cheetah-vel"),
 ])
-def test_a_damaged_scores_file_is_refused_by_every_analysis_command(tmp_path, monkeypatch, capsys, damage, message):
-    """The committed mini scores.csv cut mid-row, short of its last rows, or without one whole run: statistics,
-    tables and Fig. 3 refuse it in one line naming the file, and write nothing (they once gave wrong claims and
-    tables with exit 0)."""
+def test_a_short_scores_table_is_refused_by_every_analysis_command(tmp_path, monkeypatch, capsys, damage, message):
+    """The committed mini scores.csv cut mid-row, short of its last rows, or without one whole run, as a stage
+    would have written it (its record rewritten to match): statistics, tables and Fig. 3 refuse it in one line
+    naming the file, and write nothing (they once gave wrong claims and tables with exit 0)."""
+    import shutil
+
+    from repo_paths import REPO
+
+    from benchmark.cli import main
+    from benchmark.common.table_records import write_recorded_table
+
+    shutil.copytree(REPO / "results" / "mini", tmp_path / "results" / "mini")
+    shutil.copy(REPO / "params.yaml", tmp_path / "params.yaml")
+    path = tmp_path / "results" / "mini" / "scores.csv"
+    write_recorded_table(path, damage(path.read_text(encoding="utf-8")))
+    claims = (tmp_path / "results" / "mini" / "statistics" / "claims.csv").read_bytes()
+    monkeypatch.chdir(tmp_path)
+    for command in (["statistics"], ["tables"], ["figure", "fig3"]):
+        assert main([*command, "--profile", "mini"]) == 2, command
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and message in err and "dvc repro aggregate" in err, err
+    assert (tmp_path / "results" / "mini" / "statistics" / "claims.csv").read_bytes() == claims
+
+
+@pytest.mark.parametrize(("damage", "message"), [
+    (lambda text: text.replace(",-277.", ",-177.", 1), "its content differs from what the stage wrote"),
+    (_drop_last_rows, "6220 rows where the aggregate stage wrote 6270"),
+])
+def test_a_scores_table_edited_after_its_stage_is_refused_by_every_command_that_reads_it(
+        tmp_path, monkeypatch, capsys, damage, message):
+    """One return changed, the shape kept, or rows dropped, after the aggregate stage wrote scores.csv: its record
+    (rows and sha256) refuses it in every command that reads it, the report included, and nothing is written."""
     import shutil
 
     from repo_paths import REPO
@@ -233,11 +261,13 @@ def test_a_damaged_scores_file_is_refused_by_every_analysis_command(tmp_path, mo
     shutil.copytree(REPO / "results" / "mini", tmp_path / "results" / "mini")
     shutil.copy(REPO / "params.yaml", tmp_path / "params.yaml")
     path = tmp_path / "results" / "mini" / "scores.csv"
-    path.write_text(damage(path.read_text(encoding="utf-8")), encoding="utf-8")
-    claims = (tmp_path / "results" / "mini" / "statistics" / "claims.csv").read_bytes()
+    text = path.read_text(encoding="utf-8")
+    assert damage(text) != text
+    path.write_text(damage(text), encoding="utf-8")
+    report = (tmp_path / "results" / "mini" / "REPORT.md").read_bytes()
     monkeypatch.chdir(tmp_path)
-    for command in (["statistics"], ["tables"], ["figure", "fig3"]):
+    for command in (["statistics"], ["tables"], ["figure", "fig3"], ["signal"], ["report"]):
         assert main([*command, "--profile", "mini"]) == 2, command
         err = capsys.readouterr().err.strip()
-        assert len(err.splitlines()) == 1 and message in err and "dvc repro aggregate" in err, err
-    assert (tmp_path / "results" / "mini" / "statistics" / "claims.csv").read_bytes() == claims
+        assert len(err.splitlines()) == 1 and message in err and "dvc repro aggregate" in err, (command, err)
+    assert (tmp_path / "results" / "mini" / "REPORT.md").read_bytes() == report

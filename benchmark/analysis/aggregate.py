@@ -26,6 +26,7 @@ from benchmark.common.errors import DataIntegrityError
 from benchmark.common.io import atomic_write_text, csv_text
 from benchmark.common.provenance import TRACKED_LIBRARIES
 from benchmark.common.run_files import CURVE_NAME, RETURNS_NAME, SCORE_NAME, damaged_files, run_directory
+from benchmark.common.table_records import write_recorded_table
 from benchmark.tasks.manifest import TEST_SETS
 
 SCORE_COLUMNS = ("method", "family", "setting", "seed", "task_id", "episode", "return", "length",
@@ -108,11 +109,12 @@ def curve_means(curves: pd.DataFrame, methods: Sequence[str]) -> dict[tuple[str,
 
 def write_aggregates(runs_root: str | os.PathLike[str], out_dir: str | os.PathLike[str], families: Sequence[str],
                      methods: Sequence[str], seeds: int) -> tuple[Path, ...]:
-    """Write ``scores.csv``, ``curves.csv``, ``metrics.json`` and the `LEARNING_CURVES` folder (earlier files
-    of a family or setting no longer in the grid are removed); returns their paths."""
+    """Write ``scores.csv`` (with its record, `benchmark.common.table_records`), ``curves.csv``, ``metrics.json``
+    and the `LEARNING_CURVES` folder (earlier files of a family or setting no longer in the grid are removed);
+    returns their paths."""
     scores, curves = gather(runs_root, families, methods, seeds)
     out = Path(out_dir)
-    atomic_write_text(out / "scores.csv", frame_text(scores))
+    write_recorded_table(out / "scores.csv", frame_text(scores))
     atomic_write_text(out / "curves.csv", frame_text(curves))
     atomic_write_text(out / "metrics.json", json.dumps(score_metrics(scores), indent=1, sort_keys=True) + "\n")
     folder = out / LEARNING_CURVES

@@ -33,6 +33,7 @@ import pandas as pd
 from benchmark.analysis.tables import run_scores
 from benchmark.analysis.verdicts import pooled_seed_std
 from benchmark.common.io import atomic_write_text, csv_text
+from benchmark.common.table_records import check_recorded_table
 from benchmark.data.store import read_store_manifest
 from benchmark.tasks.manifest import TEST_SETS, TRAIN_SET
 
@@ -71,6 +72,7 @@ def signal_frame(results_root: str | os.PathLike[str], families: Sequence[str], 
     """
     root = Path(results_root)
     scores_path = root / "scores.csv"
+    check_recorded_table(scores_path, "aggregate")
     episodes = pd.read_csv(scores_path, keep_default_na=False)
     episodes = episodes[episodes["setting"].isin(TEST_SETS)]
     per_run = run_scores(episodes, str(scores_path))

@@ -23,10 +23,12 @@ def _episode_scores(name: str, params, profile):
     import pandas as pd
 
     from benchmark.analysis.tables import check_episode_grid
+    from benchmark.common.table_records import check_recorded_table
 
     path = results_dir(name) / "scores.csv"
     if not path.exists():
         raise ConfigError("scores", "not found; run the aggregate stage first", source=str(path))
+    check_recorded_table(path, "aggregate")
     episodes = pd.read_csv(path)
     check_episode_grid(episodes, str(path), [(m, f, seed) for m in params.methods for f in params.families
                                              for seed in range(profile.seeds)])
@@ -235,6 +237,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     from benchmark.analysis.tables import SCORE_RULE
     from benchmark.analysis.testability import TESTABILITY_COLUMNS
     from benchmark.common.provenance import library_versions
+    from benchmark.common.table_records import check_recorded_table
 
     params, name, profile = selected_profile(args)
     root = results_dir(name)
@@ -261,6 +264,7 @@ def cmd_report(args: argparse.Namespace) -> int:
                                    testability=read_current("statistics/stats_testability.csv",
                                                             TESTABILITY_COLUMNS, "statistics"),
                                    contributions=read("statistics/stats_contributions.csv"), null=null)
+    check_recorded_table(root / "scores.csv", "aggregate")
     versions = pd.read_csv(root / "scores.csv", nrows=1).filter(like="_version").iloc[0]
     versions = {k.removesuffix("_version"): str(v) for k, v in versions.items()} or library_versions()
     text = report_markdown(name, profile, params.families, params.methods, tables, statistics, versions,
