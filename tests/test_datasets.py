@@ -137,6 +137,7 @@ def _one_long_trajectory(arrays: dict, repeats: int) -> None:
     (lambda a: a["truncated"].__setitem__(-1, False), "last trajectory is incomplete"),
     (lambda a: a["obs"].__setitem__((3, 0), 7.0), "transition 3's obs is not the previous step's next_obs"),
     (lambda a: a["rewards"].__setitem__(4, 5e4), "a reward of 50000"),
+    (lambda a: a.update(actions=a["actions"] * 1000), r"an action of .*; every family's actions lie in \[-1, 1\]"),
     (lambda a: _one_long_trajectory(a, repeats=50), "a trajectory of 750 steps"),
 ])
 def test_malformed_contents_are_refused(store, task, mutate, message):
@@ -160,3 +161,14 @@ def test_garbled_manifest_is_refused(store, task):
     (store / MANIFEST_NAME).write_text(json.dumps({"format": 99, "tasks": {}}))
     with pytest.raises(DataIntegrityError, match="not a catal-bench dataset manifest"):
         load_task_dataset(store, task)
+
+
+def test_every_family_acts_within_the_bound_the_store_checks():
+    from benchmark.data.store import ACTION_BOUND
+    from benchmark.tasks.envs import make_env
+    from benchmark.tasks.families import FAMILIES, get_family
+    from benchmark.tasks.manifest import make_task
+
+    for name in FAMILIES:
+        env = make_env(make_task(name, "train", 0, get_family(name).defaults()))
+        assert env.action_space.low.min() == -ACTION_BOUND and env.action_space.high.max() == ACTION_BOUND, name

@@ -227,10 +227,16 @@ MAX_ABS_REWARD = 1e3
 a larger reward is a forged or corrupted dataset, not behaviour."""
 
 
+ACTION_BOUND = 1.0
+"""Every family's action space is [-1, 1] per dimension (tests/test_datasets.py checks each one): SAC's squashed
+actions and its uniform warm-up stay inside, so an action beyond it was not taken in any environment here."""
+
+
 def _check_plausible(arrays: Mapping[str, np.ndarray], where: str) -> None:
     """Refuse arrays that no environment step can have produced, even with a checksum that matches: each stored
     trajectory is a chain (every ``obs`` is the previous step's ``next_obs``), lasts at most `HORIZON` steps,
-    ends at its first terminal or truncation flag, and its rewards stay within `MAX_ABS_REWARD`."""
+    ends at its first terminal or truncation flag, its actions stay within `ACTION_BOUND` and its rewards within
+    `MAX_ABS_REWARD`."""
     ends = np.flatnonzero(arrays["terminated"] | arrays["truncated"])
     starts = np.concatenate([[0], ends[:-1] + 1])
     lengths = ends - starts + 1
@@ -243,6 +249,9 @@ def _check_plausible(arrays: Mapping[str, np.ndarray], where: str) -> None:
     if broken.size:
         raise DataIntegrityError(f"{where}: transition {int(broken[0]) + 1}'s obs is not the previous step's "
                                  f"next_obs (the trajectories are not chains of environment steps)")
+    if np.abs(arrays["actions"]).max() > ACTION_BOUND + 1e-6:
+        raise DataIntegrityError(f"{where}: an action of {float(np.abs(arrays['actions']).max()):g}; every family's "
+                                 f"actions lie in [-{ACTION_BOUND:g}, {ACTION_BOUND:g}]")
     if np.abs(arrays["rewards"]).max() > MAX_ABS_REWARD:
         raise DataIntegrityError(f"{where}: a reward of {float(np.abs(arrays['rewards']).max()):g}; no family pays "
                                  f"more than {MAX_ABS_REWARD:g} per step")
