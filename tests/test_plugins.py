@@ -138,3 +138,20 @@ def test_a_plugin_that_exits_while_training_is_one_line_naming_its_file(project)
     lines = [line for line in result.stderr.strip().splitlines() if line.startswith("error: ")]
     assert len(lines) == 1 and "exiting_decoder.py" in lines[0] and "sys.exit('plug-in gave up')" in lines[0], \
         result.stderr
+
+
+def test_a_method_registered_by_a_path_that_does_not_import_is_one_line_naming_the_method_and_path():
+    from benchmark.common.errors import ConfigError
+    from benchmark.learning import registry
+
+    spec = registry.MethodSpec(name="ghost-path", label="Ghost", config="no_such_package.method:Config",
+                               build="no_such_package.method:Encoder")
+    registry.register(spec)
+    try:
+        with pytest.raises(ConfigError) as raised:
+            registry.parse_method_config("ghost-path")
+        message = str(raised.value)
+        assert "\n" not in message and "method 'ghost-path': its config cannot be imported" in message
+        assert "no_such_package.method:Config" in message and "ModuleNotFoundError" in message
+    finally:
+        registry.METHODS.pop("ghost-path")

@@ -27,12 +27,17 @@ if TYPE_CHECKING:
     from benchmark.learning.task_encoder import TaskEncoder
 
 
-def _resolve(target: object) -> Any:
-    """``target`` itself, or the object a "module:attribute" string names (imported now)."""
+def _resolve(target: object, owner: str = "method", what: str = "import path") -> Any:
+    """``target`` itself, or the object a "module:attribute" string names (imported now). A path that does not
+    import is a `ConfigError` naming ``owner``'s ``what`` and the path, not a traceback from inside importlib."""
     if not isinstance(target, str):
         return target
     module, _, attribute = target.partition(":")
-    return getattr(importlib.import_module(module), attribute)
+    try:
+        return getattr(importlib.import_module(module), attribute)
+    except (Exception, SystemExit) as exc:  # noqa: BLE001  (ImportError, AttributeError, the module's own error)
+        raise ConfigError(owner, f"its {what} cannot be imported ({type(exc).__name__}: {exc})",
+                          got=target) from None
 
 
 @dataclass(frozen=True)
@@ -75,16 +80,17 @@ class MethodSpec:
     @property
     def config_class(self) -> type:
         """The config dataclass (imported on first use when registered by path)."""
-        return _resolve(self.config)
+        return _resolve(self.config, f"method '{self.name}'", "config")
 
     @property
     def constructor(self) -> Callable[[Any, int, int], TaskEncoder]:
         """The encoder's constructor (imported on first use when registered by path)."""
-        return _resolve(self.build)
+        return _resolve(self.build, f"method '{self.name}'", "build")
 
     def reference_settings(self, family: str | None) -> Mapping[str, object]:
         """The reference settings of ``family`` (empty for none, or when ``family`` is None)."""
-        return _resolve(self.per_family).get(family, {}) if family is not None else {}
+        return _resolve(self.per_family, f"method '{self.name}'", "per_family").get(family, {}) \
+            if family is not None else {}
 
     def default_config(self, family: str | None = None) -> Any:
         """The registered config: presets, then the reference settings of ``family`` (if it has any)."""
@@ -94,7 +100,7 @@ class MethodSpec:
         """Presets and per-family settings must be fields of the config, fixed fields presets, and no family
         may change a fixed field (imports a path-registered method)."""
         fields = {f.name for f in dataclasses.fields(self.config_class)}
-        per_family = _resolve(self.per_family)
+        per_family = _resolve(self.per_family, f"method '{self.name}'", "per_family")
         unknown = set(self.presets) - fields
         unknown |= {f"{family}.{key}" for family, values in per_family.items() for key in set(values) - fields}
         if set(self.fixed) & {key for values in per_family.values() for key in values}:
