@@ -221,6 +221,9 @@ MANIFEST_CASES = [
     ("non-positive-multiplier", lambda rows, header: ([{**rows[0], "mass": "-1"}, *rows[1:]], header), "mass"),
     ("unknown-set", lambda rows, header: ([{**rows[0], "set": "holdout"}, *rows[1:]], header), "holdout"),
     ("no-train-rows", lambda rows, header: ([r for r in rows if r["set"] != "train"], header), "no 'train' rows"),
+    ("no-test-rows", lambda rows, header: ([r for r in rows if r["set"] == "train"], header),
+     "no 'recombination' rows"),
+    ("no-ood-rows", lambda rows, header: ([r for r in rows if r["set"] != "ood"], header), "no 'ood' rows"),
     ("duplicate-task-id", lambda rows, header: ([rows[0], rows[0], *rows[1:]], header), "duplicate"),
 ]
 

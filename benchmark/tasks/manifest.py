@@ -135,6 +135,10 @@ def read_manifest(path: str | os.PathLike[str]) -> list[Task]:
     if not any(task.set == TRAIN_SET for task in tasks):  # build-tasks always writes them; training needs them
         raise ConfigError("set", f"the manifest has no '{TRAIN_SET}' rows (a family's manifest lists its "
                           "training tasks)", source=source)
+    missing = [name for name in TEST_SETS if not any(task.set == name for task in tasks)]
+    if missing:  # every run is evaluated, and every claim made, on each test set
+        raise ConfigError("set", f"the manifest has no '{missing[0]}' rows (a family's manifest lists tasks of "
+                          f"every test set: {', '.join(TEST_SETS)})", source=source)
     return tasks
 
 
