@@ -122,3 +122,47 @@ def test_a_killed_with_profile_leaves_the_params_file_as_it_was(tmp_path) -> Non
     assert "restored after an interrupted with-profile" in after.stderr
     assert (tmp_path / "params.yaml").read_text() == original  # ... and the next command put it back
     assert not (tmp_path / ".params.yaml.with-profile").exists()
+
+
+def _dead_switch(tmp_path):
+    """params.yaml switched to mini by a with-profile whose process is gone (its journal left behind)."""
+    import json
+
+    from benchmark.pipeline import profile_switch
+
+    path = tmp_path / "params.yaml"
+    shutil.copyfile(REPO / "params.yaml", path)
+    original = path.read_text()
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    profile_switch.journal_path(path).write_text(json.dumps(
+        {"pid": gone.pid, "original": original, "original_profile": "smoke", "profile": "mini"}))
+    path.write_text(profile_switch.with_profile(original, "mini"))
+    return path, original
+
+
+def test_after_a_killed_with_profile_an_edit_made_since_is_kept_and_only_the_switch_is_undone(tmp_path):
+    from benchmark.pipeline import profile_switch
+
+    path, original = _dead_switch(tmp_path)
+    edited = path.read_text().replace("familywise: holm", "familywise: bh", 1)
+    path.write_text(edited)
+    line = profile_switch.recover(path)
+    assert "profile set back to smoke" in line and "edits are kept" in line
+    assert path.read_text() == profile_switch.with_profile(edited, "smoke") != original
+    assert not profile_switch.journal_path(path).exists()
+
+
+def test_a_dvc_stage_after_a_killed_with_profile_fails_in_one_line_and_changes_nothing(tmp_path, monkeypatch):
+    """DVC has read the switched profile's parameters by the time a stage runs: restoring the file under it would
+    leave dvc.lock disagreeing with params.yaml, so the stage stops instead."""
+    from benchmark.common.errors import CatalBenchError
+    from benchmark.pipeline import profile_switch
+
+    path, _ = _dead_switch(tmp_path)
+    switched = path.read_text()
+    monkeypatch.setenv("DVC_STAGE", "tasks@ant-dir")
+    with pytest.raises(CatalBenchError, match="left profile 'mini' selected instead of 'smoke'") as raised:
+        profile_switch.recover(path)
+    assert "\n" not in str(raised.value) and path.read_text() == switched
+    assert profile_switch.journal_path(path).exists()

@@ -1,20 +1,36 @@
 """A profile switch that cannot leak: ``with-profile`` journals the params file before it changes it.
 
 ``with-profile`` sets ``profile:`` for one command and puts the file back afterwards. A ``kill -9`` gives it
-no chance to, so before the switch it writes a journal beside the params file: its own process id and the
-file's original text. The next command of the suite that reads the params file (`recover`) finds a journal
-whose process is gone, restores the original text and says so; while the process lives (its own stages read
-the file too), the journal is left alone.
+no chance to, so before the switch it writes a journal beside the params file: its own process id, the file's
+original text and both profile names. The next command of the suite that reads the params file (`recover`)
+finds a journal whose process is gone and undoes the switch, saying what it did:
+
+- the file is as the switch left it: the original text comes back;
+- the file was edited since (by the user): only its ``profile:`` line is set back, and the edits are kept;
+- the command is a stage of a ``dvc repro`` (DVC sets ``DVC_STAGE``): nothing is touched and the stage fails in
+  one line, because DVC has already read the switched profile's parameters, and a file changed under it would
+  leave ``dvc.lock`` disagreeing with ``params.yaml``.
+
+While the process lives (its own stages read the file too), the journal is left alone.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 from pathlib import Path
 
 from benchmark.common.errors import CatalBenchError
 from benchmark.common.io import atomic_write_text
+
+PROFILE_LINE = re.compile(r"^profile:[ \t]*\S+[ \t]*$", re.MULTILINE)
+"""The params file's top-level ``profile: NAME`` line, the one line a switch changes."""
+
+
+def with_profile(text: str, name: str) -> str:
+    """``text`` with its ``profile:`` line set to ``name`` (comments and layout kept)."""
+    return PROFILE_LINE.sub(f"profile: {name}", text, count=1)
 
 
 def journal_path(params: str | Path) -> Path:
@@ -33,16 +49,17 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def begin(params: str | Path, original: str) -> None:
-    """Journal ``original`` (the params file's text before the switch) for this process; refused while
-    another live ``with-profile`` holds the same file."""
+def begin(params: str | Path, original: str, original_profile: str, profile: str) -> None:
+    """Journal ``original`` (the params file's text before the switch from ``original_profile`` to ``profile``)
+    for this process; refused while another live ``with-profile`` holds the same file."""
     journal = journal_path(params)
     if journal.exists():
         holder = json.loads(journal.read_text(encoding="utf-8"))["pid"]
         if holder != os.getpid() and _alive(holder):
             raise CatalBenchError(f"{params}: another with-profile (process {holder}) has switched this file; "
                                   f"wait for it, or remove {journal} if that process is not the suite's")
-    atomic_write_text(journal, json.dumps({"pid": os.getpid(), "original": original}) + "\n")
+    atomic_write_text(journal, json.dumps({"pid": os.getpid(), "original": original,
+                                           "original_profile": original_profile, "profile": profile}) + "\n")
 
 
 def end(params: str | Path) -> None:
@@ -59,11 +76,23 @@ def recover(params: str | Path) -> str | None:
     try:
         record = json.loads(journal.read_text(encoding="utf-8"))
         pid, original = int(record["pid"]), str(record["original"])
+        before, switched = str(record["original_profile"]), str(record["profile"])
     except (ValueError, KeyError, TypeError) as exc:
         raise CatalBenchError(f"{journal}: unreadable with-profile journal ({exc}); restore {params} from git "
                               f"(git checkout -- {params}) and remove the journal") from None
     if pid == os.getpid() or _alive(pid):
         return None
-    atomic_write_text(params, original)
+    if os.environ.get("DVC_STAGE"):
+        raise CatalBenchError(f"{params}: an interrupted with-profile (process {pid}) left profile '{switched}' "
+                              f"selected instead of '{before}', and this dvc repro read it; stop, then run "
+                              "`python -m benchmark use-profile NAME` with the profile you mean, and repro again")
+    current = Path(params).read_text(encoding="utf-8")
+    if current == with_profile(original, switched) or current == original:
+        atomic_write_text(params, original)
+        journal.unlink()
+        return f"{params}: restored after an interrupted with-profile (process {pid} ended without restoring it)"
+    # Edited since the kill: keep the edits, undo only the switch.
+    atomic_write_text(params, with_profile(current, before))
     journal.unlink()
-    return f"{params}: restored after an interrupted with-profile (process {pid} ended without restoring it)"
+    return (f"{params}: profile set back to {before} after an interrupted with-profile (process {pid}); the file "
+            "was edited since, and those edits are kept")

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import re
 from pathlib import Path
 
 from benchmark.common.errors import ConfigError, UsageError
@@ -11,8 +10,6 @@ from benchmark.common.io import atomic_write_text
 from benchmark.pipeline import profile_switch
 from benchmark.pipeline.commands.common import DEFAULT_PARAMS
 from benchmark.pipeline.config import load_params
-
-_PROFILE_LINE = re.compile(r"^profile:[ \t]*\S+[ \t]*$", re.MULTILINE)
 
 
 def cmd_use_profile(args: argparse.Namespace) -> int:
@@ -22,10 +19,10 @@ def cmd_use_profile(args: argparse.Namespace) -> int:
         raise ConfigError("profile", "unknown profile", got=args.name, allowed=sorted(params.profiles),
                           source=args.params)
     text = Path(args.params).read_text(encoding="utf-8")
-    if not _PROFILE_LINE.search(text):
+    if not profile_switch.PROFILE_LINE.search(text):
         raise ConfigError("profile", "no top-level 'profile: NAME' line to rewrite", source=args.params)
     if params.profile != args.name:
-        atomic_write_text(args.params, _PROFILE_LINE.sub(f"profile: {args.name}", text, count=1))
+        atomic_write_text(args.params, profile_switch.with_profile(text, args.name))
         print(f"{args.params}: profile {params.profile} -> {args.name}")
     return 0
 
@@ -59,7 +56,8 @@ def cmd_with_profile(args: argparse.Namespace) -> int:
         raise KeyboardInterrupt(f"signal {signum}")
 
     handler = signal.signal(signal.SIGTERM, stop)
-    profile_switch.begin(args.params, original)  # so that even a kill -9 cannot leave the file switched
+    # Journalled first, so that even a kill -9 cannot leave the file switched.
+    profile_switch.begin(args.params, original, previous, args.name)
     try:
         cmd_use_profile(argparse.Namespace(params=args.params, name=args.name))
         code = subprocess.run(command, check=False).returncode
