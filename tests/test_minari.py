@@ -270,3 +270,23 @@ def test_a_full_disk_during_export_leaves_no_partial_dataset(exported, tmp_path,
         assert _tree(out) == {k: v for k, v in complete.items()
                               if k.startswith(tuple(written)) or k.endswith("namespace_metadata.json")}
     assert not [p for p in out.rglob(".*")], "no hidden scratch directory is left behind"
+
+
+def test_an_export_the_disk_has_no_room_for_is_refused_before_anything_is_written(exported, tmp_path, monkeypatch,
+                                                                                 capsys):
+    """h5py may end the process with a segmentation fault on a full disk, leaving a hidden partial folder: the
+    room is checked before a dataset is written."""
+    import collections
+
+    root, tasks, _ = exported
+    write_manifest(tmp_path / "tasks" / "hopper-params.csv", tasks)
+    (tmp_path / "stores").mkdir()
+    (tmp_path / "stores" / "hopper-params").symlink_to(root / "store")
+    out = tmp_path / "minari"
+    usage = collections.namedtuple("usage", "total used free")
+    monkeypatch.setattr("benchmark.data.minari_io.shutil.disk_usage", lambda _path: usage(10**9, 10**9, 1000))
+    argv = ["export-minari", "--params", str(REPO / "params.yaml"), "--family", "hopper-params",
+            "--tasks-dir", str(tmp_path / "tasks"), "--store-dir", str(tmp_path / "stores"), "--out", str(out)]
+    _one_line_error(capsys, argv, f"{out / dataset_id(tasks[0])}: the Minari dataset needs about",
+                    "nothing was written")
+    assert not out.exists() or not any(out.rglob("*.hdf5"))

@@ -99,10 +99,12 @@ def export_minari(store: str | os.PathLike[str], tasks: Sequence[Task], root: st
     """
     root = Path(root).resolve()
     ids = []
+    sizes = read_store_manifest(store)["tasks"]
     for task in tasks:
         dataset = load_task_dataset(store, task)
         name = dataset_id(task)
         target = root / name
+        _check_room(target, sizes[task.task_id]["bytes"])
         try:
             exported = _export_one(store, dataset, name, root, target)
         except OSError as exc:
@@ -112,6 +114,22 @@ def export_minari(store: str | os.PathLike[str], tasks: Sequence[Task], root: st
         ids.append(name)
         log(f"{name}: {exported['total_episodes']} episodes, {exported['total_steps']} steps")
     return ids
+
+
+ROOM_FACTOR = 3
+"""Free space an export of one dataset needs, in multiples of its store file: Minari's HDF5 copy of the arrays
+(about the file's size), the dataset it replaces kept until the new one is in place, and a margin. h5py can end
+the process with a segmentation fault on a full disk instead of raising, so the room is checked first."""
+
+
+def _check_room(target: Path, store_bytes: int) -> None:
+    """Refuse, in one line, an export of ``target`` that the disk has no room for (`ROOM_FACTOR`)."""
+    probe = target.parent if target.parent.exists() else next(p for p in target.parents if p.exists())
+    free, needed = shutil.disk_usage(probe).free, ROOM_FACTOR * store_bytes + (1 << 20)
+    if free < needed:
+        raise CatalBenchError(f"{target}: the Minari dataset needs about {needed / 1e6:.1f} MB free and "
+                              f"{probe} has {free / 1e6:.1f} MB; nothing was written: free space or choose "
+                              "another --out, then export again")
 
 
 def _reason(exc: OSError) -> str:
