@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from benchmark.analysis.decodability import leave_task_out_knn_r2, leave_task_out_r2, mean_decodability
+from benchmark.analysis.decodability import leave_task_out_r2, mean_decodability
 
 
 def _tasks(n_tasks: int = 12, per_task: int = 4, seed: int = 0):
@@ -41,11 +41,3 @@ def test_a_factor_with_fewer_than_three_values_has_no_score():
     assert math.isnan(mean_decodability(factors[:, 1:], factors[:, 1:], tasks))
     with pytest.raises(ValueError, match="finite"):
         leave_task_out_r2(np.full((len(tasks), 1), np.nan), factors, tasks)
-
-
-def test_the_nearest_neighbour_probe_reads_the_factors_and_nothing_from_a_constant():
-    factors, tasks, rng = _tasks(n_tasks=24, per_task=6)
-    identity = factors + 0.01 * rng.normal(size=factors.shape)
-    assert (leave_task_out_knn_r2(identity, factors, tasks) > 0.8).all()
-    # A constant code ties every row: the read-out is the other tasks' mean, no better than guessing it.
-    assert (leave_task_out_knn_r2(np.zeros((len(tasks), 3)), factors, tasks) < 0.0).all()

@@ -18,9 +18,11 @@ could read from them linearly, whatever the axes: it is the link between "the co
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
+
+from benchmark.analysis.readout import leave_task_out_predictions, ridge
 
 RIDGE_ALPHA = 0.01
 """The ridge penalty on standardised codes, per row of the fold's training set (``alpha * n_rows``): enough to
@@ -31,29 +33,11 @@ read-out by 1 % (at 1 it halves every coefficient)."""
 def leave_task_out_r2(codes: np.ndarray, factors: np.ndarray, tasks: Sequence[object] | np.ndarray,
                       alpha: float = RIDGE_ALPHA) -> np.ndarray:
     """Per factor, the leave-one-task-out ridge R² of ``factors [M, F]`` from ``codes [M, L]`` (module
-    docstring); ``tasks [M]`` names each row's task."""
-    def ridge(x: np.ndarray, train_v: np.ndarray, query: np.ndarray) -> np.ndarray:
-        gram = x.T @ x + alpha * len(x) * np.eye(x.shape[1])
-        target_mean = train_v.mean(axis=0)
-        return query @ np.linalg.solve(gram, x.T @ (train_v - target_mean)) + target_mean
-
-    return _out_of_fold_r2(codes, factors, tasks, ridge)
-
-
-def _out_of_fold_r2(codes: np.ndarray, factors: np.ndarray, tasks: Sequence[object] | np.ndarray,
-                    predict: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]) -> np.ndarray:
-    """The folds both probes share: each task's rows are predicted by ``predict(x, train_factors, query)`` from
-    every other task's, with the codes standardised on those rows; then `_r2` over all rows."""
+    docstring); ``tasks [M]`` names each row's task. The probe is `benchmark.analysis.readout.ridge` at a fixed
+    penalty (the inference stage's read-out chooses its penalty by CV instead)."""
     z, v, groups = _rows(codes, factors, tasks)
-    distinct = np.unique(groups)
-    predicted = np.empty_like(v)
-    for task in distinct:
-        held = groups == task
-        train_z = z[~held]
-        mean, scale = train_z.mean(axis=0), train_z.std(axis=0)
-        scale = np.where(scale > 0, scale, 1.0)
-        predicted[held] = predict((train_z - mean) / scale, v[~held], (z[held] - mean) / scale)
-    return _r2(v, predicted, distinct.size)
+    predicted = leave_task_out_predictions(z, v, groups, ridge(alpha))
+    return _r2(v, predicted, np.unique(groups).size)
 
 
 def _rows(codes: np.ndarray, factors: np.ndarray, tasks: Sequence[object] | np.ndarray
@@ -89,25 +73,3 @@ def mean_decodability(codes: np.ndarray, factors: np.ndarray, tasks: Sequence[ob
     """The mean of `leave_task_out_r2` over the factors that have one (NaN when none has)."""
     r2 = leave_task_out_r2(codes, factors, tasks, alpha)
     return float(np.nanmean(r2)) if np.isfinite(r2).any() else math.nan
-
-
-KNN_NEIGHBOURS = 5
-"""Neighbours of the non-linear probe (`leave_task_out_knn_r2`): with about 10 contexts per task, 5 neighbours
-average over at least one other task's contexts even where a task's own would be nearest."""
-
-
-def leave_task_out_knn_r2(codes: np.ndarray, factors: np.ndarray, tasks: Sequence[object] | np.ndarray,
-                          neighbours: int = KNN_NEIGHBOURS) -> np.ndarray:
-    """Per factor, the leave-one-task-out R² of a k-nearest-neighbour read-out: each held-out row is predicted
-    by the mean factors of its ``neighbours`` nearest rows of the other tasks (and of every row tied with the
-    farthest of them), in codes standardised on those rows: a read-out that any smooth function of the code
-    allows, where the ridge probe needs a linear one; the same folds, R² and NaN rule as `leave_task_out_r2`."""
-    def nearest(x: np.ndarray, train_v: np.ndarray, query: np.ndarray) -> np.ndarray:
-        distances = ((query[:, None, :] - x[None, :, :]) ** 2).sum(axis=-1)
-        # Every row as near as the k-th nearest counts, so that ties (a constant code) average over all of
-        # them instead of over whichever rows come first.
-        k = min(neighbours, len(x)) - 1
-        weights = (distances <= np.partition(distances, k, axis=1)[:, k][:, None]).astype(np.float64)
-        return weights @ train_v / weights.sum(axis=1, keepdims=True)
-
-    return _out_of_fold_r2(codes, factors, tasks, nearest)

@@ -37,6 +37,7 @@ import torch
 from benchmark.analysis.factor_readout import measure_readout, readout_columns
 from benchmark.common import seeding
 from benchmark.common.run_files import SCORE_NAME
+from benchmark.learning import registry
 from benchmark.learning.evaluation import Evaluator, mean_return, offline_context_codes
 from benchmark.learning.task_encoder import TaskEncoder
 from benchmark.learning.training import MetaTrainer
@@ -45,9 +46,6 @@ from benchmark.tasks.manifest import TEST_SETS, TRAIN_SET, Task
 
 CODE_SWAPS = ("own", "deranged", "mean")
 """What the policy is given in the usage evaluations: its own code, another test task's, or the mean code."""
-PRIVILEGED_CODE_METHOD = "oracle"
-"""The one grid entry whose code entries are the task's factors, in the family's order: the only one whose entries
-can be centred one factor at a time."""
 
 
 def run_columns(factor_names: Sequence[str]) -> list[str]:
@@ -131,7 +129,8 @@ def measure_run(trainer: MetaTrainer, tasks: Sequence[Task], store: str | Path
     factor_names = test[0].spec.factor_names
     for entry, name in enumerate(factor_names):
         row[f"score_centred_{name}"] = math.nan
-        if method == PRIVILEGED_CODE_METHOD:
+        # Only a privileged entry (the oracle) has the task's factors as its code, entry by entry.
+        if registry.method(method).privileged:
             centre = float(train_codes[:, entry].mean())
             swapped = SwappedCodes(trainer.encoder, centred_entry(entry, centre))
             row[f"score_centred_{name}"] = _set_score(evaluator.run(swapped, trainer.brac).episodes)
