@@ -125,3 +125,13 @@ def test_the_hat_matrices_are_the_probes_themselves() -> None:
         hats = R.PROBE_HATS[probe](codes, query)
         for hat, candidate in zip(hats, candidates(), strict=True):
             assert hat @ factors == pytest.approx(candidate(codes, factors, query))
+
+
+def test_the_read_out_keeps_at_most_its_cap_of_codes_per_task_evenly_spaced() -> None:
+    from benchmark.analysis.factor_readout import MAX_CONTEXTS_PER_TASK, capped_rows
+
+    rows = np.repeat([0, 1, 2], [5, 200, MAX_CONTEXTS_PER_TASK])
+    kept = capped_rows(rows)
+    assert [int((rows[kept] == r).sum()) for r in (0, 1, 2)] == [5, MAX_CONTEXTS_PER_TASK, MAX_CONTEXTS_PER_TASK]
+    second = kept[rows[kept] == 1]
+    assert second[0] == 5 and second[-1] == 204 and (np.diff(second) > 0).all()

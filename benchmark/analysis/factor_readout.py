@@ -35,6 +35,10 @@ DIRECTION_FACTOR = "direction"
 """A factor that is an angle: its target is (cos θ, sin θ)."""
 NULL_REPS = 199
 BOOTSTRAP_REPS = 1000
+MAX_CONTEXTS_PER_TASK = 24
+"""Contexts per task the read-out uses, evenly spaced over a task's disjoint contexts: mini's 20 trajectories give
+about 22, all kept; the paper's 200 would make the kernel's matrices 4000 x 12 000 per candidate (GBs), where 24
+codes of one task already pin its mean and spread."""
 SCOPES = ("test", *TEST_SETS, "train")
 PREDICTION_COLUMNS = ("probe", "scope", "set", "task_id", "target", "truth", "rows", "mean", "ss")
 
@@ -103,11 +107,25 @@ def _prediction_rows(probe: str, scope: str, tasks: Sequence[Task], rows: np.nda
     return out
 
 
+def capped_rows(rows: np.ndarray, cap: int = MAX_CONTEXTS_PER_TASK) -> np.ndarray:
+    """Indices of at most ``cap`` codes per task row, evenly spaced over that task's codes, in their order."""
+    rows = np.asarray(rows)
+    keep = []
+    for row in np.unique(rows):
+        mine = np.flatnonzero(rows == row)
+        keep.append(mine if len(mine) <= cap else mine[np.linspace(0, len(mine) - 1, cap).round().astype(int)])
+    return np.sort(np.concatenate(keep))
+
+
 def measure_readout(train_codes: np.ndarray, train_rows: np.ndarray, train_tasks: Sequence[Task],
                     test_codes: np.ndarray, test_rows: np.ndarray, test_tasks: Sequence[Task],
                     rng: np.random.Generator) -> tuple[dict[str, float], list[tuple[object, ...]]]:
     """`readout_columns` of one run's codes (the training tasks' and the test tasks' offline contexts, each code's
-    task row in its task list), and its `PREDICTION_COLUMNS` rows."""
+    task row in its task list; at most `MAX_CONTEXTS_PER_TASK` of each task are read), and its
+    `PREDICTION_COLUMNS` rows."""
+    kept_train, kept_test = capped_rows(train_rows), capped_rows(test_rows)
+    train_codes, train_rows = np.asarray(train_codes)[kept_train], np.asarray(train_rows)[kept_train]
+    test_codes, test_rows = np.asarray(test_codes)[kept_test], np.asarray(test_rows)[kept_test]
     train_truth, groups, names = targets(train_tasks, train_rows)
     test_truth, _, _ = targets(test_tasks, test_rows)
     factor_names = [f.name for f in train_tasks[0].spec.factors]

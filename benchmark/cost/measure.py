@@ -312,14 +312,16 @@ def _probe_seconds(family: str, profile: ProfileConfig) -> float:
     dimensions. The codes are random: the read-out's cost is in its rows."""
     import numpy as np
 
-    from benchmark.analysis.factor_readout import measure_readout
+    from benchmark.analysis.factor_readout import MAX_CONTEXTS_PER_TASK, measure_readout
 
     rng = np.random.default_rng(0)
     tasks = _family_tasks(family, profile)
     test = [t for t in tasks if t.set in TEST_SETS]
     train = [t for t in tasks if t.set == TRAIN_SET]
-    test_rows = np.repeat(np.arange(len(test)), profile.collect.n_trajectories)
-    train_rows = np.repeat(np.arange(len(train)), profile.collect.n_trajectories)
+    # One context per trajectory, at most as many as the read-out keeps.
+    contexts = min(profile.collect.n_trajectories, MAX_CONTEXTS_PER_TASK)
+    test_rows = np.repeat(np.arange(len(test)), contexts)
+    train_rows = np.repeat(np.arange(len(train)), contexts)
     start = time.process_time()
     measure_readout(rng.standard_normal((len(train_rows), PROBE_DIMS)), train_rows, train,
                     rng.standard_normal((len(test_rows), PROBE_DIMS)), test_rows, test, rng)
