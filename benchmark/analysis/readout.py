@@ -186,7 +186,7 @@ class ProbeFit:
     """A probe's candidates as linear maps of the training targets: ``cv_hats [C, N, N]`` (leave-one-task-out
     within the training tasks) and ``query_hats [C, Q, N]`` (fitted on every training task, onto the query rows).
     Each target group (a factor: one column, or two for a direction) takes the candidate with the smallest
-    leave-task-out error on its own columns (`choices`), so the scored rows never touch a choice."""
+    leave-task-out error on its own columns (`predict`), so the scored rows never touch a choice."""
 
     cv_hats: np.ndarray
     query_hats: np.ndarray

@@ -235,6 +235,14 @@ INFERENCE_COLUMNS = ("family", "method", "seed", "score_own", "score_deranged", 
 read-out: a file without it is of the earlier version)."""
 
 
+def _seed_span(values: pd.Series, digits: int) -> str:
+    """The mean over seeds with its `seed_interval`, or the mean alone where one seed ran."""
+    mean, low, high = seed_interval(values.tolist())
+    if not np.isfinite(mean):
+        return "–"
+    return f"{mean:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]" if np.isfinite(low) else f"{mean:.{digits}f}"
+
+
 def _inference_section(inference: pd.DataFrame, learners: Sequence[str], testability: pd.DataFrame,
                        profile_name: str) -> list[str]:
     """How task inference stands (``inference.csv``, `benchmark.analysis.inference`): per family and grid entry
@@ -256,19 +264,13 @@ def _inference_section(inference: pd.DataFrame, learners: Sequence[str], testabi
              "Decodability and gain: the mean over seeds with its 90 % seed interval.", "",
              "| family | method | decodability / oracle's (ridge) | (kernel) | test R² per factor (kernel) | "
              "loss, deranged code | loss, mean code | gain over task-blind |", "|---|---|---|---|---|---|---|---|"]
-    def spread(runs: pd.DataFrame, column: str, digits: int) -> str:
-        mean, low, high = seed_interval(runs[column].tolist())
-        if not np.isfinite(mean):
-            return "–"
-        return f"{mean:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]" if np.isfinite(low) else f"{mean:.{digits}f}"
-
     for r in means.itertuples(index=False):
         runs = frame[(frame["family"] == r.family) & (frame["method"] == r.method)]
         per_factor = ", ".join(f"{name} {runs[f'r2_kernel_test_{name}'].mean():.2f}"
                                for name in factor_names(inference, r.family))
-        lines.append(f"| {family_short_name(r.family)} | {method_label(r.method)} | "
-                     f"{spread(runs, 'decodability_ridge', 2)} | {spread(runs, 'decodability_kernel', 2)} | "
-                     f"{per_factor} | {_fmt(r.usage_deranged)} | {_fmt(r.usage_mean)} | {spread(runs, 'gain', 1)} |")
+        decodability = " | ".join(_seed_span(runs[f"decodability_{probe}"], 2) for probe in ("ridge", "kernel"))
+        lines.append(f"| {family_short_name(r.family)} | {method_label(r.method)} | {decodability} | {per_factor} | "
+                     f"{_fmt(r.usage_deranged)} | {_fmt(r.usage_mean)} | {_seed_span(runs['gain'], 1)} |")
     lines += [""]
     lines += [f"- {line}" for line in break_points(inference, learners, testability,
                                                    {f: family_short_name(f) for f in FAMILIES})]

@@ -6,8 +6,9 @@ point's own data (the shared collector at the point's split and sizes), evaluate
 (`benchmark.pipeline.inference.measure_run`). A point's row (`POINT_COLUMNS`) gives what the references say,
 oracle − task-blind and the oracle's own seed spread, and what the mean over **all** grid methods says:
 weighted decodability over the oracle's (kernel probe), the cost of a deranged code and the gain over
-task-blind, in the references' pooled seed std. Never one method's rank. ``core_minutes`` is the CPU time of the point's collection and runs
-(each recorded beside its store or run, so a resumed study still counts work done earlier).
+task-blind, in the references' pooled seed std. Never one method's rank. ``core_minutes`` is the CPU time of the
+point's collection and runs (each recorded beside its store or run, so a resumed study still counts work done
+earlier).
 
 Stores are shared between points with the same data (split, collection and root seed), and runs between points
 with the same sizes (every resource's own value at the profile's is one point, trained once); a killed study
