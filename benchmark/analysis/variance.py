@@ -231,8 +231,13 @@ def claim_cost(prices: Prices, sizes: Sizes, study: Sizes) -> float:
             + 3 * (sizes.tasks - study.tasks) * prices.task_collection)
 
 
+TASKS_PER_SET = (4, 6, 8)
+"""Test tasks per set the allocation may choose: 16 training tasks on a 3-factor, 3-level grid leave 11 level
+combinations for the recombination set, and a set larger than 8 would be most of them."""
+
+
 def allocate(parts: Mapping[str, float], prices: Prices, budget: float, study: Sizes,
-             seeds: Sequence[int] = range(2, 11), tasks: Sequence[int] = (4, 6, 8, 12, 16),
+             seeds: Sequence[int] = range(2, 11), tasks: Sequence[int] = TASKS_PER_SET,
              episodes: Sequence[int] = (1, 2, 4, 8)) -> tuple[Sizes, float, float]:
     """The sizes of least claim variance whose cost fits ``budget`` core-seconds (ties: the cheaper), with their
     variance and cost; `Sizes` with 0 seeds where nothing fits."""
