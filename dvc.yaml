@@ -431,13 +431,15 @@ stages:
 
 # `dvc plots show` / `dvc plots diff`: the learning curves, one plot per family and test set (the aggregate
 # stage's results/<profile>/learning_curves/<family>.<set>.csv) with one line per method of the grid (its
-# mean over seeds of the runs' mean return at each evaluation step), and the figures as images. The page DVC
-# writes loads Vega from a CDN; offline, `dvc plots show --json` gives the same plots as Vega-Lite specs.
+# mean over seeds of the runs' mean return at each evaluation step), and the figures as images. The template
+# (.dvc/plots/methods.json) colours the lines by method and dashes them by revision (DVC's own linear template
+# colours by revision, so one revision's methods differed only by dash). The page DVC writes loads Vega from a
+# CDN; offline, `dvc plots show --json` gives the same plots as Vega-Lite specs, and paper_figures/ the images.
 plots:
   - results/${profile}/learning_curves:
       x: step
       y: ${methods}
-      template: linear
+      template: methods
       x_label: meta-training step
       y_label: mean return
   - paper_figures/${profile}/fig5.png

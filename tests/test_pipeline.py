@@ -65,6 +65,8 @@ def test_smoke_pipeline_end_to_end(tmp_path):
     assert set(curves) == {f"results/smoke/learning_curves/{f}.{s}.csv" for f in params["families"] for s in sets}
     for plot in curves.values():
         assert {row["field"] for row in plot[0]["content"]["data"]["values"]} == set(params["methods"])
+        # One colour per method (the project's template), not per revision with the methods told apart by dash.
+        assert plot[0]["content"]["encoding"]["color"]["field"] == "field"
     again = dvc(project, "repro").stdout
     # Only the always-run method-sources check runs again (it reads source files, about a second).
     assert re.findall(r"Running stage '([^']+)'", again) == ["method-sources"], again
