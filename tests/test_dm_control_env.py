@@ -6,6 +6,7 @@ family, this one included, by the parametrised tests in test_envs.py and test_fa
 
 from __future__ import annotations
 
+import ctypes.util
 import os
 import subprocess
 import sys
@@ -121,5 +122,6 @@ def test_headless_import_is_quiet_and_lazy():
     done = subprocess.run([sys.executable, "-c", script], check=False, capture_output=True, text=True, env=environ,
                           timeout=60, cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "disable"
+    # The suite's choice where nothing chose a backend (`benchmark.tasks.choose_gl_backend`): never GLFW headless.
+    assert done.stdout.strip() == ("egl" if ctypes.util.find_library("EGL") else "disable")
     assert done.stderr == "", done.stderr

@@ -96,18 +96,31 @@ def test_render_mode_is_gymnasiums_not_a_factor():
         gymnasium.make(gym_registration.env_id(FAMILIES["dmc-cheetah-vel"]), render_mode="rgb_array")
 
 
-def test_a_frame_is_drawn_where_opengl_is_available():
-    """In a child process with MUJOCO_GL=egl (the headless backend), so this process keeps its own GL state."""
+def test_a_frame_is_drawn_headless_with_nothing_set_even_after_a_dm_control_environment():
+    """In a child process without MUJOCO_GL or a display, so this process keeps its own GL state: the suite
+    chooses EGL where it loads (`benchmark.tasks.choose_gl_backend`), and building a dm-cheetah-vel environment
+    first no longer takes the backend away."""
     import os
     import subprocess
     import sys
 
     code = ("import gymnasium, benchmark.tasks.gym_registration as g\n"
+            "from benchmark.tasks.envs import make_env\nfrom benchmark.tasks.families import get_family\n"
+            "from benchmark.tasks.manifest import make_task\n"
+            "make_env(make_task('dmc-cheetah-vel', 'train', 0, get_family('dmc-cheetah-vel').defaults()))\n"
             "env = gymnasium.make('catal_bench/HalfCheetahVel-v0', render_mode='rgb_array', width=32, height=24)\n"
             "env.reset(seed=0)\nprint(env.render().shape)\n")
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                            env={**os.environ, "MUJOCO_GL": "egl"})
+    environ = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY", "WAYLAND_DISPLAY")}
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=environ)
     if result.returncode != 0 and "OpenGL" in result.stderr + result.stdout and "EGL" in result.stderr.upper():
         pytest.skip(f"no EGL on this machine: {result.stderr.strip().splitlines()[-1]}")
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "(24, 32, 3)"
+
+
+def test_the_gl_backend_is_chosen_only_where_the_caller_has_not():
+    from benchmark.tasks import choose_gl_backend
+
+    assert choose_gl_backend(chosen := {"MUJOCO_GL": "osmesa"}) is None and chosen == {"MUJOCO_GL": "osmesa"}
+    assert choose_gl_backend(display := {"DISPLAY": ":0"}) is None and "MUJOCO_GL" not in display
+    assert choose_gl_backend(headless := {}) in ("egl", "disable") and headless["MUJOCO_GL"] in ("egl", "disable")

@@ -16,18 +16,16 @@
 
 Rendering is not offered (``render_mode`` is always ``None``). Importing dm_control picks an OpenGL backend at
 import time; with no ``MUJOCO_GL`` set it tries GLFW, which on a machine without a display only prints a GLFW
-"DISPLAY missing" warning. This module therefore sets ``MUJOCO_GL=disable`` unless the caller chose a backend:
-dm_control then loads no OpenGL library at all (``egl`` would need libEGL to be importable, and fail the import
-where it is not). To render dm_control frames in the same process, set ``MUJOCO_GL=egl`` before importing it.
+"DISPLAY missing" warning. `benchmark.tasks.choose_gl_backend` (run when the package is imported, before this
+module) therefore sets ``egl`` where libEGL loads and ``disable`` where it does not, unless the caller chose a
+backend: either way dm_control never tries GLFW headless, and with ``egl`` the gymnasium families still render
+after a dm_control environment is built.
 """
 
 from __future__ import annotations
 
 import math
-import os
 from typing import Any, ClassVar
-
-os.environ.setdefault("MUJOCO_GL", "disable")  # before dm_control is imported: see the module docstring
 
 import gymnasium as gym
 import mujoco
