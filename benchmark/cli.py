@@ -59,7 +59,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = None
     try:
         args = build_parser().parse_args(argv)  # --help and --version exit here, as argparse means them to
-        if getattr(args, "params", None) is not None and (line := profile_switch.recover(args.params)):
+        # use-profile is how an edited file is resolved after an interrupted with-profile: it clears the journal.
+        if getattr(args, "params", None) is not None and args.command != "use-profile" \
+                and (line := profile_switch.recover(args.params)):
             print(line, file=sys.stderr)
         try:
             return args.run(args)

@@ -141,14 +141,23 @@ def _dead_switch(tmp_path):
     return path, original
 
 
-def test_after_a_killed_with_profile_an_edit_made_since_is_kept_and_only_the_switch_is_undone(tmp_path):
+def test_after_a_killed_with_profile_an_edit_made_since_is_never_overwritten(tmp_path, monkeypatch, capsys):
+    """The journal holds the text from before the switch: restoring it over an edit made since would lose the
+    edit. Every command refuses in one line instead, and use-profile resolves it, keeping the edit."""
+    from benchmark.cli import main
     from benchmark.pipeline import profile_switch
 
     path, original = _dead_switch(tmp_path)
     edited = path.read_text().replace("familywise: holm", "familywise: bh", 1)
     path.write_text(edited)
-    line = profile_switch.recover(path)
-    assert "profile set back to smoke" in line and "edits are kept" in line
+    monkeypatch.chdir(tmp_path)
+    assert main(["tasks", "--family", "ant-dir", "--set", "ood"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "edited since an interrupted with-profile" in err
+    assert "from smoke to mini" in err and "use-profile smoke" in err and " differ from what the switch wrote" in err
+    assert path.read_text() == edited
+    assert main(["use-profile", "smoke"]) == 0
+    assert "cleared the journal" in capsys.readouterr().out
     assert path.read_text() == profile_switch.with_profile(edited, "smoke") != original
     assert not profile_switch.journal_path(path).exists()
 

@@ -6,7 +6,8 @@ original text and both profile names. The next command of the suite that reads t
 finds a journal whose process is gone and undoes the switch, saying what it did:
 
 - the file is as the switch left it: the original text comes back;
-- the file was edited since (by the user): only its ``profile:`` line is set back, and the edits are kept;
+- the file was edited since (by the user): nothing is touched, and every command refuses in one line that says
+  so and how to resolve it (`use-profile` keeps the edits, sets the profile and clears the journal: `discard`);
 - the command is a stage of a ``dvc repro`` (DVC sets ``DVC_STAGE``): nothing is touched and the stage fails in
   one line, because DVC has already read the switched profile's parameters, and a file changed under it would
   leave ``dvc.lock`` disagreeing with ``params.yaml``.
@@ -91,8 +92,33 @@ def recover(params: str | Path) -> str | None:
         atomic_write_text(params, original)
         journal.unlink()
         return f"{params}: restored after an interrupted with-profile (process {pid} ended without restoring it)"
-    # Edited since the kill: keep the edits, undo only the switch.
-    atomic_write_text(params, with_profile(current, before))
+    changed = _changed_lines(with_profile(original, switched), current)
+    raise CatalBenchError(f"{params}: edited since an interrupted with-profile (process {pid}) switched its profile "
+                          f"from {before} to {switched} ({changed}); nothing was restored, so that no edit is "
+                          f"lost: `python -m benchmark use-profile {before}` keeps the edits, sets the profile and "
+                          f"clears the journal {journal.name}")
+
+
+def _changed_lines(expected: str, current: str) -> str:
+    """Which lines of ``current`` differ from ``expected``, in words (the first few line numbers)."""
+    a, b = expected.splitlines(), current.splitlines()
+    numbers = [i + 1 for i in range(max(len(a), len(b))) if (a[i] if i < len(a) else None) != (b[i] if i < len(b)
+                                                                                               else None)]
+    shown = ", ".join(str(n) for n in numbers[:3]) + (", ..." if len(numbers) > 3 else "")
+    return f"line{'s' if len(numbers) > 1 else ''} {shown} differ from what the switch wrote"
+
+
+def discard(params: str | Path) -> str | None:
+    """Drop the journal of a with-profile that is gone, keeping the file as it is (`use-profile`'s resolution of
+    an edited file): the line saying so, or None when there was none."""
+    journal = journal_path(params)
+    if not journal.exists():
+        return None
+    try:
+        pid = int(json.loads(journal.read_text(encoding="utf-8"))["pid"])
+    except (ValueError, KeyError, TypeError):
+        pid = -1
+    if pid > 0 and (pid == os.getpid() or _alive(pid)):
+        return None
     journal.unlink()
-    return (f"{params}: profile set back to {before} after an interrupted with-profile (process {pid}); the file "
-            "was edited since, and those edits are kept")
+    return f"{params}: cleared the journal of an interrupted with-profile; the file's edits are kept"

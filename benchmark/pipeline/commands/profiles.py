@@ -24,6 +24,8 @@ def cmd_use_profile(args: argparse.Namespace) -> int:
     if params.profile != args.name:
         atomic_write_text(args.params, profile_switch.with_profile(text, args.name))
         print(f"{args.params}: profile {params.profile} -> {args.name}")
+    if line := profile_switch.discard(args.params):
+        print(line)
     return 0
 
 
