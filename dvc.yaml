@@ -214,7 +214,11 @@ stages:
     outs:
       - results/${profile}/disentanglement.csv:
           cache: false
+      - results/${profile}/disentanglement.csv.sha256:
+          cache: false
       - results/${profile}/figure_claims.csv:
+          cache: false
+      - results/${profile}/figure_claims.csv.sha256:
           cache: false
 
   # Does each method's task code recover known causal factors? The synthetic testbed (each method at the
@@ -258,6 +262,8 @@ stages:
       - profiles.${profile}.method_configs
     outs:
       - results/${profile}/identifiability.csv:
+          cache: false
+      - results/${profile}/identifiability.csv.sha256:
           cache: false
 
   fig2:
@@ -356,7 +362,11 @@ stages:
     outs:
       - results/${profile}/inference.csv:
           cache: false
+      - results/${profile}/inference.csv.sha256:
+          cache: false
       - results/${profile}/inference_predictions.csv:
+          cache: false
+      - results/${profile}/inference_predictions.csv.sha256:
           cache: false
   inference-figure:
     cmd: python -m benchmark figure inference --profile ${profile}
@@ -385,6 +395,8 @@ stages:
       - methods
     outs:
       - results/${profile}/signal.csv:
+          cache: false
+      - results/${profile}/signal.csv.sha256:
           cache: false
 
   report:

@@ -189,9 +189,11 @@ def test_a_stage_output_from_an_earlier_version_is_refused_in_one_line(tmp_path,
 
     shutil.copytree(REPO / "results" / "mini", tmp_path / "results" / "mini")
     shutil.copy(REPO / "params.yaml", tmp_path / "params.yaml")
+    from benchmark.common.table_records import write_recorded_table
+
     path = tmp_path / "results" / "mini" / file
     old = pd.read_csv(path).drop(columns=[column])
-    old.to_csv(path, index=False)
+    write_recorded_table(path, old.to_csv(index=False))  # as that earlier version's stage wrote it
     report = (tmp_path / "results" / "mini" / "REPORT.md").read_bytes()
     monkeypatch.chdir(tmp_path)
     assert main(["report", "--profile", "mini"]) == 2
@@ -270,4 +272,29 @@ def test_a_scores_table_edited_after_its_stage_is_refused_by_every_command_that_
         assert main([*command, "--profile", "mini"]) == 2, command
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and message in err and "dvc repro aggregate" in err, (command, err)
+    assert (tmp_path / "results" / "mini" / "REPORT.md").read_bytes() == report
+
+
+@pytest.mark.parametrize(("file", "stage"), [("statistics/claims.csv", "statistics"), ("signal.csv", "signal"),
+                                             ("figure_claims.csv", "disentanglement"),
+                                             ("identifiability.csv", "identifiability")])
+def test_every_table_the_report_reads_is_refused_once_edited_after_its_stage(tmp_path, monkeypatch, capsys, file,
+                                                                             stage):
+    import shutil
+
+    from repo_paths import REPO
+
+    from benchmark.cli import main
+
+    shutil.copytree(REPO / "results" / "mini", tmp_path / "results" / "mini")
+    shutil.copy(REPO / "params.yaml", tmp_path / "params.yaml")
+    path = tmp_path / "results" / "mini" / file
+    lines = path.read_text(encoding="utf-8").splitlines(keepends=True)
+    path.write_text("".join(lines[:-1]), encoding="utf-8")  # its last row dropped, nothing else
+    report = (tmp_path / "results" / "mini" / "REPORT.md").read_bytes()
+    monkeypatch.chdir(tmp_path)
+    assert main(["report", "--profile", "mini"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"{Path(file).name}: {len(lines) - 2} rows where the {stage} stage wrote" \
+        in err and f"dvc repro {stage}" in err, err
     assert (tmp_path / "results" / "mini" / "REPORT.md").read_bytes() == report

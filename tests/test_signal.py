@@ -8,6 +8,7 @@ import pandas as pd
 import pytest
 
 from benchmark.analysis.signal import SIGNAL_COLUMNS, signal_flags, signal_frame, write_signal
+from benchmark.common.table_records import write_recorded_table
 from benchmark.data.store import write_store_manifest
 
 FAMILY = "hopper-params"
@@ -29,8 +30,9 @@ def write_results(root, scores: dict[str, list[float]], data_return: float = 50.
             for method, values in scores.items() for seed, value in enumerate(values)
             for setting in ("recombination", "id", "ood")]
     rows.append(("focal", FAMILY, "train", 0, f"{FAMILY}/train/000", 0, 1e6))  # never scored
-    pd.DataFrame(rows, columns=["method", "family", "setting", "seed", "task_id", "episode", "return"]
-                 ).to_csv(root / "scores.csv", index=False)
+    # As the aggregate stage writes it: with its record (benchmark.common.table_records).
+    write_recorded_table(root / "scores.csv", pd.DataFrame(
+        rows, columns=["method", "family", "setting", "seed", "task_id", "episode", "return"]).to_csv(index=False))
 
 
 def test_the_signal_table_reads_every_reference_from_its_file(tmp_path):

@@ -70,8 +70,8 @@ from benchmark.analysis.csv_format import frame_csv
 from benchmark.analysis.decodability import mean_decodability
 from benchmark.analysis.tables import family_short_name, method_label, sort_families, sort_frame, sort_methods
 from benchmark.common.errors import ConfigError, DataIntegrityError
-from benchmark.common.io import atomic_write_text
 from benchmark.common.run_files import CODES_NAME, damaged_files
+from benchmark.common.table_records import write_recorded_table
 from benchmark.tasks.manifest import TEST_SETS
 
 CODES_ARRAYS = ("task_id", "set", "episode", "z", "policy_dims", "factor_names", "factors")
@@ -584,7 +584,7 @@ def disentanglement_csv(frame: pd.DataFrame) -> str:
 def write_disentanglement(frame: pd.DataFrame, path: str | os.PathLike[str]) -> Path:
     """Write `disentanglement_csv` of ``frame`` to ``path`` atomically."""
     target = Path(path)
-    atomic_write_text(target, disentanglement_csv(frame))
+    write_recorded_table(target, disentanglement_csv(frame))
     return target
 
 

@@ -32,8 +32,8 @@ import pandas as pd
 
 from benchmark.analysis.tables import run_scores
 from benchmark.analysis.verdicts import pooled_seed_std
-from benchmark.common.io import atomic_write_text, csv_text
-from benchmark.common.table_records import check_recorded_table
+from benchmark.common.io import csv_text
+from benchmark.common.table_records import check_recorded_table, write_recorded_table
 from benchmark.data.store import read_store_manifest
 from benchmark.tasks.manifest import TEST_SETS, TRAIN_SET
 
@@ -155,5 +155,5 @@ def write_signal(results_root: str | os.PathLike[str], families: Sequence[str], 
     """Write ``<results_root>/signal.csv``; return its path and the table."""
     frame = signal_frame(results_root, families, methods, task_blind, oracle)
     path = Path(results_root) / "signal.csv"
-    atomic_write_text(path, csv_text(list(frame.columns), frame.itertuples(index=False, name=None)))
+    write_recorded_table(path, csv_text(list(frame.columns), frame.itertuples(index=False, name=None)))
     return path, frame

@@ -35,6 +35,7 @@ from benchmark.analysis.tables import SETTING_LABELS, family_short_name, method_
 from benchmark.analysis.testability import MARGIN_BASIS_REFERENCE, REFERENCE_SEPARATION
 from benchmark.analysis.verdicts import MAX_SEEDS
 from benchmark.common.io import atomic_write_text
+from benchmark.common.table_records import write_recorded_table
 
 STATISTICS_FILES = ("stats.md", "claims.csv", "stats_seeds.csv", "stats_testability.csv", "stats_comparisons.csv",
                     "stats_margins.csv", "stats_normalisation.csv", "stats_aggregate.csv", "stats_contributions.csv",
@@ -233,6 +234,10 @@ def write_statistics(result: StatisticsResult, directory: str | os.PathLike[str]
     paths = []
     for name, text in statistics_files(result, labels).items():
         path = Path(directory) / name
-        atomic_write_text(path, text)
+        # The report reads these tables: each carries its record (benchmark.common.table_records).
+        if name.endswith(".csv"):
+            write_recorded_table(path, text)
+        else:
+            atomic_write_text(path, text)
         paths.append(path)
     return paths

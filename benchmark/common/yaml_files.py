@@ -14,7 +14,6 @@ import yaml
 
 from benchmark.common.errors import ConfigError
 
-
 MERGE_TAG = "tag:yaml.org,2002:merge"
 """YAML's merge key ``<<``: a profile derived from another (``paper-shapes`` from ``paper``) merges its sections
 and overrides some values, so the two cannot drift apart."""

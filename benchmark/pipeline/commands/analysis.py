@@ -13,6 +13,7 @@ from pathlib import Path
 from benchmark.common.errors import CatalBenchError, ConfigError
 from benchmark.common.executors import add_executor_arguments
 from benchmark.common.io import atomic_write_text
+from benchmark.common.table_records import check_recorded_table
 from benchmark.pipeline.commands.common import results_dir, selected_profile, with_profile
 from benchmark.tasks.manifest import TEST_SETS
 
@@ -23,7 +24,6 @@ def _episode_scores(name: str, params, profile):
     import pandas as pd
 
     from benchmark.analysis.tables import check_episode_grid
-    from benchmark.common.table_records import check_recorded_table
 
     path = results_dir(name) / "scores.csv"
     if not path.exists():
@@ -118,6 +118,7 @@ def cmd_statistics(args: argparse.Namespace) -> int:
     signal_path = root / "signal.csv"
     if not signal_path.exists():
         raise ConfigError("signal", "not found; run the signal stage first", source=str(signal_path))
+    check_recorded_table(signal_path, "signal")
     signal = pd.read_csv(signal_path)
     behaviour = {r.family: carries_behaviour(r) for r in signal.itertuples(index=False)}
     # The better fixed policy on each cell's own test tasks: an oracle below it shows no gait to infer.
@@ -154,6 +155,7 @@ def cmd_disentanglement(args: argparse.Namespace) -> int:
     from benchmark.analysis.disentanglement import DisentanglementConfig, write_disentanglement
     from benchmark.analysis.figure_claims import figure_claims, judge_figure_claims
     from benchmark.common.executors import executor_from_args
+    from benchmark.common.table_records import write_recorded_table
     from benchmark.pipeline.code_scores import score_runs
 
     params, name, profile = selected_profile(args)
@@ -164,7 +166,7 @@ def cmd_disentanglement(args: argparse.Namespace) -> int:
     write_disentanglement(scores, root / "disentanglement.csv")
     codes = _run_codes(params, name, profile, [m for m in params.methods if m in FIGURE_CLAIM_METHODS])
     claims = judge_figure_claims(figure_claims(codes, params.families))
-    atomic_write_text(root / "figure_claims.csv", frame_csv(claims))
+    write_recorded_table(root / "figure_claims.csv", frame_csv(claims))
     print(f"scored {len(scores)} runs' codes in {(time.monotonic() - started) / 60:.1f} min")
     print(root / "disentanglement.csv")
     print(root / "figure_claims.csv")
@@ -204,6 +206,7 @@ def cmd_figure(args: argparse.Namespace) -> int:
         from benchmark.analysis.figures import inference
         from benchmark.analysis.inference import relative_columns
 
+        check_recorded_table(root / "inference.csv", "inference")
         paths = inference.figure_inference(relative_columns(pd.read_csv(root / "inference.csv")), out)
     elif args.name == "aggregate":
         from benchmark.analysis.figures import aggregate
@@ -237,18 +240,19 @@ def cmd_report(args: argparse.Namespace) -> int:
     from benchmark.analysis.tables import SCORE_RULE
     from benchmark.analysis.testability import TESTABILITY_COLUMNS
     from benchmark.common.provenance import library_versions
-    from benchmark.common.table_records import check_recorded_table
 
     params, name, profile = selected_profile(args)
     root = results_dir(name)
     tables = {spec: (root / "tables" / f"{spec}.md").read_text(encoding="utf-8") for spec in ("table1", "table2")}
 
-    def read(file: str | Path, na_values: Sequence[str] = ("nan",)) -> pd.DataFrame:
+    def read(file: str, stage: str = "statistics", na_values: Sequence[str] = ("nan",)) -> pd.DataFrame:
+        """A stage's table, refused in one line unless it is what the stage wrote (its record)."""
+        check_recorded_table(root / file, stage)
         return pd.read_csv(root / file, keep_default_na=False, na_values=list(na_values))
 
     def read_current(file: str, columns: Sequence[str], stage: str, **kwargs) -> pd.DataFrame:
         """A stage's output with the columns this version reads; an older file is refused in one line."""
-        frame = read(file, **kwargs)
+        frame = read(file, stage, **kwargs)
         missing = [c for c in columns if c not in frame.columns]
         if missing:
             raise CatalBenchError(f"{root / file}: no column {', '.join(missing)}; it was written by an earlier "

@@ -12,7 +12,7 @@ from typing import Any
 
 from benchmark.common.errors import CatalBenchError, UsageError
 from benchmark.common.executors import Executor, add_executor_arguments
-from benchmark.common.io import atomic_write_text
+from benchmark.common.table_records import write_recorded_table
 from benchmark.pipeline.commands.common import (
     SELECTION_DIR,
     add_families_argument,
@@ -98,7 +98,7 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
     table = pd.concat(frames, ignore_index=True)
     check_scored_rows(table)
     out = Path(given(args.out, results_dir(name) / "identifiability.csv"))
-    atomic_write_text(out, frame_csv(table))
+    write_recorded_table(out, frame_csv(table))
     print(out)
     return 0
 

@@ -119,8 +119,8 @@ def cmd_inference(args: argparse.Namespace) -> int:
     from benchmark.analysis.csv_format import frame_csv
     from benchmark.analysis.factor_readout import PREDICTION_COLUMNS
     from benchmark.common.executors import executor_from_args
-    from benchmark.common.io import atomic_write_text
     from benchmark.common.progress import progress
+    from benchmark.common.table_records import write_recorded_table
     from benchmark.pipeline.inference import measure_unit, run_columns
     from benchmark.tasks.families import get_family
 
@@ -146,8 +146,8 @@ def cmd_inference(args: argparse.Namespace) -> int:
     predicted = in_grid_order(pd.DataFrame(predictions, columns=["family", "method", "seed", *PREDICTION_COLUMNS]),
                               ["seed"])
     out = results_dir(name) / "inference.csv"
-    atomic_write_text(out, frame_csv(frame))
-    atomic_write_text(results_dir(name) / "inference_predictions.csv", frame_csv(predicted))
+    write_recorded_table(out, frame_csv(frame))
+    write_recorded_table(results_dir(name) / "inference_predictions.csv", frame_csv(predicted))
     print(out)
     return 0
 
