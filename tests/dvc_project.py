@@ -55,6 +55,8 @@ def make_project(root: Path, mutate_params=None, workers: int = 1) -> Path:
     (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     subprocess.run(["git", "init", "-q"], cwd=project, check=True)
     dvc(project, "init", "-q")
+    # The project's plot templates live in .dvc/, which `dvc init` has just made.
+    shutil.copytree(REPO / ".dvc" / "plots", project / ".dvc" / "plots")
     dvc(project, "config", "core.analytics", "false")
     dvc(project, "config", "core.site_cache_dir", str(root / "site-cache"))
     return project

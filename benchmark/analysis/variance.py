@@ -125,19 +125,20 @@ def cell_components(diffs: pd.DataFrame, fresh: pd.DataFrame, curve: pd.DataFram
             # (squared mean gap, its noise part): their difference, halved, is the draw's variance.
             versions[version] = ((gap.mean() ** 2 / 2.0, gap.var(ddof=1) / len(gap) / 2.0)
                                  if len(gap) >= 2 else (math.nan, math.nan))
-    table = fresh.pivot_table(index="task_id", columns=["version", "seed"], values="difference")
+    table = fresh.pivot_table(index="task_id", columns=["version", "seed"], values="difference").dropna(axis=1)
     n_tasks, n_runs = table.shape
-    task_means, run_means = table.mean(axis=1), table.mean(axis=0)
-    grand = float(table.to_numpy().mean())
-    ms_task = n_runs * float(((task_means - grand) ** 2).sum()) / (n_tasks - 1)
-    residual = table.to_numpy() - task_means.to_numpy()[:, None] - run_means.to_numpy()[None, :] + grand
-    ms_residual = float((residual ** 2).sum()) / ((n_tasks - 1) * (n_runs - 1))
+    tasks_per_task = math.nan
+    if n_tasks >= 2 and n_runs >= 2:  # a study stopped early may hold one run of a contrast
+        task_means, run_means = table.mean(axis=1), table.mean(axis=0)
+        grand = float(table.to_numpy().mean())
+        ms_task = n_runs * float(((task_means - grand) ** 2).sum()) / (n_tasks - 1)
+        residual = table.to_numpy() - task_means.to_numpy()[:, None] - run_means.to_numpy()[None, :] + grand
+        tasks_per_task = (ms_task - float((residual ** 2).sum()) / ((n_tasks - 1) * (n_runs - 1))) / n_runs
     last = diffs[(diffs["evaluation"] == "final") & (diffs["version"] == "original")]["difference"].var(ddof=1)
     steps = sorted(curve["step"].unique())[-LAST_K:]
     last_k = curve[curve["step"].isin(steps) & (curve["version"] == "original")].groupby("seed")["difference"] \
         .mean().var(ddof=1)
-    return CellComponents(evaluation, evaluation_df, seed, len(original) - 1, (ms_task - ms_residual) / n_runs,
-                          n_tasks - 1, *versions.get("recollected", (math.nan, math.nan)),
+    return CellComponents(evaluation, evaluation_df, seed, len(original) - 1, tasks_per_task, n_tasks - 1, *versions.get("recollected", (math.nan, math.nan)),
                           *versions.get("bootstrap", (math.nan, math.nan)), float(last), float(last_k))
 
 
