@@ -97,6 +97,17 @@ def test_the_study_runs_every_evaluation_and_resumes_without_training_again(tmp_
         index=["version", "seed", "task_id", "episode"], columns="method", values="return")
     assert len(redraw) and redraw.notna().all().all()
     assert set(cpu["part"]) == {"store", "train", "redraws", "fresh"}
-    again, _ = study.variance_study("hopper-params", profile, ["task-blind", "oracle"], tmp_path,
-                                    progress=lambda line: pytest.fail(f"trained again: {line}"))
+    again, again_cpu = study.variance_study("hopper-params", profile, ["task-blind", "oracle"], tmp_path,
+                                            progress=lambda line: pytest.fail(f"trained again: {line}"))
     pd.testing.assert_frame_equal(again, episodes)
+    pd.testing.assert_frame_equal(again_cpu, cpu)
+    # On another machine, from the published files alone: nothing is trained and no store is built.
+    import shutil
+
+    shutil.rmtree(tmp_path / "hopper-params")
+    elsewhere, elsewhere_cpu = study.variance_study(
+        "hopper-params", profile, ["task-blind", "oracle"], tmp_path, published=(episodes, cpu),
+        progress=lambda line: pytest.fail(f"worked again: {line}"))
+    pd.testing.assert_frame_equal(elsewhere, episodes)
+    pd.testing.assert_frame_equal(elsewhere_cpu, cpu)
+    assert not (tmp_path / "hopper-params").exists()

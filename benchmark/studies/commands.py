@@ -232,6 +232,8 @@ TUNING_DRAW = 0
 def cmd_variance_study(args: argparse.Namespace) -> int:
     import dataclasses
 
+    import pandas as pd
+
     from benchmark.analysis.csv_format import frame_csv
     from benchmark.learning.registry import METHODS
     from benchmark.pipeline.config import load_params
@@ -255,7 +257,11 @@ def cmd_variance_study(args: argparse.Namespace) -> int:
         atomic_write_text(episodes_path, frame_csv(episodes))
         atomic_write_text(cpu_path, frame_csv(cpu))
 
-    variance_study(args.family, profile, methods, out_dir / "work", progress=_progress, on_unit=publish)
+    # What an earlier run published resumes the study on any machine (work/ holds the rest on this one).
+    published = (pd.read_csv(episodes_path), pd.read_csv(cpu_path)) \
+        if episodes_path.exists() and cpu_path.exists() else None
+    variance_study(args.family, profile, methods, out_dir / "work", progress=_progress, on_unit=publish,
+                   published=published)
     print(episodes_path)
     print(cpu_path)
     return 0

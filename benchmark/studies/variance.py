@@ -123,52 +123,60 @@ def _timed(work: Callable[[], object]) -> float:
     return time.process_time() - start
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass
 class FamilyData:
-    """One family's tasks and stores: the profile's tasks, the fresh test tasks, a store per version."""
+    """One family's tasks and stores: the profile's tasks, the fresh test tasks, a store per version, each built
+    the first time a run needs it (`ensure`), so that a study resumed from its published rows builds only the
+    stores its remaining runs read."""
 
+    family: str
     tasks: list[Task]
     fresh: list[Task]
     stores: dict[str, Path]
-    fresh_store: Path
-    cpu_rows: list[dict[str, object]]
+    builders: dict[str, Callable[[], object]]
+    progress: Callable[[str], None]
+
+    def ensure(self, version: str) -> Path:
+        """``version``'s store (or ``fresh-tasks``), built once with its CPU seconds recorded beside it."""
+        if version == "bootstrap":
+            self.ensure("original")
+        store = self.stores[version]
+        record = store / RUN_CPU
+        if not record.exists():
+            self.progress(f"variance {self.family}: building the {version} store (minutes)")
+            store.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(record, json.dumps({"cpu_seconds": _timed(self.builders[version])}) + "\n")
+        return store
+
+    def recorded(self, version: str) -> dict[str, object]:
+        """The `CPU_COLUMNS` row of a built store."""
+        seconds = json.loads((self.stores[version] / RUN_CPU).read_text(encoding="utf-8"))["cpu_seconds"]
+        return {"family": self.family, "version": version, "method": "", "seed": -1, "part": "store",
+                "cpu_seconds": seconds}
 
 
 def prepare_family(family: str, profile: ProfileConfig, work_dir: Path,
                    progress: Callable[[str], None]) -> FamilyData:
-    """Collect (or resume) the original and the re-collected store, the bootstrap store, and the fresh test tasks'
-    store, recording each one's CPU seconds once."""
+    """The family's tasks and how each store is made: the original and the re-collected collection, the
+    bootstrap of the original, and the fresh test tasks' collection."""
     tasks = build_family_tasks(get_family(family, where="family"), profile.splits, seed=profile.seed)
     train = [t for t in tasks if t.set == TRAIN_SET]
     fresh = fresh_test_tasks(family, profile, train)
-    root = work_dir / family
-    stores = {version: root / "stores" / version for version in VERSIONS}
-    fresh_store = root / "stores" / "fresh-tasks"
+    root = work_dir / family / "stores"
+    stores = {version: root / version for version in (*VERSIONS, "fresh-tasks")}
     recollect_seed = seeding.int_seed(profile.seed, "variance", "recollection")
-    plan: list[tuple[str, Path, Callable[[], object]]] = [
-        ("original", stores["original"],
-         lambda: collect(tasks, profile.collect, seed=profile.seed, store=stores["original"], log=lambda _: None)),
-        ("recollected", stores["recollected"],
-         lambda: collect(tasks, profile.collect, seed=recollect_seed, store=stores["recollected"],
-                         log=lambda _: None)),
-        ("bootstrap", stores["bootstrap"],
-         lambda: bootstrap_store(stores["original"], stores["bootstrap"], tasks, profile.seed)),
+    builders: dict[str, Callable[[], object]] = {
+        "original": lambda: collect(tasks, profile.collect, seed=profile.seed, store=stores["original"],
+                                    log=lambda _: None),
+        "recollected": lambda: collect(tasks, profile.collect, seed=recollect_seed, store=stores["recollected"],
+                                       log=lambda _: None),
+        "bootstrap": lambda: bootstrap_store(stores["original"], stores["bootstrap"], tasks, profile.seed),
         # The fresh tasks' contexts come from the collector that made the evaluated tasks' data: one agent on
         # the training tasks and the (fresh) test tasks, at the profile's collection seed.
-        ("fresh-tasks", fresh_store,
-         lambda: collect([*train, *fresh], profile.collect, seed=profile.seed, store=fresh_store,
-                         log=lambda _: None)),
-    ]
-    cpu_rows = []
-    for version, store, work in plan:
-        record = store / RUN_CPU
-        if not record.exists():
-            progress(f"variance {family}: building the {version} store (minutes)")
-            store.mkdir(parents=True, exist_ok=True)
-            atomic_write_text(record, json.dumps({"cpu_seconds": _timed(work)}) + "\n")
-        cpu_rows.append({"family": family, "version": version, "method": "", "seed": -1, "part": "store",
-                         "cpu_seconds": json.loads(record.read_text(encoding="utf-8"))["cpu_seconds"]})
-    return FamilyData(tasks, fresh, stores, fresh_store, cpu_rows)
+        "fresh-tasks": lambda: collect([*train, *fresh], profile.collect, seed=profile.seed,
+                                       store=stores["fresh-tasks"], log=lambda _: None),
+    }
+    return FamilyData(family, tasks, fresh, stores, builders, progress)
 
 
 def evaluation_seed(profile: ProfileConfig, family: str, seed: int, draw: int) -> int:
@@ -185,7 +193,8 @@ def run_unit(family: str, profile: ProfileConfig, data: FamilyData, version: str
     rows_path, cpu_path = run_dir / RUN_ROWS, run_dir / RUN_CPU
     if rows_path.exists() and cpu_path.exists():
         return pd.read_csv(rows_path), json.loads(cpu_path.read_text(encoding="utf-8"))
-    store = data.stores[version]
+    store = data.ensure(version)
+    fresh_store = data.ensure("fresh-tasks")
     config = pilot_method_config(family, profile, method, {})
     trainer = build_trainer(method, config, data.tasks, store, profile.metatrain, profile.seed, seed, run_dir,
                             profile.curve_sets)
@@ -214,7 +223,7 @@ def run_unit(family: str, profile: ProfileConfig, data: FamilyData, version: str
                  for e in evaluator.run(trainer.encoder, trainer.brac).episodes]
     cpu["redraws"] = time.process_time() - start
     start = time.process_time()
-    fresh_data = load_data(data.fresh_store, data.fresh, profile.metatrain.device, method)
+    fresh_data = load_data(fresh_store, data.fresh, profile.metatrain.device, method)
     evaluator = Evaluator(fresh_data, episodes, evaluation_seed(profile, family, seed, 0),
                           profile.metatrain.context_size, None)
     rows += [("fresh", e.set, e.task_id, e.episode, e.episode_return)
@@ -237,19 +246,47 @@ def units(methods: Sequence[str]) -> list[tuple[str, int, str]]:
 
 def variance_study(family: str, profile: ProfileConfig, methods: Sequence[str], work_dir: str | Path,
                    progress: Callable[[str], None] = print,
-                   on_unit: Callable[[pd.DataFrame, pd.DataFrame], None] | None = None
-                   ) -> tuple[pd.DataFrame, pd.DataFrame]:
+                   on_unit: Callable[[pd.DataFrame, pd.DataFrame], None] | None = None,
+                   published: tuple[pd.DataFrame, pd.DataFrame] | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Every unit of ``family``: (`EPISODE_COLUMNS` rows, `CPU_COLUMNS` rows). ``on_unit(episodes, cpu)`` hears
-    the rows so far after each unit, so that a study stopped part-way has published what it finished."""
+    the rows so far after each unit, so that a study stopped part-way has published what it finished.
+    ``published`` (the study's own episodes and CPU files, as published) lets a study resume on another machine:
+    a unit found there is taken as it stands, and a store none of the remaining units reads is not built."""
     work_dir = Path(work_dir)
     profile = study_profile(profile)
     data = prepare_family(family, profile, work_dir, progress)
-    episodes, cpu_rows = [], list(data.cpu_rows)
+    done_rows, done_cpu = published if published is not None else (None, None)
+    episodes, unit_cpu = [], []
     for version, seed, method in units(methods):
-        frame, cpu = run_unit(family, profile, data, version, method, seed, work_dir, progress)
+        key = (family, version, method, seed)
+        rows = None
+        if done_rows is not None and not (work_dir / family / "runs" / version / method / f"seed{seed}"
+                                          / RUN_ROWS).exists():
+            mine = done_rows[(done_rows[["family", "version", "method", "seed"]].apply(tuple, axis=1) == key)]
+            rows = mine.reset_index(drop=True) if len(mine) else None
+        if rows is not None and done_cpu is not None:
+            frame = rows
+            cpu_frame = done_cpu[(done_cpu["version"] == version) & (done_cpu["method"] == method)
+                                 & (done_cpu["seed"] == seed)]
+            cpu = dict(zip(cpu_frame["part"], cpu_frame["cpu_seconds"], strict=True))
+        else:
+            frame, cpu = run_unit(family, profile, data, version, method, seed, work_dir, progress)
         episodes.append(frame)
-        cpu_rows += [{"family": family, "version": version, "method": method, "seed": seed, "part": part,
+        unit_cpu += [{"family": family, "version": version, "method": method, "seed": seed, "part": part,
                       "cpu_seconds": seconds} for part, seconds in sorted(cpu.items())]
         if on_unit is not None:
-            on_unit(pd.concat(episodes, ignore_index=True), pd.DataFrame(cpu_rows, columns=list(CPU_COLUMNS)))
-    return pd.concat(episodes, ignore_index=True), pd.DataFrame(cpu_rows, columns=list(CPU_COLUMNS))
+            on_unit(pd.concat(episodes, ignore_index=True), _cpu_frame(data, done_cpu, unit_cpu))
+    return pd.concat(episodes, ignore_index=True), _cpu_frame(data, done_cpu, unit_cpu)
+
+
+def _cpu_frame(data: FamilyData, published: pd.DataFrame | None, unit_rows: list[dict[str, object]]
+               ) -> pd.DataFrame:
+    """The stores' CPU rows (built here, or as published), then the units'."""
+    stores = []
+    for version, store in data.stores.items():
+        if (store / RUN_CPU).exists():
+            stores.append(data.recorded(version))
+        elif published is not None:
+            stores += published[(published["part"] == "store") & (published["version"] == version)] \
+                .to_dict("records")
+    return pd.DataFrame([*stores, *unit_rows], columns=list(CPU_COLUMNS))
