@@ -71,6 +71,16 @@ def test_the_allocation_buys_the_lever_where_the_variance_is():
                                                                                       study)
     nothing = V.allocate(seeds_matter, prices, 1.0, study)
     assert nothing[0].seeds == 0
+    # What decides claims is the paired test: more seeds lower the difference it detects through the t quantile
+    # too, at t(0.95, S - 1) · sqrt(seed variance / S).
+    import math
+
+    from scipy import stats
+
+    three = V.detectable_difference(seeds_matter, study, study)
+    assert three == pytest.approx(stats.t.ppf(0.95, 2) * math.sqrt((100.0 + 1.0) / 3))
+    by_test, detectable, _ = V.allocate(seeds_matter, prices, budget, study, objective="detectable")
+    assert detectable < three and by_test.seeds >= by_seeds.seeds
 
 
 @pytest.mark.slow(seconds=40)

@@ -215,13 +215,30 @@ def claim_variance(parts: Mapping[str, float], sizes: Sizes, study: Sizes) -> fl
     """The variance of a claim's paired difference (mean over seeds) at ``sizes``, from components measured at
     ``study``'s (components below 0 read as 0)."""
     part = {k: max(0.0, v) if np.isfinite(v) else 0.0 for k, v in parts.items()}
-    evaluation = part["evaluation"] * (study.tasks * study.episodes) / (sizes.tasks * sizes.episodes)
     # A seed's own bootstrap turns as much of the data draw as it stands in for into seed noise, which seeds average
     # and the test sees; the rest stays fixed per root seed.
     drawn = min(part["bootstrap"], part["data"]) if sizes.own_draw else 0.0
-    per_seed = part["seed"] + evaluation + drawn
     fixed = part["tasks"] / sizes.tasks + part["data"] - drawn
-    return per_seed / sizes.seeds + fixed
+    return seed_variance(parts, sizes, study) / sizes.seeds + fixed
+
+
+def seed_variance(parts: Mapping[str, float], sizes: Sizes, study: Sizes) -> float:
+    """The variance of one seed's paired difference at ``sizes``: the part a paired test over seeds sees."""
+    part = {k: max(0.0, v) if np.isfinite(v) else 0.0 for k, v in parts.items()}
+    evaluation = part["evaluation"] * (study.tasks * study.episodes) / (sizes.tasks * sizes.episodes)
+    drawn = min(part["bootstrap"], part["data"]) if sizes.own_draw else 0.0
+    return part["seed"] + evaluation + drawn
+
+
+def detectable_difference(parts: Mapping[str, float], sizes: Sizes, study: Sizes, alpha: float = 0.05) -> float:
+    """The paired difference a one-sided t-test over ``sizes.seeds`` seeds at level ``alpha`` detects half the
+    time: t(1 − alpha, seeds − 1) · sqrt(seed variance / seeds). More seeds lower it twice, through the standard
+    error and through the t quantile, which the variance alone does not see."""
+    from scipy import stats
+
+    if sizes.seeds < 2:
+        return math.inf
+    return float(stats.t.ppf(1 - alpha, sizes.seeds - 1)) * math.sqrt(seed_variance(parts, sizes, study) / sizes.seeds)
 
 
 def claim_cost(prices: Prices, sizes: Sizes, study: Sizes) -> float:
@@ -237,11 +254,17 @@ TASKS_PER_SET = (4, 6, 8)
 combinations for the recombination set, and a set larger than 8 would be most of them."""
 
 
+OBJECTIVES = ("variance", "detectable")
+"""What `allocate` minimises: a claim's whole variance (`claim_variance`: every source, the fixed ones included),
+or the difference the paired test detects (`detectable_difference`: what decides claims)."""
+
+
 def allocate(parts: Mapping[str, float], prices: Prices, budget: float, study: Sizes,
              seeds: Sequence[int] = range(2, 11), tasks: Sequence[int] = TASKS_PER_SET,
-             episodes: Sequence[int] = (1, 2, 4, 8)) -> tuple[Sizes, float, float]:
-    """The sizes of least claim variance whose cost fits ``budget`` core-seconds (ties: the cheaper), with their
-    variance and cost; `Sizes` with 0 seeds where nothing fits."""
+             episodes: Sequence[int] = (1, 2, 4, 8), objective: str = "variance") -> tuple[Sizes, float, float]:
+    """The sizes of least ``objective`` (`OBJECTIVES`) whose cost fits ``budget`` core-seconds (ties: the
+    cheaper), with the objective's value and the cost; `Sizes` with 0 seeds where nothing fits."""
+    measure = claim_variance if objective == "variance" else detectable_difference
     best: tuple[float, float, Sizes] | None = None
     for s in seeds:
         for m in tasks:
@@ -251,7 +274,7 @@ def allocate(parts: Mapping[str, float], prices: Prices, budget: float, study: S
                     cost = claim_cost(prices, sizes, study)
                     if cost > budget:
                         continue
-                    candidate = (claim_variance(parts, sizes, study), cost, sizes)
+                    candidate = (measure(parts, sizes, study), cost, sizes)
                     if best is None or candidate[:2] < best[:2]:
                         best = candidate
     if best is None:

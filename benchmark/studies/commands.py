@@ -277,7 +277,15 @@ def cmd_variance_report(args: argparse.Namespace) -> int:
 
     from benchmark.analysis.csv_format import frame_csv
     from benchmark.analysis.figures.variance import figure_variance
-    from benchmark.analysis.variance import Sizes, allocate, claim_cost, claim_variance, components
+    from benchmark.analysis.variance import (
+        OBJECTIVES,
+        Sizes,
+        allocate,
+        claim_cost,
+        claim_variance,
+        components,
+        detectable_difference,
+    )
     from benchmark.common.console import format_table
     from benchmark.cost.model import lever_prices, predict, read_units, units_path
     from benchmark.pipeline.config import load_params
@@ -304,14 +312,19 @@ def cmd_variance_report(args: argparse.Namespace) -> int:
         prices = lever_prices(units, params, args.profile, family)
         current_cost = claim_cost(prices, study, study)
         now = claim_variance(parts, study, study)
+        detectable_now = detectable_difference(parts, study, study)
         for label, factor in (("2 cores, 2 h 30 min", scale), ("4x that (one GPU or a small Ray cluster)",
                                                                 4 * scale)):
-            sizes, variance, cost = allocate(parts, prices, current_cost * factor, study)
-            rows.append({"family": family, "budget": label, "budget_core_min": current_cost * factor / 60,
-                         "seeds": sizes.seeds, "tasks_per_set": sizes.tasks, "episodes": sizes.episodes,
-                         "own_bootstrap": sizes.own_draw, "variance": variance, "cost_core_min": cost / 60,
-                         "variance_now": now, "cost_now_core_min": current_cost / 60,
-                         "sd_ratio": math.sqrt(variance / now) if now > 0 else math.nan})
+            for objective in OBJECTIVES:
+                sizes, _, cost = allocate(parts, prices, current_cost * factor, study, objective=objective)
+                variance = claim_variance(parts, sizes, study)
+                rows.append({"family": family, "budget": label, "objective": objective,
+                             "budget_core_min": current_cost * factor / 60, "seeds": sizes.seeds,
+                             "tasks_per_set": sizes.tasks, "episodes": sizes.episodes,
+                             "own_bootstrap": sizes.own_draw, "cost_core_min": cost / 60,
+                             "variance": variance, "variance_now": now,
+                             "detectable": detectable_difference(parts, sizes, study),
+                             "detectable_now": detectable_now, "cost_now_core_min": current_cost / 60})
     allocation = pd.DataFrame(rows)
     atomic_write_text(out_dir / "allocation.csv", frame_csv(allocation))
     for name in ("components.csv", "cells.csv", "allocation.csv", "variance.png", "variance.pdf"):
