@@ -55,8 +55,8 @@ def test_the_split_recovers_known_components_on_average():
 
 def test_the_allocation_buys_the_lever_where_the_variance_is():
     study = V.Sizes(3, 4, 2, False)
-    prices = V.Prices(seed=600.0, episode=5.0, task_collection=10.0, collection=400.0)
-    budget = V.claim_cost(prices, study, study) * 1.5
+    prices = V.linear_cost(seed=600.0, episode=5.0, task=10.0, fixed=400.0, study=study)
+    budget = prices(study) * 1.5
     seeds_matter = {"evaluation": 1.0, "seed": 100.0, "tasks": 1.0, "data": 0.0, "bootstrap": 0.0}
     tasks_matter = {"evaluation": 1.0, "seed": 1.0, "tasks": 400.0, "data": 0.0, "bootstrap": 0.0}
     by_seeds, variance, cost = V.allocate(seeds_matter, prices, budget, study)

@@ -29,7 +29,7 @@ mean of the last `LAST_K` learning-curve evaluations (the same draws at every ch
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -190,18 +190,6 @@ def components(episodes: pd.DataFrame, contrasts: Sequence[tuple[str, str]] = CO
 
 
 @dataclass(frozen=True)
-class Prices:
-    """Core-seconds of each lever on one family, from the cost model's units: a seed of every grid method
-    (training and its evaluations), an episode of one test task in every run of a seed, a test task's share of the
-    collection, and a collection."""
-
-    seed: float
-    episode: float
-    task_collection: float
-    collection: float
-
-
-@dataclass(frozen=True)
 class Sizes:
     seeds: int
     tasks: int
@@ -241,12 +229,14 @@ def detectable_difference(parts: Mapping[str, float], sizes: Sizes, study: Sizes
     return float(stats.t.ppf(1 - alpha, sizes.seeds - 1)) * math.sqrt(seed_variance(parts, sizes, study) / sizes.seeds)
 
 
-def claim_cost(prices: Prices, sizes: Sizes, study: Sizes) -> float:
-    """Core-seconds of one family at ``sizes``: its seeds, each run's evaluation episodes beyond the study's, the
-    collection and its test tasks beyond the study's (3 sets)."""
-    extra_episodes = 3 * (sizes.tasks * sizes.episodes - study.tasks * study.episodes)
-    return (sizes.seeds * (prices.seed + extra_episodes * prices.episode) + prices.collection
-            + 3 * (sizes.tasks - study.tasks) * prices.task_collection)
+def linear_cost(seed: float, episode: float, task: float, fixed: float, study: Sizes) -> Callable[[Sizes], float]:
+    """A cost model of four prices (core-seconds): a seed at the study's sizes, one more task-episode evaluated
+    in every run of a seed, one more test task per set, and what no size changes. The variance report prices the
+    levers with the pipeline's own cost model instead (`benchmark.cost.model.sized_family_seconds`)."""
+    def cost(sizes: Sizes) -> float:
+        extra = 3 * (sizes.tasks * sizes.episodes - study.tasks * study.episodes)
+        return sizes.seeds * (seed + extra * episode) + 3 * (sizes.tasks - study.tasks) * task + fixed
+    return cost
 
 
 TASKS_PER_SET = (4, 6, 8)
@@ -259,11 +249,12 @@ OBJECTIVES = ("variance", "detectable")
 or the difference the paired test detects (`detectable_difference`: what decides claims)."""
 
 
-def allocate(parts: Mapping[str, float], prices: Prices, budget: float, study: Sizes,
+def allocate(parts: Mapping[str, float], cost_of: Callable[[Sizes], float], budget: float, study: Sizes,
              seeds: Sequence[int] = range(2, 11), tasks: Sequence[int] = TASKS_PER_SET,
              episodes: Sequence[int] = (1, 2, 4, 8), objective: str = "variance") -> tuple[Sizes, float, float]:
-    """The sizes of least ``objective`` (`OBJECTIVES`) whose cost fits ``budget`` core-seconds (ties: the
-    cheaper), with the objective's value and the cost; `Sizes` with 0 seeds where nothing fits."""
+    """The sizes of least ``objective`` (`OBJECTIVES`) whose cost (``cost_of``, core-seconds) fits ``budget``
+    (ties: the cheaper), with the objective's value and the cost; `Sizes` with 0 seeds where nothing fits. A
+    seed's own bootstrap is priced as nothing: drawing trajectories costs milliseconds."""
     measure = claim_variance if objective == "variance" else detectable_difference
     best: tuple[float, float, Sizes] | None = None
     for s in seeds:
@@ -271,7 +262,7 @@ def allocate(parts: Mapping[str, float], prices: Prices, budget: float, study: S
             for e in episodes:
                 for own in (False, True):
                     sizes = Sizes(s, m, e, own)
-                    cost = claim_cost(prices, sizes, study)
+                    cost = cost_of(Sizes(s, m, e, False))
                     if cost > budget:
                         continue
                     candidate = (measure(parts, sizes, study), cost, sizes)

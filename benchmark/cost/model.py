@@ -394,18 +394,19 @@ def resources(units: dict[str, Any], params: Params, profile_name: str) -> dict[
             "store_mb_at_most": store_mb}
 
 
-def lever_prices(units: dict[str, Any], params: Params, profile_name: str, family: str) -> Any:
-    """What each lever of the variance study costs on ``family`` at the profile's sizes, in core-seconds
-    (`benchmark.analysis.variance.Prices`): a seed of every grid method, one more episode of one test task in every
-    run of a seed (its final and learning-curve evaluations), one more test task's environment steps in the shared
-    collection, and the collection itself."""
-    from benchmark.analysis.variance import Prices
+def sized_family_seconds(units: dict[str, Any], params: Params, profile_name: str, family: str, seeds: int,
+                         tasks_per_set: int, episodes: int) -> float:
+    """The core-seconds the whole pipeline spends on ``family`` (`predict` over that family alone) with ``seeds``
+    seeds, ``tasks_per_set`` tasks in each test set and ``episodes`` evaluation episodes per test task, every other
+    size the profile's: the variance study's price of its levers, with every stage that a size reaches (the
+    evaluations, the environments and codes of more test tasks, the inference stage's evaluations)."""
+    import dataclasses
 
     profile = params.selected(profile_name)
-    tasks = _family_tasks(params, profile_name, family)
-    seed = sum(run_seconds(units, params, profile_name, m, family, tasks) for m in params.methods)
-    evaluations = 1 + math.ceil(profile.metatrain.meta_steps / profile.metatrain.eval_every)
-    episode = len(params.methods) * evaluations * HORIZON * units["eval_step_s"][family]
-    task_collection = profile.collect.sac_steps * units["eval_step_s"][family]
-    collection = sum(collection_jobs(units, params, profile_name, family, len(tasks)))
-    return Prices(seed, episode, task_collection, collection)
+    sized = dataclasses.replace(
+        profile, seeds=seeds,
+        splits=dataclasses.replace(profile.splits, n_recombination=tasks_per_set, n_id=tasks_per_set,
+                                   n_ood=tasks_per_set),
+        metatrain=dataclasses.replace(profile.metatrain, eval_episodes=episodes))
+    one = dataclasses.replace(params, families=(family,), profiles={**params.profiles, profile_name: sized})
+    return 3600.0 * sum(stage.core_hours for stage in predict(one, profile_name, units))

@@ -272,6 +272,21 @@ RERUN_WALL_HOURS = 2.5
 current sizes' cost scaled by the cap over the cost model's prediction of mini."""
 
 
+def _family_cost(units: dict, params: object, profile: str, family: str):
+    """The pipeline's cost of ``family`` at given `benchmark.analysis.variance.Sizes` (the cost model's
+    `sized_family_seconds`), each size predicted once."""
+    from benchmark.cost.model import sized_family_seconds
+
+    known: dict[tuple[int, int, int], float] = {}
+
+    def cost_of(sizes) -> float:
+        key = (sizes.seeds, sizes.tasks, sizes.episodes)
+        if key not in known:
+            known[key] = sized_family_seconds(units, params, profile, family, *key)
+        return known[key]
+    return cost_of
+
+
 def cmd_variance_report(args: argparse.Namespace) -> int:
     import pandas as pd
 
@@ -281,13 +296,12 @@ def cmd_variance_report(args: argparse.Namespace) -> int:
         OBJECTIVES,
         Sizes,
         allocate,
-        claim_cost,
         claim_variance,
         components,
         detectable_difference,
     )
     from benchmark.common.console import format_table
-    from benchmark.cost.model import lever_prices, predict, read_units, units_path
+    from benchmark.cost.model import predict, read_units, units_path
     from benchmark.pipeline.config import load_params
 
     out_dir = Path(given(args.out_dir, VARIANCE_DIR))
@@ -309,14 +323,14 @@ def cmd_variance_report(args: argparse.Namespace) -> int:
     rows = []
     for family, mine in table.groupby("family", sort=False):
         parts = dict(zip(mine["component"], mine["variance"], strict=True))
-        prices = lever_prices(units, params, args.profile, family)
-        current_cost = claim_cost(prices, study, study)
+        cost_of = _family_cost(units, params, args.profile, family)
+        current_cost = cost_of(study)
         now = claim_variance(parts, study, study)
         detectable_now = detectable_difference(parts, study, study)
         for label, factor in (("2 cores, 2 h 30 min", scale), ("4x that (one GPU or a small Ray cluster)",
                                                                 4 * scale)):
             for objective in OBJECTIVES:
-                sizes, _, cost = allocate(parts, prices, current_cost * factor, study, objective=objective)
+                sizes, _, cost = allocate(parts, cost_of, current_cost * factor, study, objective=objective)
                 variance = claim_variance(parts, sizes, study)
                 rows.append({"family": family, "budget": label, "objective": objective,
                              "budget_core_min": current_cost * factor / 60, "seeds": sizes.seeds,
