@@ -15,7 +15,7 @@ import dataclasses
 import json
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -410,3 +410,16 @@ def sized_family_seconds(units: dict[str, Any], params: Params, profile_name: st
         metatrain=dataclasses.replace(profile.metatrain, eval_episodes=episodes))
     one = dataclasses.replace(params, families=(family,), profiles={**params.profiles, profile_name: sized})
     return 3600.0 * sum(stage.core_hours for stage in predict(one, profile_name, units))
+
+
+def family_cost(units: dict[str, Any], params: Params, profile_name: str, family: str) -> Callable[[Any], float]:
+    """`sized_family_seconds` of ``family`` as a function of `benchmark.analysis.variance.Sizes` (seeds, tasks,
+    episodes), each size predicted once: the variance allocation's price of a candidate."""
+    known: dict[tuple[int, int, int], float] = {}
+
+    def cost_of(sizes: Any) -> float:
+        key = (sizes.seeds, sizes.tasks, sizes.episodes)
+        if key not in known:
+            known[key] = sized_family_seconds(units, params, profile_name, family, *key)
+        return known[key]
+    return cost_of

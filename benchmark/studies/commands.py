@@ -272,21 +272,6 @@ RERUN_WALL_HOURS = 2.5
 current sizes' cost scaled by the cap over the cost model's prediction of mini."""
 
 
-def _family_cost(units: dict, params: object, profile: str, family: str):
-    """The pipeline's cost of ``family`` at given `benchmark.analysis.variance.Sizes` (the cost model's
-    `sized_family_seconds`), each size predicted once."""
-    from benchmark.cost.model import sized_family_seconds
-
-    known: dict[tuple[int, int, int], float] = {}
-
-    def cost_of(sizes) -> float:
-        key = (sizes.seeds, sizes.tasks, sizes.episodes)
-        if key not in known:
-            known[key] = sized_family_seconds(units, params, profile, family, *key)
-        return known[key]
-    return cost_of
-
-
 def cmd_variance_report(args: argparse.Namespace) -> int:
     import pandas as pd
 
@@ -301,7 +286,7 @@ def cmd_variance_report(args: argparse.Namespace) -> int:
         detectable_difference,
     )
     from benchmark.common.console import format_table
-    from benchmark.cost.model import predict, read_units, units_path
+    from benchmark.cost.model import family_cost, predict, read_units, units_path
     from benchmark.pipeline.config import load_params
 
     out_dir = Path(given(args.out_dir, VARIANCE_DIR))
@@ -323,7 +308,7 @@ def cmd_variance_report(args: argparse.Namespace) -> int:
     rows = []
     for family, mine in table.groupby("family", sort=False):
         parts = dict(zip(mine["component"], mine["variance"], strict=True))
-        cost_of = _family_cost(units, params, args.profile, family)
+        cost_of = family_cost(units, params, args.profile, family)
         current_cost = cost_of(study)
         now = claim_variance(parts, study, study)
         detectable_now = detectable_difference(parts, study, study)
