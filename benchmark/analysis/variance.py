@@ -22,8 +22,12 @@ Components are pooled over contrasts and sets (the mean over all contrasts is th
 allocation may use) and reported per family with an approximate 95 % interval: the chi-square interval of the
 leading mean square at the degrees of freedom of one cell (contrasts and sets share runs, so pooling narrows the
 estimate but not, here, the interval), minus the point estimate of what it subtracts; components estimated below
-0 are printed as measured and read as 0. ``checkpoint`` compares the seed spread of the last evaluation with the
-mean of the last `LAST_K` learning-curve evaluations (the same draws at every checkpoint): the scoring rule.
+0 are printed as measured and read as 0. Two more rows compare the seed spread of the last evaluation with that of
+the mean of the last `LAST_K` learning-curve evaluations (the same draws at every checkpoint): the scoring rule.
+
+`allocate` then searches seeds, tasks per set, episodes and a bootstrap per seed for the least of an objective
+(`OBJECTIVES`: a claim's whole variance, or the difference its paired test detects) within a budget, each candidate
+priced by a cost function (the variance report passes the pipeline's own cost model).
 """
 
 from __future__ import annotations
@@ -40,7 +44,6 @@ LAST_K = 3
 CONTRASTS = (("catal", "pearl"), ("catal", "focal"), ("catal", "corro"), ("catal", "csro"), ("oracle", "task-blind"))
 """(a, b): the difference a − b. Table 1's claims and the references' gap."""
 COMPONENT_COLUMNS = ("family", "component", "variance", "low", "high", "df", "scales_with")
-SETS = ("recombination", "id", "ood")
 
 
 def _chi2_interval(estimate: float, df: float, subtract: float = 0.0) -> tuple[float, float]:

@@ -123,7 +123,7 @@ def _timed(work: Callable[[], object]) -> float:
     return time.process_time() - start
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(frozen=True)
 class FamilyData:
     """One family's tasks and stores: the profile's tasks, the fresh test tasks, a store per version, each built
     the first time a run needs it (`ensure`), so that a study resumed from its published rows builds only the
