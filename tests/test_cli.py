@@ -154,7 +154,9 @@ def test_after_a_killed_with_profile_an_edit_made_since_is_never_overwritten(tmp
     assert main(["tasks", "--family", "ant-dir", "--set", "ood"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "edited since an interrupted with-profile" in err
-    assert "from smoke to mini" in err and "use-profile smoke" in err and " differ from what the switch wrote" in err
+    number = next(i for i, line in enumerate(edited.splitlines(), 1) if "familywise: bh" in line)
+    assert "from smoke to mini" in err and "use-profile smoke" in err
+    assert f"line {number} differs from what the switch wrote" in err
     assert path.read_text() == edited
     assert main(["use-profile", "smoke"]) == 0
     assert "cleared the journal" in capsys.readouterr().out

@@ -105,7 +105,7 @@ def _changed_lines(expected: str, current: str) -> str:
     numbers = [i + 1 for i in range(max(len(a), len(b))) if (a[i] if i < len(a) else None) != (b[i] if i < len(b)
                                                                                                else None)]
     shown = ", ".join(str(n) for n in numbers[:3]) + (", ..." if len(numbers) > 3 else "")
-    return f"line{'s' if len(numbers) > 1 else ''} {shown} differ from what the switch wrote"
+    return (f"lines {shown} differ" if len(numbers) > 1 else f"line {shown} differs") + " from what the switch wrote"
 
 
 def discard(params: str | Path) -> str | None:
