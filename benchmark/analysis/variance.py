@@ -63,29 +63,26 @@ def run_scores(episodes: pd.DataFrame) -> pd.DataFrame:
         .mean().rename("score").reset_index()
 
 
+def _paired(wide: pd.DataFrame, contrasts: Sequence[tuple[str, str]]) -> pd.DataFrame:
+    """``wide``'s method columns turned into ``difference`` rows, one block per contrast whose two methods ran."""
+    frames = [(wide[a] - wide[b]).dropna().rename("difference").reset_index().assign(contrast=f"{a} - {b}")
+              for a, b in contrasts if a in wide.columns and b in wide.columns]
+    return pd.concat(frames, ignore_index=True) if frames else \
+        pd.DataFrame(columns=[*wide.index.names, "difference", "contrast"])
+
+
 def contrast_table(scores: pd.DataFrame, contrasts: Sequence[tuple[str, str]] = CONTRASTS) -> pd.DataFrame:
     """``scores``' rows turned into paired differences: one row per contrast, family, version, seed, set and
     evaluation, where both methods ran (methods of a seed share its evaluation draws)."""
     key = ["family", "version", "seed", "set", "evaluation"]
-    wide = scores.pivot_table(index=key, columns="method", values="score", aggfunc="first")
-    frames = []
-    for a, b in contrasts:
-        if a in wide.columns and b in wide.columns:
-            diff = (wide[a] - wide[b]).dropna().rename("difference").reset_index()
-            frames.append(diff.assign(contrast=f"{a} - {b}"))
-    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=[*key, "difference", "contrast"])
+    return _paired(scores.pivot_table(index=key, columns="method", values="score", aggfunc="first"), contrasts)
 
 
 def _fresh_differences(episodes: pd.DataFrame, contrasts: Sequence[tuple[str, str]]) -> pd.DataFrame:
+    """Per run and fresh task, the contrasts' paired differences of the task's mean return."""
     fresh = episodes[episodes["evaluation"] == "fresh"]
     per_task = fresh.groupby(["family", "version", "method", "seed", "set", "task_id"])["return"].mean()
-    wide = per_task.unstack("method")
-    frames = []
-    for a, b in contrasts:
-        if a in wide.columns and b in wide.columns:
-            frames.append((wide[a] - wide[b]).dropna().rename("difference").reset_index()
-                          .assign(contrast=f"{a} - {b}"))
-    return pd.concat(frames, ignore_index=True)
+    return _paired(per_task.unstack("method"), contrasts)
 
 
 @dataclass(frozen=True)

@@ -268,8 +268,8 @@ def cmd_variance_study(args: argparse.Namespace) -> int:
 
 
 RERUN_WALL_HOURS = 2.5
-"""The mini rerun's wall-clock cap on this machine class's 2 cores (issue 51): the allocation's budget is the
-current sizes' cost scaled by the cap over the cost model's prediction of mini."""
+"""The mini rerun's wall-clock cap on this machine class's 2 cores (docs/decisions/0025-variance-allocation.md):
+the allocation's budget is the current sizes' cost scaled by the cap over the cost model's prediction of mini."""
 
 
 def cmd_variance_report(args: argparse.Namespace) -> int:
