@@ -85,9 +85,9 @@ profiles:
     seed: 1
     splits:
       n_train: 16
-      n_recombination: 4
-      n_id: 4
-      n_ood: 4
+      n_recombination: 6
+      n_id: 6
+      n_ood: 6
       n_levels: 3
       decimals: 4
       probes:
