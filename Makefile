@@ -11,7 +11,7 @@ export PATH := $(abspath $(BIN)):$(PATH)
 # dvc under PROFILE: params.yaml's profile is set for the command and restored after it (no tracked file changes).
 DVC := $(BIN)/python -m benchmark with-profile $(PROFILE) -- $(BIN)/dvc
 
-.PHONY: help install install-ray test bench replicate tasks rollouts collect cells table1 table2 stats figures fig2 fig3 fig4 fig5 fig6 disentanglement inference report paper-shapes gpu-check verify lock clean
+.PHONY: help install install-ray test bench replicate tasks rollouts collect cells table1 table2 stats figures fig2 fig3 fig4 fig5 fig6 disentanglement inference report paper-shapes gpu-check verify lock plots-page clean
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | column -t -s "$$(printf '\t')"
@@ -98,6 +98,10 @@ bench: $(TEST_INSTALLED)  ## the pytest-benchmark suite; figures to .benchmarks/
 
 lock: $(TEST_INSTALLED)  ## rewrite the three lock files from .venv (after adding a dependency to pyproject.toml)
 	$(BIN)/python tools/lock_requirements.py
+
+plots-page:  ## rewrite .dvc/plots_page.html (dvc plots show's offline page) from the npm registry's Vega tarballs
+	mkdir -p build/vega && cd build/vega && npm pack --silent vega@5.20.2 vega-lite@5.2.0 vega-embed@6.18.2
+	$(PYTHON) tools/plots_page.py build/vega
 
 clean:  ## remove the virtual environment and caches (results are kept)
 	rm -rf $(VENV) .pytest_cache .benchmarks

@@ -340,8 +340,9 @@ stages:
       - paper_figures/${profile}/fig6.pdf:
           cache: false
 
-  # Per run: does its code carry the task (decodability of the true factors, linear and k-NN, on test and
-  # training contexts) and does its policy use it (the score with a deranged and with the mean code)?
+  # Per run: does its code carry the task (each true factor read out by a ridge and a kernel ridge probe fitted on
+  # the training tasks' contexts, scored on the test tasks) and does its policy use it (the score with a deranged
+  # and with the mean code)?
   inference:
     cmd: python -m benchmark inference --profile ${profile}
     deps:
@@ -367,6 +368,28 @@ stages:
       - results/${profile}/inference_predictions.csv:
           cache: false
       - results/${profile}/inference_predictions.csv.sha256:
+          cache: false
+  # Every run's codes, published (cache: false) so that the read-out and the disentanglement scores can be
+  # recomputed without the runs, which stay in the DVC cache.
+  codes:
+    cmd: python -m benchmark codes --profile ${profile}
+    deps:
+      - baselines
+      - catal
+      - benchmark/analysis/factor_readout.py
+      - benchmark/learning
+      - benchmark/pipeline/inference.py
+      - benchmark/pipeline/published_codes.py
+      - benchmark/pipeline/runs.py
+      - results/${profile}/runs
+      - results/${profile}/tasks
+      - results/${profile}/datasets
+    params:
+      - families
+      - methods
+      - profiles.${profile}.seeds
+    outs:
+      - results/${profile}/codes:
           cache: false
   inference-figure:
     cmd: python -m benchmark figure inference --profile ${profile}
@@ -445,8 +468,8 @@ stages:
 # stage's results/<profile>/learning_curves/<family>.<set>.csv) with one line per method of the grid (its
 # mean over seeds of the runs' mean return at each evaluation step), and the figures as images. The template
 # (.dvc/plots/methods.json) colours the lines by method and dashes them by revision (DVC's own linear template
-# colours by revision, so one revision's methods differed only by dash). The page DVC writes loads Vega from a
-# CDN; offline, `dvc plots show --json` gives the same plots as Vega-Lite specs, and paper_figures/ the images.
+# colours by revision, so one revision's methods differed only by dash). The page DVC writes
+# (`dvc plots show`) has Vega inlined (.dvc/plots_page.html, `make plots-page`), so it draws offline.
 plots:
   - results/${profile}/learning_curves:
       x: step

@@ -57,6 +57,8 @@ def make_project(root: Path, mutate_params=None, workers: int = 1) -> Path:
     dvc(project, "init", "-q")
     # The project's plot templates live in .dvc/, which `dvc init` has just made.
     shutil.copytree(REPO / ".dvc" / "plots", project / ".dvc" / "plots")
+    shutil.copy(REPO / ".dvc" / "plots_page.html", project / ".dvc" / "plots_page.html")
+    dvc(project, "config", "plots.html_template", "plots_page.html")
     dvc(project, "config", "core.analytics", "false")
     dvc(project, "config", "core.site_cache_dir", str(root / "site-cache"))
     return project

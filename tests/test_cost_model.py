@@ -119,6 +119,9 @@ def test_a_run_and_its_inference_pay_one_encoding_per_offline_trajectory_of_the_
     assert (after["inference"].core_hours - before["inference"].core_hours) * 3600 == pytest.approx(
         probed * per_context)
     assert after["inference"].jobs == len(params.families) * len(params.methods)
+    # The codes stage encodes the same contexts again, to publish them, in the same units.
+    assert (after["codes"].core_hours - before["codes"].core_hours) * 3600 == pytest.approx(probed * per_context)
+    assert after["codes"].jobs == after["inference"].jobs
 
 
 def test_environments_data_loading_and_the_inference_probes_are_charged_where_the_stages_pay_them():
@@ -163,8 +166,9 @@ def test_environments_data_loading_and_the_inference_probes_are_charged_where_th
     trainer = sum(t.set == TRAIN_SET or t.set in profile.curve_sets for t in tasks)
     assert (loading["cells"].core_hours - after["cells"].core_hours) * 3600 == pytest.approx(
         runs * per_task * (trainer + sum(t.set != TRAIN_SET for t in tasks)))
-    assert (loading["inference"].core_hours - after["inference"].core_hours) * 3600 == pytest.approx(
-        runs * per_task * (trainer + tested))
+    for stage in ("inference", "codes"):
+        assert (loading[stage].core_hours - after[stage].core_hours) * 3600 == pytest.approx(
+            runs * per_task * (trainer + tested))
 
 
 def test_a_pool_pays_each_spawned_workers_start_and_one_worker_runs_in_the_stage_process():

@@ -5,6 +5,7 @@ three-way verdict with its interval."""
 
 from __future__ import annotations
 
+import io
 import math
 
 import numpy as np
@@ -20,6 +21,13 @@ from benchmark.data.collect import collect
 from benchmark.learning.config import BRACConfig, MetaTrainConfig
 from benchmark.learning.registry import parse_method_config
 from benchmark.pipeline.inference import SwappedCodes, derangement, measure_run, run_columns
+from benchmark.pipeline.published_codes import (
+    archive_arrays,
+    archive_bytes,
+    archive_runs,
+    readout_of,
+    run_arrays,
+)
 from benchmark.pipeline.runs import build_trainer, evaluate_run
 from benchmark.tasks.config import SplitConfig
 from benchmark.tasks.families import get_family
@@ -75,6 +83,26 @@ def test_the_factors_decode_a_constant_code_scores_its_floor_and_only_the_oracle
             error = (rows["rows"] * (rows["truth"] - rows["mean"]) ** 2 + rows["ss"]).sum()
             spread = (rows["rows"] * (rows["truth"] - np.average(rows["truth"], weights=rows["rows"])) ** 2).sum()
             assert 1 - error / spread == pytest.approx(oracle[f"r2_{probe}_{scope}_{name}"], abs=1e-9)
+
+
+def test_the_published_codes_give_back_the_read_out_without_the_run(family, tmp_path):
+    tasks, store = family
+    trainer = build_trainer("focal", parse_method_config("focal"), tasks, store, TRAIN, 0, 0, tmp_path / "focal",
+                            ["id"])
+    trainer.train()
+    evaluate_run(trainer, tasks, store, log=lambda _: None)
+    measured, predictions = measure_run(trainer, tasks, store)
+    written = archive_bytes(archive_arrays(tasks, {("focal", 1): run_arrays(trainer, tasks, store)}))
+    with np.load(io.BytesIO(written)) as archive:
+        arrays = dict(archive)
+    with np.load(trainer.run_dir / "codes.npz") as recorded:
+        assert all(np.array_equal(arrays[f"focal.1.run.{name}"], recorded[name]) for name in recorded.files)
+    assert archive_runs(arrays) == [("focal", 1)]
+    # The seed in the key is only a name: the read-out's stream is the run's own evaluation seed, stored with it.
+    readout, rows = readout_of(arrays, "hopper-params", "focal", 1)
+    assert readout.keys() <= measured.keys() and len(readout) > 10
+    assert all(readout[k] == measured[k] or (math.isnan(readout[k]) and math.isnan(measured[k])) for k in readout)
+    assert rows == predictions
 
 
 def test_the_derangement_gives_each_task_another_task_of_its_own_set(family):

@@ -17,10 +17,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+import pandas as pd
 import pytest
 import yaml
 from dvc_project import dvc, make_project, tree_hashes
 from repo_paths import REPO
+
+from benchmark.analysis.csv_format import FLOAT_FORMAT
+from benchmark.pipeline.published_codes import archive_runs, readout_of
 
 pytestmark = pytest.mark.slow
 
@@ -67,6 +72,22 @@ def test_smoke_pipeline_end_to_end(tmp_path):
         assert {row["field"] for row in plot[0]["content"]["data"]["values"]} == set(params["methods"])
         # One colour per method (the project's template), not per revision with the methods told apart by dash.
         assert plot[0]["content"]["encoding"]["color"]["field"] == "field"
+    # The plots page draws offline: Vega is inlined (.dvc/plots_page.html), no script is fetched.
+    dvc(project, "plots", "show", "-o", str(tmp_path / "page"))
+    page = (tmp_path / "page" / "index.html").read_text()
+    assert "<script src" not in page and "cdn." not in page and page.count("vegaEmbed(") >= len(curves)
+    # Every run's codes are published, and give back its read-out without the run (one learner per family here;
+    # tests/test_inference.py checks every column and row).
+    inference = pd.read_csv(results / "inference.csv")
+    for family in params["families"]:
+        with np.load(results / "codes" / f"{family}.npz") as archive:
+            arrays = dict(archive)
+        mine = inference[inference["family"] == family]
+        assert archive_runs(arrays) == sorted(zip(mine["method"], mine["seed"], strict=True))
+        readout, _ = readout_of(arrays, family, "catal", 0)
+        row = mine[mine["method"] == "catal"].iloc[0]
+        written = {k: float(FLOAT_FORMAT % v) for k, v in readout.items()}  # as inference.csv writes them
+        assert written == pytest.approx({k: row[k] for k in readout}, rel=0, abs=0, nan_ok=True)
     again = dvc(project, "repro").stdout
     # Only the always-run method-sources check runs again (it reads source files, about a second).
     assert re.findall(r"Running stage '([^']+)'", again) == ["method-sources"], again

@@ -313,6 +313,7 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
         stages.setdefault(name, []).append(Part(jobs, n_workers, startup, worker_start + cold if pooled else 0.0))
 
     inference: list[float] = []
+    published: list[float] = []
     scoring: list[float] = []
     add("tasks", [], 1, start["dvc"])  # DVC's own start, once for the whole `dvc repro`, before its first stage
     family_tasks = {family: _family_tasks(params, profile_name, family) for family in params.families}
@@ -342,8 +343,13 @@ def predict(params: Params, profile_name: str, units: dict[str, Any], executor: 
         inference += [profile.seeds * (seed_fixed + contexts * units["methods"][m].get("context_code_s", 0.0)
                                        + (centred if m == "oracle" else 0.0))
                       for m in params.methods]
+        # The codes stage's unit is the same (family, method) with only the loading and the read-out's codes.
+        published += [profile.seeds * (load_seconds(units, profile, family, loaded)
+                                       + contexts * units["methods"][m].get("context_code_s", 0.0))
+                      for m in params.methods]
         scoring += disentanglement_jobs(units, params, profile_name, family, tasks)
     add("inference", inference, slots(0, len(inference)), heavy, on_executor=True)  # every family's units, one pool
+    add("codes", published, slots(0, len(published)), heavy, on_executor=True)
     # dvc.yaml's disentanglement stage scores in a pool on the machine that runs dvc, whatever the executor.
     add("disentanglement", scoring, profile.workers or cores, analysis, worker_start=start["analysis"])
     # The identifiability stage's units: every method x seed pretrained on every family, and every method x

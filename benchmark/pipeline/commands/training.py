@@ -1,5 +1,6 @@
 """Commands of the training layer: ``train`` and ``evaluate`` one run, ``run-cell`` a whole grid cell,
-``inference`` (each run's decodability and usage of its code), and ``method-sources``, the cell stage's record of
+``inference`` (each run's decodability and usage of its code), ``codes`` (every run's codes, published), and
+``method-sources``, the cell stage's record of
 each method's own files."""
 
 from __future__ import annotations
@@ -152,6 +153,31 @@ def cmd_inference(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_codes(args: argparse.Namespace) -> int:
+    from benchmark.common.executors import executor_from_args
+    from benchmark.common.io import atomic_write_bytes
+    from benchmark.common.progress import progress
+    from benchmark.pipeline.published_codes import archive_arrays, archive_bytes, codes_unit
+
+    params, name, profile = selected_profile(args)
+    families = given(args.family, list(params.families))
+    root = results_dir(name)
+    units = [(str(args.params), name, str(root), family, method) for family in families for method in params.methods]
+    runs: dict[str, dict[tuple[str, int], dict]] = {family: {} for family in families}
+    with executor_from_args(args, profile.workers, gpus_per_task=gpu_share(profile.metatrain.device)) as executor:
+        for _index, (family, method, seeds) in progress(executor.imap_unordered(codes_unit, units),
+                                                        total=len(units), desc="runs read (family x method)"):
+            runs[family] |= {(method, seed): arrays for seed, arrays in seeds.items()}
+    out = root / "codes"
+    out.mkdir(parents=True, exist_ok=True)
+    for family in families:
+        # The archive sorts its members by name, so its bytes do not depend on the order the units finished in.
+        data = archive_bytes(archive_arrays(read_manifest(manifest_path(root / "tasks", family)), runs[family]))
+        atomic_write_bytes(out / f"{family}.npz", data)
+        print(out / f"{family}.npz")
+    return 0
+
+
 def cmd_method_sources(args: argparse.Namespace) -> int:
     from benchmark.pipeline.method_sources import write_method_sources
 
@@ -213,15 +239,28 @@ def register(commands: argparse._SubParsersAction) -> None:
     sub = with_profile(commands.add_parser(
         "inference", help="each run's decodability of the true factors from its code, and how much its policy "
                           "uses the code: results/<profile>/inference.csv",
-        description="For every run of the grid: the leave-one-task-out R² of the true factors from the code the "
-                    "policy sees (ridge and k-NN probes, on the test and the training tasks' offline contexts, "
-                    "per factor and mean), and the test score with the run's own codes, with a fixed "
+        description="For every run of the grid: the R² of each true factor from the code the policy sees, by a "
+                    "ridge and a kernel ridge probe fitted on the training tasks' offline contexts and scored on "
+                    "the test tasks (and leave-one-task-out within the training tasks), each against a "
+                    "task-permutation null; and the test score with the run's own codes, with a fixed "
                     "derangement of the test tasks' codes, and with the mean code (docs/protocol.md, \"Where "
                     "task inference breaks\"). Reads finished runs; trains nothing."))
     sub.add_argument("--family", type=family_name, action="append",
                      help="only this family (repeatable; default: every family in params.yaml)")
     add_executor_arguments(sub)
     sub.set_defaults(run=cmd_inference)
+
+    sub = with_profile(commands.add_parser(
+        "codes", help="publish every run's task codes: results/<profile>/codes/<family>.npz",
+        description="For every run of the grid: the codes the inference stage's read-out reads (the training and "
+                    "test tasks' offline contexts, as that stage cuts and caps them) and the run's own codes.npz "
+                    "(its evaluation episodes' and test contexts' codes), one archive per family, so that the "
+                    "read-out and the disentanglement scores can be recomputed without the runs "
+                    "(benchmark/pipeline/published_codes.py). Reads finished runs; trains nothing."))
+    sub.add_argument("--family", type=family_name, action="append",
+                     help="only this family (repeatable; default: every family in params.yaml)")
+    add_executor_arguments(sub)
+    sub.set_defaults(run=cmd_codes)
 
     text = ("write results/<profile>/method_sources.json: each method's own source files and their digest (the "
             "cell stage's plug-in dep)")
