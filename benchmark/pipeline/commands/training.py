@@ -178,6 +178,16 @@ def cmd_codes(args: argparse.Namespace) -> int:
     return 0
 
 
+def finished_runs_reader(sub: argparse.ArgumentParser, run) -> None:
+    """A command that reads every finished run of the grid (``inference``, ``codes``): the profile, a family
+    filter and an executor."""
+    with_profile(sub)
+    sub.add_argument("--family", type=family_name, action="append",
+                     help="only this family (repeatable; default: every family in params.yaml)")
+    add_executor_arguments(sub)
+    sub.set_defaults(run=run)
+
+
 def cmd_method_sources(args: argparse.Namespace) -> int:
     from benchmark.pipeline.method_sources import write_method_sources
 
@@ -236,7 +246,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     add_executor_arguments(sub)
     sub.set_defaults(run=cmd_run_cell)
 
-    sub = with_profile(commands.add_parser(
+    finished_runs_reader(commands.add_parser(
         "inference", help="each run's decodability of the true factors from its code, and how much its policy "
                           "uses the code: results/<profile>/inference.csv",
         description="For every run of the grid: the R² of each true factor from the code the policy sees, by a "
@@ -244,23 +254,14 @@ def register(commands: argparse._SubParsersAction) -> None:
                     "the test tasks (and leave-one-task-out within the training tasks), each against a "
                     "task-permutation null; and the test score with the run's own codes, with a fixed "
                     "derangement of the test tasks' codes, and with the mean code (docs/protocol.md, \"Where "
-                    "task inference breaks\"). Reads finished runs; trains nothing."))
-    sub.add_argument("--family", type=family_name, action="append",
-                     help="only this family (repeatable; default: every family in params.yaml)")
-    add_executor_arguments(sub)
-    sub.set_defaults(run=cmd_inference)
-
-    sub = with_profile(commands.add_parser(
+                    "task inference breaks\"). Reads finished runs; trains nothing."), cmd_inference)
+    finished_runs_reader(commands.add_parser(
         "codes", help="publish every run's task codes: results/<profile>/codes/<family>.npz",
         description="For every run of the grid: the codes the inference stage's read-out reads (the training and "
                     "test tasks' offline contexts, as that stage cuts and caps them) and the run's own codes.npz "
                     "(its evaluation episodes' and test contexts' codes), one archive per family, so that the "
                     "read-out and the disentanglement scores can be recomputed without the runs "
-                    "(benchmark/pipeline/published_codes.py). Reads finished runs; trains nothing."))
-    sub.add_argument("--family", type=family_name, action="append",
-                     help="only this family (repeatable; default: every family in params.yaml)")
-    add_executor_arguments(sub)
-    sub.set_defaults(run=cmd_codes)
+                    "(benchmark/pipeline/published_codes.py). Reads finished runs; trains nothing."), cmd_codes)
 
     text = ("write results/<profile>/method_sources.json: each method's own source files and their digest (the "
             "cell stage's plug-in dep)")
