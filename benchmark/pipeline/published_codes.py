@@ -11,9 +11,9 @@ bytes). Its arrays:
   (`benchmark.pipeline.inference.policy_codes` of the training and the test tasks' offline data, at most
   `MAX_CONTEXTS_PER_TASK` per task, the ones `capped_rows` keeps), ``readout_train_row`` and ``readout_test_row``
   (each code's row in the task arrays above), ``readout_seed`` ``[1]`` (the run's evaluation seed, whose
-  ``readout`` stream draws the read-out's null and bootstrap); and ``run.<name>``, every array of the run's own ``codes.npz``
-  (`benchmark.pipeline.runs.evaluate_run`: the evaluation episodes' codes and the test tasks' offline contexts,
-  which the disentanglement stage reads).
+  ``readout`` stream draws the read-out's null and bootstrap); and ``run.<name>``, every array of the run's own
+  ``codes.npz`` (`benchmark.pipeline.runs.evaluate_run`: the evaluation episodes' codes and the test tasks'
+  offline contexts, which the disentanglement stage reads).
 
 `readout_of` gives back a run's `measure_readout` from the archive alone; a test checks it against the inference
 stage's ``inference.csv``.
@@ -36,9 +36,6 @@ from benchmark.learning.training import MetaTrainer
 from benchmark.pipeline.inference import policy_codes
 from benchmark.pipeline.runs import load_data
 from benchmark.tasks.manifest import TEST_SETS, TRAIN_SET, Task
-
-READOUT_ARRAYS = ("readout_train_z", "readout_train_row", "readout_test_z", "readout_test_row", "readout_seed")
-"""A run's read-out arrays in the archive, under ``<method>.<seed>.``."""
 
 RUN_PREFIX = "run."
 """Under ``<method>.<seed>.``, the prefix of the arrays copied from the run's own ``codes.npz``."""
