@@ -218,8 +218,8 @@ def _drop_a_whole_run(text: str) -> str:
 
 
 @pytest.mark.parametrize(("damage", "message"), [
-    (_cut_mid_row, "scores.csv: line 6271: has empty fields (the file was cut short?)"),
-    (_drop_last_rows, "dmc-cheetah-vel: run oracle seed 1 has 10 episodes where the family's other runs have 30"),
+    (_cut_mid_row, "scores.csv: line 8251: has empty fields (the file was cut short?)"),
+    (_drop_last_rows, "dmc-cheetah-vel: run oracle seed 1 has 34 episodes where the family's other runs have 42"),
     (_drop_a_whole_run, "1 of params.yaml's runs have no episodes, the first oracle seed 2 on dmc-cheetah-vel"),
 ])
 def test_a_short_scores_table_is_refused_by_every_analysis_command(tmp_path, monkeypatch, capsys, damage, message):
@@ -248,7 +248,7 @@ def test_a_short_scores_table_is_refused_by_every_analysis_command(tmp_path, mon
 
 @pytest.mark.parametrize(("damage", "message"), [
     (lambda text: text.replace(",-277.", ",-177.", 1), "its content differs from what the stage wrote"),
-    (_drop_last_rows, "6220 rows where the aggregate stage wrote 6270"),
+    (_drop_last_rows, "8200 rows where the aggregate stage wrote 8250"),
 ])
 def test_a_scores_table_edited_after_its_stage_is_refused_by_every_command_that_reads_it(
         tmp_path, monkeypatch, capsys, damage, message):
