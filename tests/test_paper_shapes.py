@@ -5,10 +5,14 @@ GPU run.
 grid. This is its reduced version, within the test budget: one family, one method of each kind (an encoder trained
 through the critic, a pretrained encoder: CATAL, a reference policy), one seed (paper: 5), SAC cut to 10
 updates per task and the synthetic testbed to 10 steps. What it keeps is what can break at the paper's
-size: 20 tasks per set and the probe set, 200 trajectories per task, meta-batches of 16 tasks x 64 transitions,
-2 x 256 networks, 3 evaluation episodes per task. The family is walker, whose random-policy episodes end in about
-30 steps when it falls: 200 trajectories then cost about 6k environment steps per task (8k leaves a margin), where
-the 200-step families need 40k (docs/performance.md, "The paper profile at its shapes").
+size: 20 training tasks, of which meta-batches of 16 tasks x 64 transitions are drawn, and the probe set; 200
+trajectories per task; 2 x 256 networks; 3 evaluation episodes per task. The family is walker, whose random-policy
+episodes end in about 30 steps when it falls: 200 trajectories then cost about 6k environment steps per task (8k
+leaves a margin), where the 200-step families need 40k (docs/performance.md, "The paper profile at its shapes").
+
+What it cuts, because no array is shaped by it: each test set holds 8 tasks (paper: 20), and a run evaluates its
+learning curve once, at its last step. Simulating the test tasks' episodes was most of the test's time: their
+collection, the curve's and the final evaluations, and the inference stage's usage evaluations.
 """
 
 from __future__ import annotations
@@ -29,6 +33,8 @@ pytestmark = pytest.mark.slow(seconds=380)
 PROFILE = "paper-shapes"
 FAMILY = "walker-params"
 METHODS = ["pearl", "catal", "oracle"]
+TEST_SETS = ("recombination", "id", "ood")
+TEST_TASKS_PER_SET = 8
 
 
 def reduced(params: dict) -> None:
@@ -39,6 +45,8 @@ def reduced(params: dict) -> None:
     profile["seeds"] = 1
     profile["identifiability_steps"] = 10
     profile["collect"].update(sac_steps=8010, warmup_steps=8000)
+    profile["splits"].update({f"n_{name}": TEST_TASKS_PER_SET for name in TEST_SETS})
+    profile["metatrain"]["eval_every"] = profile["metatrain"]["meta_steps"]
 
 
 def test_the_paper_profile_runs_at_its_shapes_through_the_report(tmp_path):
@@ -48,7 +56,7 @@ def test_the_paper_profile_runs_at_its_shapes_through_the_report(tmp_path):
 
     tasks = read_manifest(results / "tasks" / f"{FAMILY}.csv")
     counts = {name: sum(t.set == name for t in tasks) for name in ("train", "recombination", "id", "ood")}
-    assert counts == {"train": 20, "recombination": 20, "id": 20, "ood": 20}
+    assert counts == {"train": 20, **dict.fromkeys(TEST_SETS, TEST_TASKS_PER_SET)}
     assert sum(t.set == "probe-mass-scale" for t in tasks) == 3
 
     store = results / "datasets" / FAMILY
@@ -68,8 +76,9 @@ def test_the_paper_profile_runs_at_its_shapes_through_the_report(tmp_path):
         assert 256 in widths, widths
 
     scores = pd.read_csv(results / "scores.csv")
-    # 60 test tasks and 3 probe tasks, 3 episodes each, for every method and seed.
-    assert len(scores) == len(METHODS) * (60 + 3) * 3 and np.isfinite(scores["return"]).all()
+    # The test tasks and 3 probe tasks, 3 episodes each, for every method and seed.
+    test_tasks = len(TEST_SETS) * TEST_TASKS_PER_SET
+    assert len(scores) == len(METHODS) * (test_tasks + 3) * 3 and np.isfinite(scores["return"]).all()
     report = (results / "REPORT.md").read_text()
     assert f"# Replication report: profile `{PROFILE}`" in report and "## Where task inference breaks" in report
     assert (project / "paper_figures" / PROFILE / "fig5.png").stat().st_size > 0

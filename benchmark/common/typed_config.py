@@ -8,6 +8,7 @@ module builds one from a parsed YAML mapping and turns every unknown key, wrong 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import re
 import types
@@ -29,13 +30,20 @@ def check_keys(data: Mapping[str, Any], allowed: set[str], where: str, source: s
             raise ConfigError(f"{prefix}{key}", "is required", source=source)
 
 
+@functools.cache
+def _type_hints(cls: type) -> dict[str, Any]:
+    """``cls``'s field types, resolved once per class: resolving evaluates every string annotation again, and a
+    stage's units each parse params.yaml's six profiles."""
+    return typing.get_type_hints(cls)
+
+
 def parse_dataclass(cls: type, data: object, where: str, source: str) -> Any:
     """Build dataclass ``cls`` from a YAML mapping, checking keys and types field by field."""
     if data is None:
         data = {}
     if not isinstance(data, dict):
         raise ConfigError(where, f"must be a mapping of {cls.__name__} fields", got=data, source=source)
-    hints = typing.get_type_hints(cls)
+    hints = _type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     required = {name for name, f in fields.items()
                 if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING}

@@ -19,8 +19,10 @@ MERGE_TAG = "tag:yaml.org,2002:merge"
 and overrides some values, so the two cannot drift apart."""
 
 
-class _StrictLoader(yaml.SafeLoader):
-    """The safe loader, refusing a mapping that repeats a key."""
+class _StrictLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+    """The safe loader, refusing a mapping that repeats a key. On libyaml's parser where PyYAML has it (its
+    wheels do): params.yaml is read by every unit of a stage, and the pure-Python parser takes a tenth of a
+    second for it."""
 
 
 def _construct_mapping(loader: _StrictLoader, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
