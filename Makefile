@@ -41,7 +41,7 @@ $(TEST_INSTALLED): $(RAY_INSTALLED) requirements-test.lock
 	touch $@
 
 test: $(TEST_INSTALLED)  ## run the test suite, Ray's two-node cluster tests included
-	$(BIN)/python -m pytest -n 2 -q tests
+	$(BIN)/python -m pytest -n 2 --dist worksteal -q tests
 
 replicate: $(INSTALLED)  ## run the whole pipeline for PROFILE (smoke | mini | paper; default smoke)
 	$(BIN)/python -m benchmark with-profile $(PROFILE) $(if $(filter mini paper,$(PROFILE)),--publish-lock) -- $(BIN)/dvc repro

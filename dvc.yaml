@@ -206,6 +206,7 @@ stages:
       - benchmark/analysis/decodability.py
       - benchmark/analysis/disentanglement.py
       - benchmark/analysis/figure_claims.py
+      - benchmark/analysis/run_codes.py
       - benchmark/analysis/verdicts.py
       - results/${profile}/runs
       - results/${profile}/scores.csv
@@ -272,6 +273,7 @@ stages:
       - benchmark/analysis/figures/embedding.py
       - benchmark/analysis/figures/fig2.py
       - benchmark/analysis/figures/style.py
+      - benchmark/analysis/run_codes.py
       - results/${profile}/runs
     outs:
       - paper_figures/${profile}/fig2.png:
@@ -333,6 +335,7 @@ stages:
       - benchmark/analysis/figures/embedding.py
       - benchmark/analysis/figures/fig6.py
       - benchmark/analysis/figures/style.py
+      - benchmark/analysis/run_codes.py
       - results/${profile}/runs
     outs:
       - paper_figures/${profile}/fig6.png:

@@ -15,32 +15,44 @@ def _expected_seconds(item: pytest.Item) -> float:
     return float(mark.kwargs.get("seconds", 0)) if mark is not None else 0.0
 
 
-def _balanced_order(slow: list[pytest.Item], lanes: int) -> list[pytest.Item]:
-    """``slow`` in the order that gives each of ``lanes`` workers about the same seconds when they are handed out
-    one by one in turn: longest first, each to the lane with the fewest seconds so far, then the lanes
-    interleaved."""
+def _balanced_lanes(slow: list[pytest.Item], lanes: int) -> list[list[pytest.Item]]:
+    """``slow`` split into ``lanes`` queues of about the same seconds: longest first, each to the lane with the
+    fewest seconds so far."""
     queues: list[list[pytest.Item]] = [[] for _ in range(lanes)]
     loads = [0.0] * lanes
     for item in sorted(slow, key=lambda i: -_expected_seconds(i)):
         lane = loads.index(min(loads))
         queues[lane].append(item)
         loads[lane] += _expected_seconds(item)
-    order = []
-    for turn in range(max(map(len, queues), default=0)):
-        order += [queue[turn] for queue in queues if turn < len(queue)]
-    return order
+    return queues
+
+
+def _first_hand_out(items: int, lanes: int) -> list[int]:
+    """How many items each worker gets first from pytest-xdist's ``worksteal`` scheduler (the Makefile's): each
+    in turn takes the items left divided by the workers left, a contiguous run of the collection order."""
+    sizes = []
+    for left in range(lanes, 0, -1):
+        sizes.append((items - sum(sizes)) // left)
+    return sizes
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """The tests marked ``slow(seconds=N)`` first, spread evenly over pytest-xdist's workers. xdist hands its
-    first items out one by one to the workers in turn, so the end-to-end runs (minutes each) start at once, one
-    chain per core, instead of last, or two long ones on one core while the other has run dry; every other test
-    keeps pytest's order, which groups the tests that share a module's fixtures. The order is the same in every
-    worker, as xdist needs (it runs this hook in each)."""
+    """Each worker starts on its share of the tests marked ``slow(seconds=N)``, shared out so that the workers get
+    about the same seconds of them. The ``worksteal`` scheduler hands each worker a contiguous run of the
+    collection first, so each run begins with its lane of slow tests and goes on with every other test in
+    pytest's order (which groups the tests that share a module's fixtures). A worker that runs dry takes the tail
+    of another's queue, so the end-to-end runs (minutes each) start at once, one per core, and no core waits for
+    the other at the end. The order is the same in every worker, as xdist needs (it runs this hook in each)."""
     lanes = max(1, int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")))
     slow = [item for item in items if _expected_seconds(item) > 0]
     rest = [item for item in items if _expected_seconds(item) == 0]
-    items[:] = _balanced_order(slow, lanes) + rest
+    order: list[pytest.Item] = []
+    taken = 0
+    for queue, size in zip(_balanced_lanes(slow, lanes), _first_hand_out(len(items), lanes), strict=True):
+        fill = max(0, size - len(queue))
+        order += queue + rest[taken:taken + fill]
+        taken += fill
+    items[:] = order + rest[taken:]
 
 
 @pytest.fixture(scope="session")

@@ -9,6 +9,7 @@ import pandas as pd
 import pytest
 
 from benchmark.analysis import disentanglement as D
+from benchmark.analysis import run_codes as C
 from benchmark.common.errors import ConfigError, DataIntegrityError
 from benchmark.data.store import npz_bytes
 
@@ -189,7 +190,7 @@ def codes_files(tmp_path_factory) -> dict[tuple[str, str, int], object]:
 
 
 def test_load_codes_round_trip_and_order(codes_files):
-    runs = D.load_codes(codes_files)
+    runs = C.load_codes(codes_files)
     assert [r.key for r in runs] == [("corro", "halfcheetah-vel", 0), ("catal", "halfcheetah-vel", 0),
                                      ("catal", "halfcheetah-vel", 1)]
     run = runs[1]
@@ -207,19 +208,19 @@ def test_read_codes_rejects_bad_files(tmp_path):
     del arrays["factors"]
     (tmp_path / "missing.npz").write_bytes(npz_bytes(arrays))
     with pytest.raises(DataIntegrityError, match="missing array 'factors'"):
-        D.read_codes(tmp_path / "missing.npz", "catal", "toy", 0)
+        C.read_codes(tmp_path / "missing.npz", "catal", "toy", 0)
     arrays = _codes_arrays(0, False)
     arrays["z"] = arrays["z"][:-1]
     (tmp_path / "short.npz").write_bytes(npz_bytes(arrays))
     with pytest.raises(DataIntegrityError, match="one row per episode"):
-        D.read_codes(tmp_path / "short.npz", "catal", "toy", 0)
+        C.read_codes(tmp_path / "short.npz", "catal", "toy", 0)
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
     with pytest.raises(DataIntegrityError, match="cannot read"):
-        D.read_codes(tmp_path / "junk.npz", "catal", "toy", 0)
+        C.read_codes(tmp_path / "junk.npz", "catal", "toy", 0)
 
 
 def test_tables_from_runs(codes_files, tmp_path):
-    runs = D.load_codes(codes_files)
+    runs = C.load_codes(codes_files)
     per_run = D.disentanglement_scores(runs)
     assert list(per_run.columns) == list(D.RUN_SCORE_COLUMNS)
     assert per_run[["method", "seed"]].values.tolist() == [["corro", 0], ["catal", 0], ["catal", 1]]
@@ -242,7 +243,7 @@ def test_tables_from_runs(codes_files, tmp_path):
     assert (absent["n_rows"] == 0).all() and absent["mig"].isna().all()
 
     text = D.disentanglement_csv(summary)
-    assert text == D.disentanglement_csv(D.summarise_scores(D.disentanglement_scores(D.load_codes(codes_files))))
+    assert text == D.disentanglement_csv(D.summarise_scores(D.disentanglement_scores(C.load_codes(codes_files))))
     path = D.write_disentanglement(summary, tmp_path / "out" / "disentanglement.csv")
     assert path.read_text() == text
     back = pd.read_csv(path)
@@ -275,7 +276,7 @@ def test_scoring_the_runs_in_a_pool_gives_the_same_bytes_and_refuses_a_damaged_f
     from benchmark.pipeline.code_scores import score_runs
 
     config = D.DisentanglementConfig()
-    in_one_process = D.disentanglement_csv(D.disentanglement_scores(D.load_codes(codes_files), config))
+    in_one_process = D.disentanglement_csv(D.disentanglement_scores(C.load_codes(codes_files), config))
     backwards = dict(reversed(list(codes_files.items())))  # the report order must not come from the units' order
     assert D.disentanglement_csv(score_runs(backwards, config, LocalExecutor(2))) == in_one_process
     assert D.disentanglement_csv(score_runs(codes_files, config)) == in_one_process
@@ -294,7 +295,7 @@ def test_the_figure_claims_read_only_the_methods_the_stage_loads_for_them(codes_
 
     other = tmp_path / "focal-0.npz"
     other.write_bytes(npz_bytes(_codes_arrays(3, True)))
-    every_run = D.load_codes({**codes_files, ("focal", "halfcheetah-vel", 0): other})
+    every_run = C.load_codes({**codes_files, ("focal", "halfcheetah-vel", 0): other})
     loaded = [run for run in every_run if run.method in FIGURE_CLAIM_METHODS]
     assert len(loaded) < len(every_run)
     families = ["halfcheetah-vel"]

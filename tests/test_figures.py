@@ -20,7 +20,6 @@ from matplotlib.transforms import Bbox
 from scipy import stats
 
 from benchmark.analysis.claims import REFERENCE_POLICIES
-from benchmark.analysis.disentanglement import RunCodes, load_codes
 from benchmark.analysis.figures import (
     FIGURE_NAMES,
     across_seeds,
@@ -33,6 +32,7 @@ from benchmark.analysis.figures import (
     fig6,
     style,
 )
+from benchmark.analysis.run_codes import RunCodes, load_codes
 from benchmark.analysis.tables import method_label
 from benchmark.data.store import npz_bytes
 from benchmark.learning.config import MetaTrainConfig

@@ -5,7 +5,7 @@ method's task code z follows one causal factor (velocity, direction, mass, dampi
 maintained package computes them on arrays (``shared/reference/ecosystem.md`` E), so they are implemented
 here with numpy and scikit-learn, following disentanglement_lib's definitions.
 
-Input: `RunCodes`, one per run, read from the run's ``codes.npz`` (`read_codes`, `load_codes`): one row per
+Input: `RunCodes`, one per run, read from the run's ``codes.npz`` (`benchmark.analysis.run_codes`): one row per
 evaluated episode with the code z inferred from that episode's context trajectory and the true factor
 values of its task. Scores are computed per run on the rows of the chosen sets (by default the three test
 sets recombination, ID and OOD pooled, where every factor of the family varies), on all latent dimensions
@@ -54,7 +54,6 @@ from __future__ import annotations
 
 import math
 import os
-import zipfile
 import zlib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -68,14 +67,11 @@ from sklearn.metrics import mutual_info_score, r2_score
 
 from benchmark.analysis.csv_format import frame_csv
 from benchmark.analysis.decodability import mean_decodability
-from benchmark.analysis.tables import family_short_name, method_label, sort_families, sort_frame, sort_methods
-from benchmark.common.errors import ConfigError, DataIntegrityError
-from benchmark.common.run_files import CODES_NAME, damaged_files
+from benchmark.analysis.run_codes import RunCodes
+from benchmark.analysis.tables import family_short_name, method_label, sort_frame
+from benchmark.common.errors import ConfigError
 from benchmark.common.table_records import write_recorded_table
 from benchmark.tasks.manifest import TEST_SETS
-
-CODES_ARRAYS = ("task_id", "set", "episode", "z", "policy_dims", "factor_names", "factors")
-"""The arrays of a run's ``codes.npz`` (`benchmark.pipeline.runs.evaluate_run`)."""
 
 SCORE_COLUMNS = ("mig", "dci_disentanglement", "dci_completeness", "dci_informativeness", "sap", "decodability")
 """The scores, in the order of every table. ``decodability`` is the leave-one-task-out linear R² of the factors
@@ -148,127 +144,6 @@ class DisentanglementConfig:
 
 
 # --------------------------------------------------------------------------------------------------------------
-# Codes of runs
-
-
-@dataclass(frozen=True, eq=False)
-class RunCodes:
-    """The task codes of one run (its ``codes.npz``) under the run's key; one row per code: ``episode`` >= 0 is
-    an evaluation episode's context, ``episode`` = -1 a disjoint context of the task's offline data (many codes
-    per task, for embeddings and held-out DCI).
-
-    Attributes:
-        method, family, seed: the run (registry id, `FamilySpec.name`, seed index).
-        task_id, set: str [M]; episode: int [M].
-        z: float [M, L], the full task code of each episode.
-        policy_dims: int [P], the dimensions of z the policy sees.
-        factor_names: the family's factors, in column order of ``factors``.
-        factors: float [M, F], the true factor values of each row's task.
-    """
-
-    method: str
-    family: str
-    seed: int
-    task_id: np.ndarray
-    set: np.ndarray
-    episode: np.ndarray
-    z: np.ndarray
-    policy_dims: np.ndarray
-    factor_names: tuple[str, ...]
-    factors: np.ndarray
-
-    @property
-    def key(self) -> tuple[str, str, int]:
-        return self.method, self.family, self.seed
-
-    @property
-    def sets(self) -> list[str]:
-        """The sets that have rows, sorted."""
-        return sorted(set(self.set.tolist()))
-
-    def select(self, sets: Iterable[str]) -> RunCodes:
-        """The rows whose set is one of ``sets`` (row order kept)."""
-        mask = np.isin(self.set, list(sets))
-        return RunCodes(self.method, self.family, self.seed, self.task_id[mask], self.set[mask],
-                        self.episode[mask], self.z[mask], self.policy_dims, self.factor_names, self.factors[mask])
-
-    def codes(self, code_dims: str = "all") -> np.ndarray:
-        """z as float64, all columns or (``policy``) only `policy_dims`."""
-        z = np.asarray(self.z, dtype=np.float64)
-        return z if code_dims == "all" else z[:, np.asarray(self.policy_dims, dtype=np.int64)]
-
-    def factor(self, name: str) -> np.ndarray:
-        """The column of factor ``name``."""
-        if name not in self.factor_names:
-            raise ConfigError("factor", f"run {'/'.join(map(str, self.key))} has no factor '{name}'",
-                              allowed=self.factor_names)
-        return np.asarray(self.factors[:, self.factor_names.index(name)], dtype=np.float64)
-
-
-def read_codes(path: str | os.PathLike[str], method: str, family: str, seed: int) -> RunCodes:
-    """Read and check one run's ``codes.npz``.
-
-    Raises:
-        DataIntegrityError: an array is missing, shapes disagree, or a value is not finite.
-    """
-    source = str(path)
-    try:
-        with np.load(path, allow_pickle=False) as archive:
-            arrays = {name: archive[name] for name in archive.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:  # what a damaged archive raises
-        detail = (str(exc).splitlines() or [""])[0][:100]
-        raise DataIntegrityError(f"{source}: cannot read task codes ({type(exc).__name__}: {detail})") from None
-    missing = [name for name in CODES_ARRAYS if name not in arrays]
-    if missing:
-        raise DataIntegrityError(f"{source}: missing array '{missing[0]}' (expected {', '.join(CODES_ARRAYS)})")
-    z, factors = arrays["z"], arrays["factors"]
-    rows = len(arrays["task_id"])
-    names = tuple(str(n) for n in arrays["factor_names"].tolist())
-    if z.ndim != 2 or factors.ndim != 2 or any(len(arrays[n]) != rows for n in ("set", "episode", "z", "factors")):
-        raise DataIntegrityError(f"{source}: task_id, set, episode, z and factors must have one row per episode "
-                                 f"(got {rows}, {len(arrays['set'])}, {len(arrays['episode'])}, {z.shape}, "
-                                 f"{factors.shape})")
-    if factors.shape[1] != len(names):
-        raise DataIntegrityError(f"{source}: {factors.shape[1]} factor columns but {len(names)} factor names")
-    policy_dims = arrays["policy_dims"].astype(np.int64).reshape(-1)
-    if policy_dims.size and (policy_dims.min() < 0 or policy_dims.max() >= z.shape[1]):
-        raise DataIntegrityError(f"{source}: policy_dims out of range for a {z.shape[1]}-dimensional code")
-    if not (np.all(np.isfinite(z)) and np.all(np.isfinite(factors))):
-        raise DataIntegrityError(f"{source}: z and factors must be finite")
-    return RunCodes(method=str(method), family=str(family), seed=int(seed),
-                    task_id=arrays["task_id"].astype(str), set=arrays["set"].astype(str),
-                    episode=arrays["episode"].astype(np.int64), z=z, policy_dims=policy_dims,
-                    factor_names=names, factors=factors.astype(np.float64))
-
-
-def load_codes(paths_by_run: Mapping[tuple[str, str, int], str | os.PathLike[str]]) -> list[RunCodes]:
-    """`read_codes` for every ``(method, family, seed) -> codes.npz``; in report order (family, method, seed).
-
-    A ``codes.npz`` in a finished run's directory must match the checksum its ``score.json`` records
-    (`benchmark.common.run_files.damaged_files`).
-
-    Raises:
-        DataIntegrityError: a file is unreadable, malformed or does not match its run's checksum (one line
-            naming it).
-    """
-    for path in paths_by_run.values():
-        if Path(path).name == CODES_NAME:
-            problems = damaged_files(Path(path).parent, names=(CODES_NAME,))
-            if problems:
-                raise DataIntegrityError(f"{Path(path).parent}: {'; '.join(problems)}; rerun its cell to redo it")
-    runs = [read_codes(path, method, family, seed) for (method, family, seed), path in paths_by_run.items()]
-    return sort_runs(runs)
-
-
-def sort_runs(runs: Iterable[RunCodes]) -> list[RunCodes]:
-    """Runs in report order: families as the paper's columns, methods as its rows, then seeds."""
-    runs = list(runs)
-    families = sort_families(r.family for r in runs)
-    methods = sort_methods(r.method for r in runs)
-    return sorted(runs, key=lambda r: (families.index(r.family), methods.index(r.method), r.seed))
-
-
-# --------------------------------------------------------------------------------------------------------------
 # Arrays
 
 
@@ -318,11 +193,31 @@ def discretise_factors(factors: np.ndarray, bins: int) -> np.ndarray:
 
 
 def mutual_information_matrix(codes: np.ndarray, factors: np.ndarray, bins: int = 5) -> np.ndarray:
-    """``I[l, k]``: plug-in mutual information (nats) of discretised code dimension l and factor k."""
+    """``I[l, k]``: plug-in mutual information (nats) of discretised code dimension l and factor k.
+
+    sklearn's `mutual_info_score` is given each pair's contingency table, counted here: from the labels it would
+    build the same table, as a sparse matrix, per pair, which cost ten times the formula at these sizes. The table
+    holds the classes that occur, in sorted order, as sklearn's does, so every figure is the same to the bit."""
     z, v = _arrays(codes, factors)
-    zd, vd = histogram_discretise(z, bins), discretise_factors(v, bins)
-    return np.array([[mutual_info_score(vd[:, k], zd[:, l]) for k in range(v.shape[1])]
-                     for l in range(z.shape[1])], dtype=np.float64).reshape(z.shape[1], v.shape[1])
+    zd, vd = _class_indices(histogram_discretise(z, bins)), _class_indices(discretise_factors(v, bins))
+    return np.array([[mutual_info_score(None, None, contingency=_contingency(vd[k], zd[l]))
+                      for k in range(v.shape[1])] for l in range(z.shape[1])],
+                    dtype=np.float64).reshape(z.shape[1], v.shape[1])
+
+
+def _class_indices(labels: np.ndarray) -> list[tuple[np.ndarray, int]]:
+    """Per column of ``labels``: each row's index among the column's sorted distinct labels, and their count."""
+    out = []
+    for column in labels.T:
+        distinct, index = np.unique(column, return_inverse=True)
+        out.append((index, distinct.size))
+    return out
+
+
+def _contingency(rows: tuple[np.ndarray, int], columns: tuple[np.ndarray, int]) -> np.ndarray:
+    """Counts ``[R, C]`` of each pair of classes (`_class_indices` of the two labellings)."""
+    (r, n_rows), (c, n_columns) = rows, columns
+    return np.bincount(r * n_columns + c, minlength=n_rows * n_columns).reshape(n_rows, n_columns)
 
 
 def _entropy(labels: np.ndarray) -> float:

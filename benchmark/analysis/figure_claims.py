@@ -34,7 +34,8 @@ import pandas as pd
 from sklearn.metrics import silhouette_score
 
 from benchmark.analysis.claims import PAPER
-from benchmark.analysis.disentanglement import DisentanglementConfig, RunCodes, score_codes
+from benchmark.analysis.disentanglement import DisentanglementConfig, score_codes
+from benchmark.analysis.run_codes import RunCodes
 from benchmark.analysis.tables import family_short_name
 from benchmark.analysis.verdicts import difference_test, judge_claims
 

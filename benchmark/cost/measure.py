@@ -239,7 +239,8 @@ def _scoring_seconds(tasks: int, rows_per_task: int, dims: int, factors: int) ->
     cost depends on the rows and columns they split, not on what the columns hold."""
     import numpy as np
 
-    from benchmark.analysis.disentanglement import DisentanglementConfig, RunCodes, score_run
+    from benchmark.analysis.disentanglement import DisentanglementConfig, score_run
+    from benchmark.analysis.run_codes import RunCodes
 
     rng = np.random.default_rng(0)
     task = np.repeat(np.arange(tasks), rows_per_task)

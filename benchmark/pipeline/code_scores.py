@@ -17,7 +17,8 @@ from dataclasses import dataclass
 
 import pandas as pd
 
-from benchmark.analysis.disentanglement import DisentanglementConfig, disentanglement_scores, load_codes
+from benchmark.analysis.disentanglement import DisentanglementConfig, disentanglement_scores
+from benchmark.analysis.run_codes import load_codes
 from benchmark.analysis.tables import sort_frame
 from benchmark.common.executors import Executor, LocalExecutor
 from benchmark.common.progress import progress

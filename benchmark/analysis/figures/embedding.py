@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 from matplotlib.axes import Axes
 
-from benchmark.analysis.disentanglement import RunCodes
+from benchmark.analysis.run_codes import RunCodes
 from benchmark.common.errors import ConfigError
 
 

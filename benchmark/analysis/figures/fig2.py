@@ -2,8 +2,8 @@
 factors: (a) CORRO and (b) CATAL under joint mass and friction variation (``probe-mass-friction``; colour =
 mass, marker = friction tercile), (c) CORRO under velocity-only and (d) under mass-only variation.
 
-Input: task codes, `benchmark.analysis.disentanglement.RunCodes`, one per run
-(`benchmark.analysis.disentanglement.load_codes`), embedded by `benchmark.analysis.figures.embedding`.
+Input: task codes, `benchmark.analysis.run_codes.RunCodes`, one per run
+(`benchmark.analysis.run_codes.load_codes`), embedded by `benchmark.analysis.figures.embedding`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from benchmark.analysis.disentanglement import RunCodes
 from benchmark.analysis.figures.embedding import _embedding_axes, _pick_run, embed_codes
 from benchmark.analysis.figures.style import (
     HALFCHEETAH,
@@ -27,6 +26,7 @@ from benchmark.analysis.figures.style import (
     figure_style,
     save_figure,
 )
+from benchmark.analysis.run_codes import RunCodes
 from benchmark.analysis.tables import method_label
 
 FIG2_PANELS = (

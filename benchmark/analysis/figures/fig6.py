@@ -1,7 +1,7 @@
 """Fig. 6 of the paper (`build_figure6`): t-SNE of task codes for mass 0.5x / 1.0x / 1.5x
 (``probe-mass-scale``), a panel per family, CATAL by default.
 
-Input: task codes, `benchmark.analysis.disentanglement.RunCodes`, one per run, embedded by
+Input: task codes, `benchmark.analysis.run_codes.RunCodes`, one per run, embedded by
 `benchmark.analysis.figures.embedding`.
 """
 
@@ -17,7 +17,6 @@ import seaborn as sns
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from benchmark.analysis.disentanglement import RunCodes
 from benchmark.analysis.figures.embedding import _embedding_axes, _pick_run, embed_codes
 from benchmark.analysis.figures.style import (
     TEXT_WIDTH,
@@ -27,6 +26,7 @@ from benchmark.analysis.figures.style import (
     figure_style,
     save_figure,
 )
+from benchmark.analysis.run_codes import RunCodes
 from benchmark.analysis.tables import family_short_name, method_label, sort_families
 
 

@@ -55,7 +55,7 @@ def _codes_paths(params, name: str, profile, methods: Sequence[str] | None = Non
 
 def _run_codes(params, name: str, profile, methods: Sequence[str] | None = None):
     """Every run's evaluation codes (``codes.npz``) of ``methods`` (default all), keyed by (method, family, seed)."""
-    from benchmark.analysis.disentanglement import load_codes
+    from benchmark.analysis.run_codes import load_codes
 
     return load_codes(_codes_paths(params, name, profile, methods))
 
