@@ -171,6 +171,7 @@ stages:
     cmd: python -m benchmark statistics --profile ${profile}
     deps:
       - benchmark/analysis/claims.py
+      - benchmark/analysis/paper_tables.py
       - benchmark/analysis/paper_data/published_tables.csv
       - benchmark/analysis/statistics.py
       - benchmark/analysis/statistics_config.py
@@ -203,6 +204,7 @@ stages:
     cmd: python -m benchmark disentanglement --profile ${profile}
     deps:
       - benchmark/analysis/claims.py
+      - benchmark/analysis/paper_tables.py
       - benchmark/analysis/decodability.py
       - benchmark/analysis/disentanglement.py
       - benchmark/analysis/figure_claims.py
@@ -429,6 +431,7 @@ stages:
     cmd: python -m benchmark report --profile ${profile}
     deps:
       - benchmark/analysis/claims.py
+      - benchmark/analysis/paper_tables.py
       - benchmark/analysis/inference.py
       - benchmark/analysis/report.py
       - benchmark/analysis/signal.py

@@ -7,7 +7,7 @@ import math
 import pandas as pd
 import pytest
 
-from benchmark.analysis import tables
+from benchmark.analysis import paper_tables, tables
 from benchmark.analysis.tables import TABLE1, TABLE2
 from benchmark.common.errors import ConfigError
 
@@ -181,8 +181,8 @@ def test_bad_run_scores_name_the_problem(scores: pd.DataFrame, change, message: 
 
 
 def test_published_tables_keyed_like_our_data() -> None:
-    published = tables.published_tables()
-    assert list(published.columns) == list(tables.PUBLISHED_COLUMNS)
+    published = paper_tables.published_tables()
+    assert list(published.columns) == list(paper_tables.PUBLISHED_COLUMNS)
     assert len(published) == 80 and not published.duplicated(["table", "method", "family", "setting"]).any()
     key = published.set_index(["table", "method", "family", "setting"])
     assert key.loc[("table1", "pearl", "halfcheetah", "id"), "mean"] == -261.0

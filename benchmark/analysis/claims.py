@@ -33,7 +33,8 @@ from dataclasses import dataclass
 
 import pandas as pd
 
-from benchmark.analysis.tables import PAPER_FAMILIES, TABLE1, TABLE2, family_short_name, published_tables
+from benchmark.analysis.paper_tables import published_tables
+from benchmark.analysis.tables import PAPER_FAMILIES, TABLE1, TABLE2, family_short_name
 
 REFERENCE = "catal"
 BASELINES = tuple(m for m in TABLE1.methods if m != REFERENCE)

@@ -36,9 +36,9 @@ from benchmark.analysis.claims import (
     published_standardised_effect,
 )
 from benchmark.analysis.intervals import _superiority, cohens_d, hedges_g
+from benchmark.analysis.paper_tables import published_tables
 from benchmark.analysis.statistics_config import StatisticsConfig
 from benchmark.analysis.tables import (
-    published_tables,
     sort_families,
     sort_frame,
     sort_methods,

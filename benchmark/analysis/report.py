@@ -37,6 +37,7 @@ from benchmark.analysis.null_report import (
     sign_sentence,
 )
 from benchmark.analysis.null_simulation import NullSummary
+from benchmark.analysis.paper_tables import published_tables
 from benchmark.analysis.signal import NOISE_MULTIPLE, signal_flags
 from benchmark.analysis.statistics_report import RULE_TEXT
 from benchmark.analysis.tables import (
@@ -44,7 +45,6 @@ from benchmark.analysis.tables import (
     TABLE2,
     family_short_name,
     method_label,
-    published_tables,
     render_markdown,
 )
 from benchmark.analysis.testability import REFERENCE_SEPARATION, family_testability
