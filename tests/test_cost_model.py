@@ -373,18 +373,14 @@ def test_the_speed_reading_is_positive_and_a_trace_appends_to_itself(tmp_path):
 @pytest.mark.slow(seconds=90)
 def test_measuring_the_units_on_one_family(tmp_path):
     """The real measurement at smoke's shapes, on one family with two methods (a pretrained encoder and a
-    reference): every unit is positive and the prediction runs on it. The collector's timed batches hold one task
-    (smoke: 4): a batch's size is read off the profile, and its eight timed batches were most of this test."""
+    reference): every unit is positive and the prediction runs on it."""
     from benchmark.cost.measure import measure_units
 
     params = load_params(REPO / "params.yaml")
-    smoke = params.profiles["smoke"]
-    smoke = dataclasses.replace(smoke, collect=dataclasses.replace(smoke.collect, batch_tasks=1))
-    params = dataclasses.replace(params, families=("hopper-params",), methods=("focal", "task-blind"),
-                                 profiles={**params.profiles, "smoke": smoke})
+    params = dataclasses.replace(params, families=("hopper-params",), methods=("focal", "task-blind"))
     units = measure_units(params, "smoke", ["hopper-params"], ["focal", "task-blind"], {}, progress=lambda _: None,
                           startup_repeats=1)
-    assert units["collect"]["hopper-params"]["batch_tasks"] == 1
+    assert units["collect"]["hopper-params"]["batch_tasks"] == 4
     assert set(units["methods"]["focal"]["step_s"]) == {"encoder", "behaviour", "meta"}
     assert all(v > 0 for v in units["methods"]["focal"]["step_s"].values())
     assert units["methods"]["focal"]["phase_lengths"] == {"encoder": 20, "behaviour": 20, "meta": 40}
