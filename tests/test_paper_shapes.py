@@ -26,14 +26,13 @@ import torch
 from dvc_project import dvc, make_project
 
 from benchmark.data.store import load_task_dataset, read_store_manifest
-from benchmark.tasks.manifest import read_manifest
+from benchmark.tasks.manifest import TEST_SETS, read_manifest
 
 pytestmark = pytest.mark.slow(seconds=330)
 
 PROFILE = "paper-shapes"
 FAMILY = "walker-params"
 METHODS = ["pearl", "catal", "oracle"]
-TEST_SETS = ("recombination", "id", "ood")
 TEST_TASKS_PER_SET = 8
 
 

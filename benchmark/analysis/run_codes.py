@@ -20,6 +20,7 @@ from benchmark.common.run_files import CODES_NAME, damaged_files
 CODES_ARRAYS = ("task_id", "set", "episode", "z", "policy_dims", "factor_names", "factors")
 """The arrays of a run's ``codes.npz`` (`benchmark.pipeline.runs.evaluate_run`)."""
 
+
 @dataclass(frozen=True, eq=False)
 class RunCodes:
     """The task codes of one run (its ``codes.npz``) under the run's key; one row per code: ``episode`` >= 0 is
