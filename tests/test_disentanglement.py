@@ -122,6 +122,25 @@ def test_discretisation():
     assert np.unique(D.discretise_factors(np.linspace(0, 1, 50), 5)).tolist() == [0, 1, 2, 3, 4]
 
 
+def test_the_counted_contingency_tables_give_sklearns_mutual_information_to_the_bit():
+    """`mutual_information_matrix` counts each pair's table itself; sklearn's `mutual_info_score` on the labels
+    builds it as a sparse matrix. Both must give the same bits: codes of every scale, a constant dimension,
+    factors with few and many distinct values, one row per class."""
+    from sklearn.metrics import mutual_info_score
+
+    rng = np.random.default_rng(0)
+    for trial in range(200):
+        rows, dims, factors = int(rng.integers(2, 300)), int(rng.integers(1, 8)), int(rng.integers(1, 4))
+        z = rng.normal(size=(rows, dims)) * rng.choice([1e-3, 1.0, 100.0])
+        if trial % 5 == 0:
+            z[:, 0] = 1.0
+        v = np.stack([rng.choice(rng.normal(size=int(rng.integers(1, 30))), rows) for _ in range(factors)], 1)
+        zd, vd = D.histogram_discretise(z, 5), D.discretise_factors(v, 5)
+        from_labels = np.array([[mutual_info_score(vd[:, k], zd[:, l]) for k in range(factors)]
+                                for l in range(dims)])
+        assert D.mutual_information_matrix(z, v).tobytes() == from_labels.tobytes(), trial
+
+
 def test_split_keeps_tasks_together_and_is_seeded():
     groups = np.repeat([f"t{i}" for i in range(10)], 3)
     train, test = D.split_by_group(groups, 0.3, seed=0)
