@@ -1,8 +1,8 @@
 """Command-line entry point: ``python -m benchmark <command>`` (also installed as ``catal-bench``).
 
 A dispatcher over the three command layers: the pipeline's stages (`benchmark.pipeline.commands`, one module per
-group), the cost model (`benchmark.cost.commands`) and the studies (`benchmark.studies.commands`). It sits above
-all three, so that none of them imports another's commands.
+group), the studies (`benchmark.studies.commands`, one module per group) and the cost model
+(`benchmark.cost.commands`). It sits above all three, so that none of them imports another's commands.
 `main` parses the arguments, runs the command, and turns user errors
 (`benchmark.common.errors.CatalBenchError`) and operating-system errors into one line on stderr and exit
 status 2.
@@ -18,13 +18,14 @@ from collections.abc import Sequence
 from benchmark import __version__
 from benchmark.common.allocator import tune_allocator
 from benchmark.common.errors import CatalBenchError
+from benchmark.common.quick_exit import skip_final_collection
 from benchmark.cost import commands as cost_commands
 from benchmark.pipeline import commands as pipeline_commands
 from benchmark.pipeline import profile_switch
 from benchmark.pipeline.commands.common import OneLineParser
 from benchmark.studies import commands as study_commands
 
-GROUPS = (*pipeline_commands.GROUPS, study_commands, cost_commands)
+GROUPS = (*pipeline_commands.GROUPS, *study_commands.GROUPS, cost_commands)
 """Every command group, in the order ``--help`` lists their commands."""
 
 
@@ -56,6 +57,7 @@ def _exit_site(exc: SystemExit) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     tune_allocator()  # before the first tensor: training steps then reuse freed memory (benchmark.common.allocator)
+    skip_final_collection()  # the process's end skips the collector's last pass (benchmark.common.quick_exit)
     args = None
     try:
         args = build_parser().parse_args(argv)  # --help and --version exit here, as argparse means them to

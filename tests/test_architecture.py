@@ -159,14 +159,14 @@ def test_the_testbed_reads_and_writes_no_files(module):
 
 def test_the_command_line_module_only_dispatches():
     """Every command lives in its layer's command module (`benchmark.pipeline.commands.*`,
-    `benchmark.cost.commands`, `benchmark.studies.commands`), not in cli.py, and every one is registered."""
+    `benchmark.studies.commands.*`, `benchmark.cost.commands`), not in cli.py, and every one is registered."""
     tree = ast.parse(MODULES["benchmark.cli"].read_text(encoding="utf-8"))
     functions = sorted(node.name for node in tree.body if isinstance(node, ast.FunctionDef))
     assert {"build_parser", "main"} <= set(functions), functions
     assert not [f for f in functions if f.startswith("cmd_")], f"commands defined in cli.py: {functions}"
     assert len(MODULES["benchmark.cli"].read_text(encoding="utf-8").splitlines()) < 200
-    groups = sorted([m for m in MODULES if m.startswith("benchmark.pipeline.commands.")
-                     and m.rsplit(".", 1)[1] != "common"] + ["benchmark.cost.commands", "benchmark.studies.commands"])
+    groups = sorted([m for m in MODULES if m.startswith(("benchmark.pipeline.commands.", "benchmark.studies.commands."))
+                     and m.rsplit(".", 1)[1] != "common"] + ["benchmark.cost.commands"])
     from benchmark.cli import GROUPS
     assert sorted(g.__name__ for g in GROUPS) == groups, "a command module is not registered"
 

@@ -15,7 +15,7 @@ from benchmark.cli import main
 from benchmark.pipeline.config import ProfileConfig
 from benchmark.pipeline.runs import build_trainer
 from benchmark.studies import method_pilot
-from benchmark.studies.commands import METHOD_PILOT_STUDIES
+from benchmark.studies.commands.pilots import METHOD_PILOT_STUDIES
 from benchmark.tasks.config import SplitConfig
 
 
@@ -120,7 +120,7 @@ def test_the_budget_study_measures_each_point_and_shares_the_profiles_own_point(
                                                                                  monkeypatch, capsys):
     from benchmark.analysis.figures.budget import figure_budget
     from benchmark.studies import budget as budget_study
-    from benchmark.studies.commands import BUDGET_RESOURCES
+    from benchmark.studies.commands.budget import BUDGET_RESOURCES
 
     assert BUDGET_RESOURCES == tuple(budget_study.RESOURCES)
     monkeypatch.setitem(budget_study.RESOURCES, "meta_steps", ("metatrain.meta_steps", (40, 80)))
@@ -153,7 +153,7 @@ def test_the_budget_study_measures_each_point_and_shares_the_profiles_own_point(
 def test_budget_points_accumulate_in_one_file_point_by_point(tmp_path):
     """Points finished one by one, and resources studied by separate invocations, merge into budget.csv: a
     point studied again replaces its row, the others stay, in the study's resource order."""
-    from benchmark.studies.commands import _merged
+    from benchmark.studies.commands.budget import _merged
 
     def rows(*points):
         return pd.DataFrame([{"family": "hopper-params", "resource": r, "value": v, "gain": g} for r, v, g in points])

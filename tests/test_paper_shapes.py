@@ -10,7 +10,7 @@ trajectories per task; 2 x 256 networks; 3 evaluation episodes per task. The fam
 episodes end in about 30 steps when it falls: 200 trajectories then cost about 6k environment steps per task (8k
 leaves a margin), where the 200-step families need 40k (docs/performance.md, "The paper profile at its shapes").
 
-What it cuts, because no array is shaped by it: each test set holds 8 tasks (paper: 20), and a run evaluates its
+What it cuts, because no array is shaped by it: each test set holds 4 tasks (paper: 20), and a run evaluates its
 learning curve once, at its last step. Simulating the test tasks' episodes was most of the test's time: their
 collection, the curve's and the final evaluations, and the inference stage's usage evaluations.
 """
@@ -33,7 +33,7 @@ pytestmark = pytest.mark.slow(seconds=330)
 PROFILE = "paper-shapes"
 FAMILY = "walker-params"
 METHODS = ["pearl", "catal", "oracle"]
-TEST_TASKS_PER_SET = 8
+TEST_TASKS_PER_SET = 4
 
 
 def reduced(params: dict) -> None:

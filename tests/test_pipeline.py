@@ -153,13 +153,8 @@ def test_two_runs_from_clean_are_byte_identical_and_reruns_are_granular(tmp_path
     changed = json.loads(dvc(project, "status", "--json", pythonpath=package).stdout)
     families = yaml.safe_load((project / "params.yaml").read_text())["families"]
     assert set(changed) - {"method-sources"} == {*(f"cell@{f}" for f in families), "identifiability"}, changed
-
-    # The README's recipe at 2 workers: the identifiability stage's pool workers load the plug-in too (they once
-    # did not, and the stage failed with "unknown method" on any machine with more than one core).
-    params["profiles"]["smoke"]["workers"] = 2
-    (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    dvc(project, "repro", "identifiability", pythonpath=package)
-    assert ",mean-decoder," in (project / "results" / "smoke" / "identifiability.csv").read_text()
+    # That the identifiability stage's pool workers load the plug-in too (they once did not, and the stage failed
+    # with "unknown method" on any machine with more than one core) is tests/test_plugins.py's check.
 
 
 def write_readme_plugin(package: Path) -> Path:

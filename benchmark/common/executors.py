@@ -53,6 +53,7 @@ from typing import Any, TypeVar
 
 from benchmark.common.allocator import tune_allocator
 from benchmark.common.errors import CatalBenchError, ConfigError
+from benchmark.common.quick_exit import skip_final_collection
 
 U = TypeVar("U")
 R = TypeVar("R")
@@ -123,8 +124,10 @@ class UnitFailed(Exception):
 
 def _limit_threads(threads: int) -> None:
     """One thread per worker by default (docs/protocol.md, "Simulator and versions": results depend on the thread
-    count), and the allocator settings of every process of the suite (`benchmark.common.allocator`)."""
+    count), and the allocator settings and quick exit of every process of the suite (`benchmark.common.allocator`,
+    `benchmark.common.quick_exit`)."""
     tune_allocator()
+    skip_final_collection()
     for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ[name] = str(threads)
     if "torch" in sys.modules:  # set before torch is imported, the variables suffice
