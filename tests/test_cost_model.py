@@ -370,7 +370,7 @@ def test_the_speed_reading_is_positive_and_a_trace_appends_to_itself(tmp_path):
     assert len(read_trace(trace)) == 2 and trace.read_text().count("time,cpu_s") == 1
 
 
-@pytest.mark.slow(seconds=90)
+@pytest.mark.slow(seconds=80)
 def test_measuring_the_units_on_one_family(tmp_path):
     """The real measurement at smoke's shapes, on one family with two methods (a pretrained encoder and a
     reference): every unit is positive and the prediction runs on it."""

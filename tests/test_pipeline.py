@@ -93,7 +93,7 @@ def test_smoke_pipeline_end_to_end(tmp_path):
     assert re.findall(r"Running stage '([^']+)'", again) == ["method-sources"], again
 
 
-@pytest.mark.slow(seconds=250)
+@pytest.mark.slow(seconds=230)
 def test_two_runs_from_clean_are_byte_identical_and_reruns_are_granular(tmp_path):
     project = make_project(tmp_path, small_grid)
     dvc(project, "repro")

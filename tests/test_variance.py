@@ -83,7 +83,7 @@ def test_the_allocation_buys_the_lever_where_the_variance_is():
     assert detectable < three and by_test.seeds >= by_seeds.seeds
 
 
-@pytest.mark.slow(seconds=40)
+@pytest.mark.slow(seconds=45)
 def test_the_study_runs_every_evaluation_and_resumes_without_training_again(tmp_path, monkeypatch):
     import dataclasses
 

@@ -42,6 +42,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from benchmark.common.quick_exit import skip_final_collection
 from benchmark.cost.model import UNITS_FORMAT, code_rows_per_task, varying_factor_count
 from benchmark.cost.speed import speed_reading
 from benchmark.data.config import CollectConfig
@@ -368,8 +369,11 @@ def _startup_seconds(command: Sequence[str], repeats: int = 3) -> float:
 
 
 def _set_torch_threads(threads: int) -> None:
+    """A measuring process's set-up: the stage's thread count, and the quick exit of every stage process
+    (`benchmark.common.quick_exit`), which a unit's own timing never includes."""
     import torch
     torch.set_num_threads(threads)
+    skip_final_collection()
 
 
 def _in_fresh_process(threads: int, function: Callable[..., Any], *args: Any) -> Any:
