@@ -128,15 +128,18 @@ def test_no_import_cycle_between_modules():
 
 def test_light_commands_load_no_torch():
     """The CLI, params.yaml and every analysis module load without torch (each light stage is one such
-    process: tasks, aggregate, tables, statistics, disentanglement, figures 2, 3, 5, 6, report)."""
+    process: tasks, aggregate, tables, statistics, disentanglement, figures 2, 3, 5, 6, report), and every
+    method's source files are found without it (the always-run method-sources stage)."""
     analysis = sorted(m for m in MODULES if _package(m) == "benchmark.analysis")
     code = ("import sys\n"
             "import benchmark.cli\n"
             f"for name in {analysis!r}: __import__(name)\n"
             "from benchmark.pipeline.config import load_params\n"
             "from benchmark.learning.registry import METHODS\n"
+            "from benchmark.pipeline.method_sources import method_sources_record\n"
             f"load_params({str(REPO / 'params.yaml')!r})\n"
             "assert [s.label for s in METHODS.values()]\n"
+            "assert all(r['files'] for r in method_sources_record(list(METHODS)).values())\n"
             "loaded = sorted(m for m in sys.modules if m == 'torch' or m.startswith('torch.'))\n"
             "print(','.join(loaded))\n")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True)

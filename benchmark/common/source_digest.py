@@ -12,14 +12,26 @@ from __future__ import annotations
 
 import ast
 import hashlib
+import importlib.machinery
 import importlib.util
 from collections.abc import Iterable
 from pathlib import Path
 
 
 def _module_file(name: str) -> Path | None:
+    """The source file of module ``name``, or None where ``name`` is no module (``from pkg.mod import Class``
+    gives ``pkg.mod.Class``). Found without running any of it: `importlib.util.find_spec` of a dotted name
+    imports its parent packages, and a method's modules import torch, which the ``method-sources`` stage never
+    needs. The top-level package is found by the import system's own finders (an editable install included),
+    each level below it in its parent's search locations, as importing it would."""
+    top, *rest = name.split(".")
     try:
-        spec = importlib.util.find_spec(name)
+        spec = importlib.util.find_spec(top)
+        for depth in range(len(rest)):
+            if spec is None or spec.submodule_search_locations is None:  # a module has no submodules
+                return None
+            spec = importlib.machinery.PathFinder.find_spec(".".join([top, *rest[:depth + 1]]),
+                                                            spec.submodule_search_locations)
     except (ImportError, ValueError):
         return None
     if spec is None or spec.origin is None or not spec.origin.endswith(".py"):
