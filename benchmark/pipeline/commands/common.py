@@ -1,9 +1,10 @@
 """What every command group shares: the argument parser class, ``--params`` / ``--profile``, the family type,
-and the default locations of a profile's files."""
+the default locations of a profile's files, and the progress line a long command prints."""
 
 from __future__ import annotations
 
 import argparse
+import sys
 import typing
 from collections.abc import Sequence
 from pathlib import Path
@@ -17,6 +18,11 @@ DEFAULT_PARAMS = "params.yaml"
 SELECTION_DIR = Path("results/testbed-selection")
 """Where ``testbed-select`` writes ``trials.csv`` and ``chosen.json``, and the ``identifiability`` stage reads
 them (a dvc dependency of the stage; `benchmark.pipeline.selection_files`)."""
+
+def progress_line(line: str) -> None:
+    """One line of a long command's progress, on stderr at once (stdout holds the paths it wrote)."""
+    print(line, file=sys.stderr, flush=True)
+
 
 class OneLineParser(argparse.ArgumentParser):
     """argparse with a usage mistake as one line (``error: <command>: <what>; see --help``), not a usage block.

@@ -5,7 +5,6 @@ selection chose (`benchmark.pipeline.selection_files`), and every family's probe
 from __future__ import annotations
 
 import argparse
-import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -19,6 +18,7 @@ from benchmark.pipeline.commands.common import (
     given,
     gpu_share,
     manifest_path,
+    progress_line,
     results_dir,
     selected_profile,
     store_dir,
@@ -26,10 +26,6 @@ from benchmark.pipeline.commands.common import (
     text_value,
     with_profile,
 )
-
-
-def _progress(line: str) -> None:
-    print(line, file=sys.stderr, flush=True)
 
 
 def check_scored_rows(table) -> None:
@@ -113,7 +109,7 @@ def _rows_in_order(executor: Executor, function: Callable[[Any], dict[str, objec
     for index, row in progress(executor.imap_unordered(function, units), total=len(units), desc=desc):
         rows[index] = row
         if not row["note"]:
-            _progress(f"{row['testbed']} {row['method']} seed {row['seed']}: auroc {row['indicator_auroc']:.3f} "
+            progress_line(f"{row['testbed']} {row['method']} seed {row['seed']}: auroc {row['indicator_auroc']:.3f} "
                       f"mig {row['mig']:.3f} dci_d {row['dci_d']:.3f}")
     return [rows[i] for i in range(len(units))]
 

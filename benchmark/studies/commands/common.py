@@ -1,16 +1,10 @@
-"""What the studies' commands share: their progress lines, their tables' cells, and the profile they are measured
-around."""
+"""What the studies' commands share: their tables' cells and the profile they are measured around."""
 
 from __future__ import annotations
 
 import argparse
-import sys
 
 from benchmark.pipeline.commands.common import DEFAULT_PARAMS, text_value
-
-
-def progress(line: str) -> None:
-    print(line, file=sys.stderr, flush=True)
 
 
 def cell_text(value: object) -> str:

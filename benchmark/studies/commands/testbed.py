@@ -14,11 +14,11 @@ from benchmark.pipeline.commands.common import (
     SELECTION_DIR,
     given,
     positive_int,
+    progress_line,
     selected_profile,
     text_value,
     with_profile,
 )
-from benchmark.studies.commands.common import progress
 
 SELECTION_WORK_DIR = Path("work/testbed-selection")
 """Where ``testbed-select`` keeps one file per scored unit, for resuming."""
@@ -68,7 +68,7 @@ def cmd_testbed_sweep(args: argparse.Namespace) -> int:
         variants.append(Variant(json.dumps(overrides, sort_keys=True), config))
     torch.set_num_threads(1)
     scores, factor_map = sweep(args.method, variants, _seed_list(args.testbed_seeds), _seed_list(args.seeds),
-                               training, factor_map=args.factor_map, progress=progress)
+                               training, factor_map=args.factor_map, progress=progress_line)
     out = Path(given(args.out, SWEEP_DIR / f"{args.method}.csv"))
     atomic_write_text(out, frame_csv(scores))
     print(out)
@@ -97,7 +97,7 @@ def cmd_testbed_select(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     out_dir = Path(args.out_dir)
     table, result = run_selection(methods, TestbedTraining(steps=args.steps, log_every=0),
-                                  Path(given(args.work_dir, SELECTION_WORK_DIR)), progress)
+                                  Path(given(args.work_dir, SELECTION_WORK_DIR)), progress_line)
     write_selection(out_dir, table, result)
     print(out_dir)
     chosen = result["methods"]

@@ -8,8 +8,8 @@ from pathlib import Path
 
 from benchmark.common.errors import ConfigError
 from benchmark.common.io import atomic_write_text
-from benchmark.pipeline.commands.common import given, text_value
-from benchmark.studies.commands.common import cell_text, progress, with_pilot_profile
+from benchmark.pipeline.commands.common import given, progress_line, text_value
+from benchmark.studies.commands.common import cell_text, with_pilot_profile
 from benchmark.tasks.families import FAMILIES
 
 VARIANCE_DIR = Path("results/variance")
@@ -51,7 +51,7 @@ def cmd_variance_study(args: argparse.Namespace) -> int:
     # What an earlier run published resumes the study on any machine (work/ holds the rest on this one).
     published = (pd.read_csv(episodes_path), pd.read_csv(cpu_path)) \
         if episodes_path.exists() and cpu_path.exists() else None
-    variance_study(args.family, profile, methods, out_dir / "work", progress=progress, on_unit=publish,
+    variance_study(args.family, profile, methods, out_dir / "work", progress=progress_line, on_unit=publish,
                    published=published)
     print(episodes_path)
     print(cpu_path)
