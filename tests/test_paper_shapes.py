@@ -10,9 +10,9 @@ trajectories per task; 2 x 256 networks; 3 evaluation episodes per task. The fam
 episodes end in about 30 steps when it falls: 200 trajectories then cost about 6k environment steps per task (8k
 leaves a margin), where the 200-step families need 40k (docs/performance.md, "The paper profile at its shapes").
 
-What it cuts, because no array is shaped by it: each test set holds 4 tasks (paper: 20), and a run evaluates its
-learning curve once, at its last step. Simulating the test tasks' episodes was most of the test's time: their
-collection, the curve's and the final evaluations, and the inference stage's usage evaluations.
+What it cuts, because no array is shaped by it: each test set holds 2 tasks (paper: 20; smoke's hold 2 too), and
+a run evaluates its learning curve once, at its last step. Simulating the test tasks' episodes was most of the
+test's time: their collection, the curve's and the final evaluations, and the inference stage's usage evaluations.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ pytestmark = pytest.mark.slow(seconds=190)
 PROFILE = "paper-shapes"
 FAMILY = "walker-params"
 METHODS = ["pearl", "catal", "oracle"]
-TEST_TASKS_PER_SET = 4
+TEST_TASKS_PER_SET = 2
 
 
 def reduced(params: dict) -> None:

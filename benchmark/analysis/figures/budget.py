@@ -8,10 +8,16 @@ import os
 from pathlib import Path
 
 import pandas as pd
-import seaborn as sns
 from matplotlib.figure import Figure
 
-from benchmark.analysis.figures.style import TEXT_WIDTH, _new_figure, _panel_grid, figure_style, save_figure
+from benchmark.analysis.figures.style import (
+    TEXT_WIDTH,
+    _new_figure,
+    _panel_grid,
+    figure_style,
+    qualitative_colours,
+    save_figure,
+)
 
 BUDGET_PANELS = (("gain", "methods' gain over task-blind (seed std)"),
                  ("decodability_vs_oracle", "methods' decodability / oracle's"),
@@ -25,8 +31,8 @@ def build_budget_figure(points: pd.DataFrame) -> Figure:
     with figure_style():
         fig = _new_figure(TEXT_WIDTH, 2.3)
         axes = _panel_grid(fig, len(BUDGET_PANELS), max_cols=len(BUDGET_PANELS))
-        palette = dict(zip(dict.fromkeys(points["resource"]), sns.color_palette("colorblind",
-                                                                                 max(1, points["resource"].nunique()))))
+        resources = list(dict.fromkeys(points["resource"]))
+        palette = dict(zip(resources, qualitative_colours(max(1, len(resources)))))
         for ax, (column, label) in zip(axes, BUDGET_PANELS, strict=True):
             for resource, rows in points.groupby("resource", sort=False):
                 rows = rows.sort_values("core_minutes")

@@ -13,7 +13,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import seaborn as sns
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
@@ -25,6 +24,7 @@ from benchmark.analysis.figures.style import (
     _panel_grid,
     figure_style,
     save_figure,
+    sequential_colours,
 )
 from benchmark.analysis.run_codes import RunCodes
 from benchmark.analysis.tables import family_short_name, method_label, sort_families
@@ -45,7 +45,7 @@ def build_figure6(codes: Sequence[RunCodes], method: str = "catal", set_name: st
         r.family for r in codes if set_name in r.sets)
     values = sorted({float(v) for r in codes if r.family in families and set_name in r.sets
                      and factor in r.factor_names for v in r.select([set_name]).factor(factor)})
-    palette = dict(zip(values, sns.color_palette("viridis", max(len(values), 1))))
+    palette = dict(zip(values, sequential_colours(max(len(values), 1))))
     with figure_style():
         fig = _new_figure(TEXT_WIDTH, 1.75 * max(1, math.ceil(len(families) / 4)) + 0.45)
         axes = _panel_grid(fig, len(families))

@@ -10,7 +10,6 @@ import os
 from pathlib import Path
 
 import pandas as pd
-import seaborn as sns
 from matplotlib.figure import Figure
 
 from benchmark.analysis.figures.style import (
@@ -19,6 +18,7 @@ from benchmark.analysis.figures.style import (
     _no_data,
     _panel_grid,
     figure_style,
+    qualitative_colours,
     save_figure,
 )
 from benchmark.analysis.tables import family_short_name
@@ -35,7 +35,7 @@ def build_paper_pilot_figure(rows: pd.DataFrame) -> Figure:
         if not tasks:
             _no_data(axes[0])
             return fig
-        palette = dict(zip(dict.fromkeys(rows["collector"]), sns.color_palette("colorblind")))
+        palette = dict(zip(dict.fromkeys(rows["collector"]), qualitative_colours(10)))
         for ax, (family, task_id, label) in zip(axes, tasks, strict=False):
             task = rows[rows["task_id"] == task_id]
             column = "target_speed" if family == "ant-dir" else "mean_return"

@@ -2,7 +2,8 @@
 the halfcheetah figures (`HALFCHEETAH`).
 
 - Missing data never raises: a panel without runs says "no runs" (`_no_data`).
-- Style: seaborn ``whitegrid`` / ``paper`` context at 7-8 pt in DejaVu Sans (bundled with matplotlib, so the
+- Style: seaborn's ``whitegrid`` style and ``paper`` context (`SEABORN_WHITEGRID`, `SEABORN_PAPER`) at 7-8 pt in
+  DejaVu Sans (bundled with matplotlib, so the
   same glyphs on every machine), widths `COLUMN_WIDTH` (3.3 in) or `TEXT_WIDTH` (7 in), `DPI` 300. No global
   matplotlib state is changed (`figure_style` is a context; figures are `matplotlib.figure.Figure` objects, not
   pyplot's). No two texts (titles, axis labels, tick labels, legends) overlap, and all lie inside the figure;
@@ -32,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib as mpl
-import seaborn as sns
+import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
@@ -89,10 +90,49 @@ REFERENCE_STYLES: dict[str, ReferenceStyle] = {
 where one is drawn, light grey and dotted."""
 
 
+# seaborn 0.13's ``axes_style("whitegrid")`` and ``plotting_context("paper", font_scale=0.8)``, written out: importing
+# seaborn for them imported scipy.stats too, 0.9 s of every figure's process, and nothing else of seaborn is used.
+# The figures' bytes are the same (every figure of mini regenerated identical).
+SEABORN_WHITEGRID: dict[str, Any] = {
+    "figure.facecolor": "white", "axes.facecolor": "white", "axes.edgecolor": ".8", "axes.grid": True,
+    "axes.axisbelow": True, "axes.labelcolor": ".15", "text.color": ".15", "grid.color": ".8", "grid.linestyle": "-",
+    "xtick.color": ".15", "ytick.color": ".15", "xtick.direction": "out", "ytick.direction": "out",
+    "xtick.top": False, "ytick.right": False, "xtick.bottom": False, "ytick.left": False,
+    "axes.spines.left": True, "axes.spines.bottom": True, "axes.spines.right": True, "axes.spines.top": True,
+    "lines.solid_capstyle": "round", "patch.edgecolor": "w", "patch.force_edgecolor": True,
+    "font.family": ["sans-serif"],
+    "font.sans-serif": ["Arial", "DejaVu Sans", "Liberation Sans", "Bitstream Vera Sans", "sans-serif"],
+    "image.cmap": "rocket"}
+_PAPER = 0.8 * 0.8
+"""The ``paper`` context scales seaborn's ``notebook`` sizes by 0.8, and ``font_scale`` by 0.8 again."""
+SEABORN_PAPER: dict[str, Any] = {
+    "axes.linewidth": 1.25 * 0.8, "grid.linewidth": 1.0 * 0.8, "lines.linewidth": 1.5 * 0.8,
+    "lines.markersize": 6.0 * 0.8, "patch.linewidth": 1.0 * 0.8,
+    "xtick.major.width": 1.25 * 0.8, "ytick.major.width": 1.25 * 0.8,
+    "xtick.minor.width": 1.0 * 0.8, "ytick.minor.width": 1.0 * 0.8,
+    "xtick.major.size": 6.0 * 0.8, "ytick.major.size": 6.0 * 0.8,
+    "xtick.minor.size": 4.0 * 0.8, "ytick.minor.size": 4.0 * 0.8,
+    **{key: size * _PAPER for key, size in (
+        ("font.size", 12.0), ("axes.labelsize", 12.0), ("axes.titlesize", 12.0), ("xtick.labelsize", 11.0),
+        ("ytick.labelsize", 11.0), ("legend.fontsize", 11.0), ("legend.title_fontsize", 12.0))}}
+COLORBLIND = ("#0173b2", "#de8f05", "#029e73", "#d55e00", "#cc78bc", "#ca9161", "#fbafe4", "#949494", "#ece133",
+              "#56b4e9")
+"""seaborn's ``colorblind`` palette, for the studies' figures (`qualitative_colours`)."""
+
+
+def qualitative_colours(n: int) -> list[tuple[float, float, float]]:
+    """``n`` colours of `COLORBLIND` as RGB, in order, cycling past ten (as ``seaborn.color_palette``)."""
+    return [mpl.colors.to_rgb(COLORBLIND[k % len(COLORBLIND)]) for k in range(n)]
+
+
+def sequential_colours(n: int) -> list[tuple[float, float, float]]:
+    """``n`` colours of viridis, evenly spaced without its two ends (as ``seaborn.color_palette("viridis", n)``)."""
+    samples = mpl.colormaps["viridis"](np.linspace(0, 1, n + 2)[1:-1])[:, :3]
+    return [mpl.colors.to_rgb(tuple(rgb)) for rgb in samples]
+
+
 def _rc() -> dict[str, Any]:
-    rc: dict[str, Any] = {}
-    rc.update(sns.axes_style("whitegrid"))
-    rc.update(sns.plotting_context("paper", font_scale=0.8))
+    rc: dict[str, Any] = {**SEABORN_WHITEGRID, **SEABORN_PAPER}
     rc.update({
         "font.family": "sans-serif",
         "font.sans-serif": ["DejaVu Sans"],

@@ -9,10 +9,16 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import seaborn as sns
 from matplotlib.figure import Figure
 
-from benchmark.analysis.figures.style import TEXT_WIDTH, _new_figure, _panel_grid, figure_style, save_figure
+from benchmark.analysis.figures.style import (
+    TEXT_WIDTH,
+    _new_figure,
+    _panel_grid,
+    figure_style,
+    qualitative_colours,
+    save_figure,
+)
 from benchmark.analysis.tables import family_short_name
 
 SOURCES = ("seed", "evaluation", "tasks", "data", "bootstrap")
@@ -28,7 +34,7 @@ def build_variance_figure(components: pd.DataFrame) -> Figure:
     with figure_style():
         fig = _new_figure(TEXT_WIDTH, 2.2)
         axes = _panel_grid(fig, max(1, len(families)), max_cols=max(1, len(families)))
-        colours = dict(zip(SOURCES, sns.color_palette("colorblind", len(SOURCES)), strict=True))
+        colours = dict(zip(SOURCES, qualitative_colours(len(SOURCES)), strict=True))
         for ax, family in zip(axes, families, strict=False):
             rows = components[components["family"] == family].set_index("component")
             for i, source in enumerate(SOURCES):
