@@ -28,7 +28,7 @@ from dvc_project import dvc, make_project
 from benchmark.data.store import load_task_dataset, read_store_manifest
 from benchmark.tasks.manifest import TEST_SETS, read_manifest
 
-pytestmark = pytest.mark.slow(seconds=190)
+pytestmark = pytest.mark.slow(seconds=170)
 
 PROFILE = "paper-shapes"
 FAMILY = "walker-params"

@@ -1,7 +1,7 @@
 """A stage process's end, with and without the quick exit (`benchmark.common.quick_exit`).
 
-Each benchmark starts a fresh interpreter that imports what the analysis stages import (pandas, matplotlib and
-seaborn, scipy.stats, torch through the run modules) and ends; the quick variant registers the quick exit first,
+Each benchmark starts a fresh interpreter that imports what the analysis stages import (pandas, matplotlib,
+scipy.stats and sklearn, torch through the run modules) and ends; the quick variant registers the quick exit first,
 as `benchmark.cli.main` and the pool workers do. Both processes do the same work up to the exit, so the ratio of
 their times is what the cycle collector's last pass over those libraries' objects costs each stage process.
 ``make bench`` writes the figures to .benchmarks/bench.json; compare the two means of one run.
