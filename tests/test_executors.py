@@ -342,6 +342,16 @@ def _jobs_import_the_tests(monkeypatch):
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [here, os.environ.get("PYTHONPATH")])))
 
 
+@pytest.fixture(autouse=True)
+def _dead_jobs_known_at_once(monkeypatch):
+    """submitit waits 15 s for a finished job's result file to appear (`Job._results_timeout_s`: a shared
+    filesystem can show it late), so every job these tests kill cost 15 s of an idle core; a local job's folder is
+    on this disk."""
+    from submitit.core import core
+
+    monkeypatch.setattr(core.Job, "_results_timeout_s", 1)
+
+
 def _slurm(tmp_path: Path, **kwargs) -> SlurmExecutor:
     return SlurmExecutor(tmp_path / "submitit", cluster="local", poll_seconds=0.2, **kwargs)
 
@@ -356,7 +366,7 @@ def test_a_slurm_array_returns_every_result_and_a_real_error_unchanged(tmp_path)
     assert calls_of(calls, 7) == 1, "a real failure is never resubmitted"
 
 
-@pytest.mark.slow(seconds=49)
+@pytest.mark.slow(seconds=6)
 def test_a_slurm_job_that_dies_is_resubmitted_and_one_that_always_dies_fails_the_map(tmp_path):
     calls = tmp_path / "calls"
     calls.mkdir()
@@ -366,7 +376,7 @@ def test_a_slurm_job_that_dies_is_resubmitted_and_one_that_always_dies_fails_the
         _slurm(tmp_path, max_retries=1).map(square, [(str(calls), 5, "kill-always")])
 
 
-@pytest.mark.slow(seconds=24)
+@pytest.mark.slow(seconds=17)
 def test_the_tiny_grid_as_a_slurm_array_writes_the_files_of_an_undisturbed_run(tiny_family, undisturbed_grid,
                                                                                 tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)

@@ -3,11 +3,10 @@ the halfcheetah figures (`HALFCHEETAH`).
 
 - Missing data never raises: a panel without runs says "no runs" (`_no_data`).
 - Style: seaborn's ``whitegrid`` style and ``paper`` context (`SEABORN_WHITEGRID`, `SEABORN_PAPER`) at 7-8 pt in
-  DejaVu Sans (bundled with matplotlib, so the
-  same glyphs on every machine), widths `COLUMN_WIDTH` (3.3 in) or `TEXT_WIDTH` (7 in), `DPI` 300. No global
-  matplotlib state is changed (`figure_style` is a context; figures are `matplotlib.figure.Figure` objects, not
-  pyplot's). No two texts (titles, axis labels, tick labels, legends) overlap, and all lie inside the figure;
-  the tests check every figure's boxes.
+  DejaVu Sans (bundled with matplotlib, so the same glyphs on every machine), widths `COLUMN_WIDTH` (3.3 in) or
+  `TEXT_WIDTH` (7 in), `DPI` 300. No global matplotlib state is changed (`figure_style` is a context; figures
+  are `matplotlib.figure.Figure` objects, not pyplot's). No two texts (titles, axis labels, tick labels,
+  legends) overlap, and all lie inside the figure; the tests check every figure's boxes.
 - Colours: one fixed colour per grid entry, the same in every figure (`method_colours`). The paper's methods
   take `METHOD_COLOURS`, nine distinct colours of seaborn's ``colorblind`` palette (its grey left out, its
   yellow darkened to read on white), in the grid's order; a method the suite does not know takes the next of
@@ -92,7 +91,7 @@ where one is drawn, light grey and dotted."""
 
 # seaborn 0.13's ``axes_style("whitegrid")`` and ``plotting_context("paper", font_scale=0.8)``, written out: importing
 # seaborn for them imported scipy.stats too, 0.9 s of every figure's process, and nothing else of seaborn is used.
-# The figures' bytes are the same (every figure of mini regenerated identical).
+# Equal to seaborn 0.13.2's values to the bit: every figure of mini and of the studies regenerated the same bytes.
 SEABORN_WHITEGRID: dict[str, Any] = {
     "figure.facecolor": "white", "axes.facecolor": "white", "axes.edgecolor": ".8", "axes.grid": True,
     "axes.axisbelow": True, "axes.labelcolor": ".15", "text.color": ".15", "grid.color": ".8", "grid.linestyle": "-",
