@@ -21,23 +21,26 @@ $(INSTALLED): requirements.lock pyproject.toml
 	needs Python 3.11 (the lock files pin wheels for it); '$(PYTHON)' is $$($(PYTHON) --version 2>&1). Run make \
 	PYTHON=python3.11 ..." >&2; exit 1; }
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet --disable-pip-version-check -r requirements.lock
+	$(BIN)/pip install --quiet --disable-pip-version-check --no-deps -r requirements.lock
 	$(BIN)/pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	$(BIN)/pip check --disable-pip-version-check
 	touch $@
 
 install: $(INSTALLED)  ## create .venv from requirements.lock and install the suite into it
 
 RAY_INSTALLED := $(VENV)/.ray-installed
 $(RAY_INSTALLED): $(INSTALLED) requirements-ray.lock
-	$(BIN)/pip install --quiet --disable-pip-version-check -r requirements.lock -r requirements-ray.lock
+	$(BIN)/pip install --quiet --disable-pip-version-check --no-deps -r requirements.lock -r requirements-ray.lock
+	$(BIN)/pip check --disable-pip-version-check
 	touch $@
 
 install-ray: $(RAY_INSTALLED)  ## add the optional Ray executor (requirements-ray.lock) to .venv
 
 TEST_INSTALLED := $(VENV)/.test-installed
 $(TEST_INSTALLED): $(RAY_INSTALLED) requirements-test.lock
-	$(BIN)/pip install --quiet --disable-pip-version-check -r requirements.lock -r requirements-ray.lock \
+	$(BIN)/pip install --quiet --disable-pip-version-check --no-deps -r requirements.lock -r requirements-ray.lock \
 		-r requirements-test.lock
+	$(BIN)/pip check --disable-pip-version-check
 	touch $@
 
 test: $(TEST_INSTALLED)  ## run the test suite, Ray's two-node cluster tests included
