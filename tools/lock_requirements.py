@@ -31,10 +31,11 @@ HEADERS = {
 
 
 INSTALLER_PACKAGES = {"pip"}
-"""Left out: the virtual environment brings its own installer. setuptools is not (torch requires setuptools >= 77
-at run time, and a new venv brings 65): left out, as `pip freeze` leaves it out, pip took whichever setuptools
-the index offered. The Makefile installs the lock files with ``--no-deps``, so a lock that misses a requirement
-fails `pip check` instead of pulling an unpinned version."""
+"""Left out: the virtual environment brings its own installer. setuptools and wheel are pinned like any other
+package when something requires them. torch requires setuptools >= 77 at run time and a new venv brings 65, so
+while the lock left setuptools out (as `pip freeze` does), pip took whichever version the index offered. The
+Makefile installs the lock files with ``--no-deps``, so a lock that misses a requirement fails `pip check` (and
+tests/test_lock_files.py) instead of pulling an unpinned version."""
 
 
 def _canonical(name: str) -> str:
