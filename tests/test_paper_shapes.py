@@ -8,8 +8,8 @@ updates per task and the synthetic testbed to 10 steps. What it keeps is what ca
 size: 20 training tasks, of which meta-batches of 16 tasks x 64 transitions are drawn, and the probe set; 200
 trajectories per task; 2 x 256 networks; 3 evaluation episodes per task. The family is walker, whose random-policy
 episodes end when it falls, after 20 steps on average: 200 trajectories then cost up to about 7k environment
-steps per task (at 5k the slowest task had completed 143 episodes; 8k leaves a margin), where the 200-step
-families need 40k (docs/performance.md, "The paper profile at its shapes").
+steps per task (at 5k, the slowest of an earlier draw's 47 tasks had completed 143 episodes; 8k leaves a
+margin), where the 200-step families need 40k (docs/performance.md, "The paper profile at its shapes").
 
 What it cuts, because no array is shaped by it: each test set holds 2 tasks (paper: 20; smoke's hold 2 too), and
 a run evaluates its learning curve once, at its last step. Simulating the test tasks' episodes was most of the

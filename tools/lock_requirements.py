@@ -67,16 +67,24 @@ def closure(roots: list[str]) -> dict[str, str]:
             if key.split("[")[0] not in INSTALLER_PACKAGES}
 
 
-def main() -> None:
+def lock_pins() -> dict[str, dict[str, str]]:
+    """Each lock file's pins (name -> version), from pyproject and this environment."""
     project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
     runtime = closure(project["dependencies"])
     test = {n: v for n, v in closure(project["optional-dependencies"]["test"]).items() if n not in runtime}
     ray = {n: v for n, v in closure(project["optional-dependencies"]["ray"]).items()
            if n not in runtime and n not in test}
-    for name, pins in (("requirements.lock", runtime), ("requirements-test.lock", test),
-                       ("requirements-ray.lock", ray)):
-        body = "".join(f"{package}=={version}\n" for package, version in sorted(pins.items()))
-        (ROOT / name).write_text(HEADERS[name] + body, encoding="utf-8")
+    return {"requirements.lock": runtime, "requirements-test.lock": test, "requirements-ray.lock": ray}
+
+
+def lock_text(name: str, pins: dict[str, str]) -> str:
+    """The lock file ``name`` as `main` writes it: its header, then one ``package==version`` line per pin, sorted."""
+    return HEADERS[name] + "".join(f"{package}=={version}\n" for package, version in sorted(pins.items()))
+
+
+def main() -> None:
+    for name, pins in lock_pins().items():
+        (ROOT / name).write_text(lock_text(name, pins), encoding="utf-8")
         print(f"{name}: {len(pins)} packages")
 
 

@@ -13,6 +13,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from benchmark.analysis.figures.style import (
+    COLORBLIND,
     TEXT_WIDTH,
     _new_figure,
     _no_data,
@@ -35,7 +36,7 @@ def build_paper_pilot_figure(rows: pd.DataFrame) -> Figure:
         if not tasks:
             _no_data(axes[0])
             return fig
-        palette = dict(zip(dict.fromkeys(rows["collector"]), qualitative_colours(10)))
+        palette = dict(zip(dict.fromkeys(rows["collector"]), qualitative_colours(len(COLORBLIND))))
         for ax, (family, task_id, label) in zip(axes, tasks, strict=False):
             task = rows[rows["task_id"] == task_id]
             column = "target_speed" if family == "ant-dir" else "mean_return"
